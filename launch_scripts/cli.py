@@ -1,0 +1,73 @@
+"""The ``nvp`` command line.
+
+Each subcommand lives in its own ``launch_scripts/cmd_*.py`` module exposing
+``register(subparsers)``; heavy imports happen inside the command functions so that
+``nvp --help`` stays fast. Errors the stack raises on purpose (:class:`nvp.errors.NvpError`)
+are printed as one line and give exit status 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import os
+import sys
+from typing import Sequence
+
+# Subcommand modules, in the order ``nvp --help`` lists them.
+COMMAND_MODULES = [
+    "launch_scripts.cmd_reachability",
+]
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="nvp",
+        description=(
+            "Nonmyopic view planning for active object detection: a simulated PR2 arm with a "
+            "wrist depth camera decides which table-top objects are of interest, and in which "
+            "orientation, by moving the camera to the views worth their cost."
+        ),
+    )
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for name in COMMAND_MODULES:
+        importlib.import_module(name).register(sub)
+    return parser
+
+
+def _finish(code: int) -> None:
+    """Flushes output and leaves without interpreter teardown.
+
+    OMPL's nanobind bindings print reference-leak warnings during teardown; they are noise
+    for a user, so the CLI exits with ``os._exit`` once everything is written and flushed.
+    """
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    from nvp.errors import NvpError
+
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, "func", None):
+        parser.print_help()
+        return 2
+    try:
+        code = int(args.func(args) or 0)
+    except NvpError as exc:
+        print(f"nvp {args.command}: error: {exc}", file=sys.stderr)
+        code = 2
+    except KeyboardInterrupt:
+        print(f"nvp {args.command}: interrupted; everything finished so far has been written", file=sys.stderr)
+        code = 130
+    except BrokenPipeError:
+        code = 0
+    if argv is None:
+        _finish(code)
+    return code
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,1 @@
+"""Perception layer: objects, depth camera, features, VP-Tree, occlusion, observation model, segmentation, ICP."""
