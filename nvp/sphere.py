@@ -72,3 +72,28 @@ def nearest_direction(directions: np.ndarray, query: np.ndarray) -> int:
     q = np.asarray(query, dtype=float)
     q = q / np.linalg.norm(q)
     return int(np.argmax(np.asarray(directions) @ q))
+
+
+# The paper's point sets (the named sets are re-exported by planning.viewsphere).
+N_PLANNING = 42
+N_TEMPLATE = 48
+N_FINE = 128
+# The fine lattice is turned about z so that no fine viewpoint lands on a template one:
+# this offset maximises the smallest angle between a fine and a template viewpoint
+# (3.7°, found by a 0.5° scan over [0, 2π)).
+FINE_AZIMUTH_OFFSET = 3.3336
+
+
+def template_directions(n: int = N_TEMPLATE) -> np.ndarray:
+    """The VP-Tree template viewpoints {v_1 … v_G}: (n, 3) unit directions on the whole sphere."""
+    return fibonacci_sphere(n)
+
+
+def fine_directions(n: int = N_FINE) -> np.ndarray:
+    """The fine viewpoints V° of the nominal observation model: (n, 3) unit directions."""
+    return fibonacci_sphere(n, azimuth_offset=FINE_AZIMUTH_OFFSET)
+
+
+def planning_directions(n: int = N_PLANNING, min_elevation_deg: float = 0.0) -> np.ndarray:
+    """The planning viewpoints X: (n, 3) unit directions with elevation > min_elevation_deg."""
+    return fibonacci_cap(n, z_min=float(np.sin(np.radians(min_elevation_deg))))

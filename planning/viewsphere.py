@@ -15,30 +15,32 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from nvp.sphere import fibonacci_cap, fibonacci_sphere, great_circle_distances, nearest_direction
+from nvp.sphere import (
+    N_FINE,
+    N_PLANNING,
+    N_TEMPLATE,
+    fine_directions,
+    great_circle_distances,
+    nearest_direction,
+    planning_directions,
+    template_directions,
+)
 
-N_PLANNING = 42
-N_TEMPLATE = 48
-N_FINE = 128
-# The fine lattice is turned about z so that no fine viewpoint lands on a template one:
-# this offset maximises the smallest angle between a fine and a template viewpoint
-# (3.7°, found by a 0.5° scan over [0, 2π)).
-FINE_AZIMUTH_OFFSET = 3.3336
 
 
 def planning_viewpoints(n: int = N_PLANNING, min_elevation_deg: float = 0.0) -> np.ndarray:
     """The planning viewpoints X: (n, 3) unit directions with elevation > min_elevation_deg."""
-    return fibonacci_cap(n, z_min=float(np.sin(np.radians(min_elevation_deg))))
+    return planning_directions(n, min_elevation_deg)
 
 
 def template_viewpoints(n: int = N_TEMPLATE) -> np.ndarray:
     """The VP-Tree template viewpoints: (n, 3) unit directions on the whole sphere."""
-    return fibonacci_sphere(n)
+    return template_directions(n)
 
 
 def fine_viewpoints(n: int = N_FINE) -> np.ndarray:
     """The fine viewpoints V° of the nominal observation model: (n, 3) unit directions."""
-    return fibonacci_sphere(n, azimuth_offset=FINE_AZIMUTH_OFFSET)
+    return fine_directions(n)
 
 
 @dataclass(frozen=True)
