@@ -1,0 +1,96 @@
+"""MuJoCo compilation of the same robot description, for mink's differential IK.
+
+The resolved URDF (torso locked, absolute mesh paths) is compiled with MuJoCo's URDF
+importer; the base is placed at the configured world pose and the obstacles (table, object
+boxes) are added as world geoms, so mink works directly in the world frame.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Sequence
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from nvp.errors import RobotModelError
+from robot.description import ARM_JOINTS, CAMERA_FRAME, RobotConfig, resolved_urdf
+from robot.obstacles import BoxObstacle
+
+# Bodies of the arm whose geoms the IK keeps away from obstacles (the shoulder stays far).
+ARM_COLLISION_BODIES = (
+    "r_upper_arm_link", "r_elbow_flex_link", "r_forearm_link", "r_wrist_flex_link", "r_gripper_palm_link",
+    "r_gripper_l_finger_link", "r_gripper_l_finger_tip_link", "r_gripper_r_finger_link",
+    "r_gripper_r_finger_tip_link", "wrist_camera_link",
+)
+
+
+@dataclass
+class MujocoArm:
+    """A compiled MuJoCo model of the arm and its obstacles.
+
+    Attributes:
+        model: the ``mujoco.MjModel``.
+        arm_geoms: geom ids of the arm bodies in :data:`ARM_COLLISION_BODIES`.
+        obstacle_geoms: geom ids of the obstacles, in the order given.
+        camera_body: body name of the camera optical frame.
+    """
+
+    model: object
+    arm_geoms: list[int]
+    obstacle_geoms: list[int]
+    camera_body: str = CAMERA_FRAME
+
+
+def _wxyz(R: np.ndarray) -> np.ndarray:
+    x, y, z, w = Rotation.from_matrix(R).as_quat()
+    return np.array([w, x, y, z])
+
+
+def build_mujoco_arm(config: RobotConfig | None = None, obstacles: Sequence[BoxObstacle] = ()) -> MujocoArm:
+    """Compiles the arm with the base at ``config.base_pose`` and ``obstacles`` as world boxes."""
+    import mujoco
+
+    config = config or RobotConfig()
+    spec = mujoco.MjSpec.from_file(str(resolved_urdf(config, for_mujoco=True)))
+    root = spec.body("base_footprint")
+    if root is None:
+        raise RobotModelError("the robot description has no base_footprint link")
+    base = config.base_pose
+    root.pos = base[:3, 3]
+    root.quat = _wxyz(base[:3, :3])
+    for ob in obstacles:
+        geom = spec.worldbody.add_geom()
+        geom.name = f"obstacle:{ob.name}"
+        geom.type = mujoco.mjtGeom.mjGEOM_BOX
+        geom.size = np.asarray(ob.half_extents, dtype=float)
+        geom.pos = np.asarray(ob.center, dtype=float)
+        geom.quat = _wxyz(np.asarray(ob.rotation))
+        # Non-zero contype/conaffinity: MuJoCo's discardvisual would drop the geom otherwise,
+        # and mink only checks pairs whose masks are compatible.
+        geom.contype = 1
+        geom.conaffinity = 1
+    model = spec.compile()
+    names = [model.joint(i).name for i in range(model.njnt)]
+    if tuple(names) != ARM_JOINTS:
+        raise RobotModelError(f"MuJoCo compiled joints {names}, expected {ARM_JOINTS}")
+    arm_geoms = []
+    for body in ARM_COLLISION_BODIES:
+        b = model.body(body)
+        arm_geoms.extend(range(int(model.body_geomadr[b.id]), int(model.body_geomadr[b.id] + model.body_geomnum[b.id])))
+    obstacle_geoms = [model.geom(f"obstacle:{ob.name}").id for ob in obstacles]
+    return MujocoArm(model, arm_geoms, obstacle_geoms)
+
+
+def mujoco_frame_pose(arm: MujocoArm, q: np.ndarray, body: str | None = None) -> np.ndarray:
+    """(4, 4) world pose of a body at configuration q (7,), by MuJoCo's forward kinematics."""
+    import mujoco
+
+    data = mujoco.MjData(arm.model)
+    data.qpos[:] = q
+    mujoco.mj_kinematics(arm.model, data)
+    b = arm.model.body(body or arm.camera_body).id
+    T = np.eye(4)
+    T[:3, :3] = data.xmat[b].reshape(3, 3)
+    T[:3, 3] = data.xpos[b]
+    return T

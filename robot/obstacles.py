@@ -1,0 +1,61 @@
+"""Obstacles the arm must avoid, derived from a scene: the table slab and object boxes.
+
+The pybullet world checks collisions against the objects' real meshes; the IK's
+collision-avoidance constraint (mink, in MuJoCo) uses these boxes, which contain the meshes.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Mapping
+
+import numpy as np
+
+from nvp.scene import Scene, Table
+
+Mesh = tuple[np.ndarray, np.ndarray]  # (V, 3) float vertices in the model frame, (T, 3) int triangles
+
+
+@dataclass(frozen=True)
+class BoxObstacle:
+    """An oriented box.
+
+    Attributes:
+        name: identifier (``table`` or the object's name with its index).
+        center: (3,) world position of the box centre.
+        half_extents: (3,) half sizes along the box axes.
+        rotation: (3, 3) world orientation of the box axes.
+    """
+
+    name: str
+    center: np.ndarray
+    half_extents: np.ndarray
+    rotation: np.ndarray
+
+    def contains(self, p: np.ndarray, margin: float = 0.0) -> bool:
+        local = self.rotation.T @ (np.asarray(p, dtype=float) - self.center)
+        return bool(np.all(np.abs(local) <= self.half_extents + margin))
+
+
+def table_obstacle(table: Table) -> BoxObstacle:
+    """The table top as a slab whose upper face is at the table height."""
+    c = np.array([table.center_xy[0], table.center_xy[1], table.height - table.thickness / 2.0])
+    h = np.array([table.size_xy[0] / 2.0, table.size_xy[1] / 2.0, table.thickness / 2.0])
+    return BoxObstacle("table", c, h, np.eye(3))
+
+
+def object_obstacle(name: str, vertices: np.ndarray, pose: np.ndarray) -> BoxObstacle:
+    """The box, in the object's own axes, containing its mesh placed at ``pose`` (4, 4)."""
+    v = np.asarray(vertices, dtype=float)
+    lo, hi = v.min(axis=0), v.max(axis=0)
+    center_local = (lo + hi) / 2.0
+    return BoxObstacle(name, pose[:3, :3] @ center_local + pose[:3, 3], (hi - lo) / 2.0, pose[:3, :3].copy())
+
+
+def scene_obstacles(scene: Scene, meshes: Mapping[str, Mesh] | None = None) -> list[BoxObstacle]:
+    """Table + one box per object whose mesh is given (objects without a mesh are skipped)."""
+    out = [table_obstacle(scene.table)]
+    for i, obj in enumerate(scene.objects):
+        if meshes is not None and obj.name in meshes:
+            out.append(object_obstacle(f"{obj.name}_{i}", meshes[obj.name][0], np.asarray(obj.pose)))
+    return out
