@@ -34,13 +34,15 @@ class SegmentationConfig:
             known table height; "ransac" fits the plane with Open3D ``segment_plane`` on the
             points within ``ransac_band`` of the known height (so a table a few cm off its
             nominal height, or slightly tilted, is still removed) and falls back to the prior
-            when no near-horizontal plane with enough support is found.
+            when no near-horizontal, table-sized plane is found.
         table_tolerance: Points closer than this above the table plane are table.
         ransac_band: Half-height of the band around the nominal table height given to RANSAC.
         ransac_distance: RANSAC inlier distance.
         ransac_iterations: RANSAC iterations.
         ransac_max_tilt_deg: A fitted plane whose normal is further than this from world z is
             rejected (then the prior is used).
+        ransac_min_extent: A fitted plane whose inliers span less than this along both table
+            axes is rejected (a box top filling a close view is not the table).
         ransac_seed: Seed of Open3D's global RNG before RANSAC, for repeatable results.
         table_margin: Points whose (x, y) is more than this outside the table top are dropped.
         max_height: Points more than this above the table are dropped (arm, walls).
@@ -61,6 +63,7 @@ class SegmentationConfig:
     ransac_distance: float = 0.008
     ransac_iterations: int = 200
     ransac_max_tilt_deg: float = 10.0
+    ransac_min_extent: float = 0.25
     ransac_seed: int = 0
     table_margin: float = 0.02
     max_height: float = 0.6
@@ -68,7 +71,7 @@ class SegmentationConfig:
     min_cluster_size: int = 30
     max_cluster_size: int = 200_000
     cluster_method: str = "kdtree"
-    voxel_size: float = 0.005
+    voxel_size: float = 0.008
 
     def __post_init__(self) -> None:
         if self.plane_method not in PLANE_METHODS:
@@ -154,6 +157,9 @@ def _plane_ransac(points: np.ndarray, table: Table, config: SegmentationConfig) 
     plane = plane / norm
     if plane[2] < 0:
         plane = -plane
+    extent = np.ptp(np.asarray(pc.points)[np.asarray(inliers)][:, :2], axis=0)
+    if extent.max() < config.ransac_min_extent:  # a small flat patch: an object's top, not the table
+        return None
     if np.degrees(np.arccos(np.clip(plane[2], -1.0, 1.0))) > config.ransac_max_tilt_deg:
         return None
     return plane
@@ -184,10 +190,21 @@ def object_points_mask(points: np.ndarray, table: Table, config: SegmentationCon
         config: Segmentation configuration (plane method and tolerances).
     """
     points = validate_cloud(points)
-    finite = np.all(np.isfinite(points), axis=1)
-    mask = finite.copy()
-    if not mask.any():
-        return mask
+    mask = np.zeros(len(points), dtype=bool)
+    # Cheap first pass on z (NaN compares False): keeps the few points that can be objects.
+    z_min = table.height + (config.table_tolerance if config.plane_method == "prior" else -config.ransac_band)
+    with np.errstate(invalid="ignore"):
+        idx = np.flatnonzero((points[:, 2] > z_min) & (points[:, 2] <= table.height + config.max_height))
+    sub = points[idx]
+    half = np.asarray(table.size_xy) / 2.0 + config.table_margin
+    keep = np.all(np.isfinite(sub), axis=1) & np.all(np.abs(sub[:, :2] - np.asarray(table.center_xy)) <= half, axis=1)
+    idx, sub = idx[keep], sub[keep]
+    if config.plane_method == "ransac":
+        plane = _plane_ransac(sub, table, config)
+        height = sub[:, 2] - table.height if plane is None else sub @ plane[:3] + plane[3]
+        idx = idx[height > config.table_tolerance]
+    mask[idx] = True
+    return mask
     half = np.asarray(table.size_xy) / 2.0 + config.table_margin
     with np.errstate(invalid="ignore"):
         mask &= np.all(np.abs(points[:, :2] - np.asarray(table.center_xy)) <= half, axis=1)

@@ -127,6 +127,11 @@ def test_ransac_removes_a_table_higher_than_its_nominal_height():
     assert max(c.size for c in prior) > 5000
     ransac = segment(cloud, nominal, SegmentationConfig(plane_method="ransac"))
     assert len(ransac) == 2 and max(c.size for c in ransac) < 2000
+    # A close view filled by a wide, flat box top: RANSAC must not take it for the table.
+    wide = [table_mesh(TABLE), box_on_table((0.30, 0.30, 0.03), 0.75, -0.10)]
+    close = render(wide, camera_looking_at([0.72, -0.10, 0.85], [0.75, -0.10, 0.65]))
+    assert np.isfinite(close).all()  # nothing but the box top in view
+    assert [c.size for c in segment(close, TABLE, SegmentationConfig(plane_method="ransac"))] == [len(close)]
 
 
 def test_kdtree_and_dbscan_give_the_same_partition(clouds):
