@@ -69,7 +69,7 @@ def test_icp_from_the_cluster_centroid_handles_the_partial_surface_offset():
     deg, m = errors(result)
     assert result.converged and deg < 2.0 and m < 0.005
     again = refine_pose(cloud, SURFACE, R0)
-    np.testing.assert_array_equal(again.pose, result.pose)  # deterministic
+    np.testing.assert_allclose(again.pose, result.pose, atol=1e-9)  # repeatable (Open3D sums in parallel)
 
 
 def test_quaternion_metric():
