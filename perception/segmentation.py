@@ -383,7 +383,8 @@ class TableOccupancyGrid:
             clusters: :class:`Cluster` objects (anything with ``points_world`` (N, 3)).
 
         Returns:
-            The object ID of each cluster, in order (IDs are 0, 1, 2, ... by first sighting).
+            The object ID of each cluster, in order (IDs are 0, 1, 2, ... by first sighting;
+            −1 for a cluster without a finite point).
         """
         ids = []
         for cluster in clusters:
