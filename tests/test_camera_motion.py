@@ -1,0 +1,67 @@
+import numpy as np
+import pytest
+
+from nvp.errors import ConfigError
+from nvp.geometry import make_transform
+from nvp.scene import PlacedObject, Scene, Table
+from planning.arm_stack import READY_Q, build_arm_stack
+from planning.camera_motion import RadiusConfig
+from robot.ik import camera_pose_for
+
+CENTER = np.array([0.55, -0.30, 0.72])
+D = np.array([-0.56, -0.67, 0.49])  # reachable at 0.4 and 0.5 m
+D = D / np.linalg.norm(D)
+
+
+def box(h):
+    v = np.array([[sx * h, sy * h, sz * h] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], float)
+    f = np.array([[0, 1, 3], [0, 3, 2], [4, 6, 7], [4, 7, 5], [0, 4, 5], [0, 5, 1],
+                  [2, 3, 7], [2, 7, 6], [0, 2, 6], [0, 6, 4], [1, 5, 7], [1, 7, 3]])
+    return v, f
+
+
+def test_candidates_nearest_first():
+    r = RadiusConfig(rho=0.5, rho_min=0.3, rho_max=0.8, step=0.1)
+    assert r.candidates() == [0.5, 0.4, 0.6, 0.3, 0.7, 0.8]
+    with pytest.raises(ConfigError):
+        r.candidates(0.0)
+    with pytest.raises(ConfigError):
+        RadiusConfig(rho_min=0.9, rho_max=0.3)
+
+
+def test_reaches_the_preferred_radius_when_free():
+    stack = build_arm_stack(Scene(Table()), radii=RadiusConfig(rho=0.5, step=0.1))
+    stack.world.set_configuration(READY_Q)
+    move = stack.mover.move_camera_to(CENTER, D, READY_Q)
+    assert move.success, move.reason
+    assert move.radius == 0.5
+    np.testing.assert_allclose(stack.world.configuration(), move.q)  # executed
+    T = stack.world.camera_pose()
+    assert np.linalg.norm(T[:3, 3] - (CENTER + 0.5 * D)) < 0.005
+    stack.close()
+
+
+def test_adapts_the_radius_when_an_obstacle_blocks_the_default():
+    # A 16 cm block exactly where the camera would be at 0.5 m.
+    block_at = camera_pose_for(CENTER, D, 0.5)[:3, 3]
+    scene = Scene(Table(), (PlacedObject("block", make_transform(translation=block_at)),))
+    stack = build_arm_stack(scene, {"block": box(0.08)}, radii=RadiusConfig(rho=0.5, step=0.1))
+    move = stack.mover.move_camera_to(CENTER, D, READY_Q)
+    assert move.success, move.reason
+    assert move.radius != 0.5
+    assert move.attempts[0].radius == 0.5 and move.attempts[0].stage != "ok"
+    T = stack.kinematics.camera_pose(move.q)
+    assert abs(np.linalg.norm(T[:3, 3] - CENTER) - move.radius) < 0.005
+    assert not stack.world.in_collision(move.q)
+    stack.close()
+
+
+def test_unreachable_viewpoint_reports_every_radius():
+    stack = build_arm_stack(Scene(Table()), radii=RadiusConfig(rho=0.5, rho_min=0.4, rho_max=0.6, step=0.1))
+    far_side = np.array([1.0, 0.0, 0.15])
+    move = stack.mover.move_camera_to(CENTER, far_side / np.linalg.norm(far_side), READY_Q)
+    assert not move.success
+    assert [a.radius for a in move.attempts] == [0.5, 0.4, 0.6]
+    assert np.isnan(move.radius) and "ρ=0.50 m" in move.reason
+    np.testing.assert_allclose(move.q, READY_Q)
+    stack.close()
