@@ -81,7 +81,7 @@ class IKConfig:
 
     position_tolerance: float = 0.005
     orientation_tolerance_deg: float = 2.0
-    max_iterations: int = 80
+    max_iterations: int = 50
     dt: float = 0.2
     restarts: int = 3
     damping: float = 1e-3
@@ -89,7 +89,7 @@ class IKConfig:
     collision_avoidance: bool = True
     min_obstacle_distance: float = 0.005
     obstacle_detection_distance: float = 0.05
-    stall_iterations: int = 6
+    stall_iterations: int = 4
     solver: str = "daqp"
     seed_bank_size: int = 256
 
