@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from nvp.errors import ConfigError
-from planning.trajectory import Trajectory, time_parameterize
+from robot.trajectory import Trajectory, time_parameterize
 from robot.kinematics import ArmKinematics
 from robot.world import PyBulletWorld
 

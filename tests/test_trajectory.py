@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 from nvp.errors import ConfigError
-from planning.trajectory import time_parameterize
+from robot.trajectory import time_parameterize
 
 
 def test_limits_are_respected_and_waypoints_hit():
