@@ -62,10 +62,11 @@ setup() {
   if [ "$want" != "$have" ]; then
     say "installing nvp and its dependencies into .venv (about a minute the first time)"
     "$VENV/bin/python" -m pip install -q --disable-pip-version-check --upgrade pip >/dev/null 2>&1 || true
-    "$VENV/bin/python" -m pip install -q --disable-pip-version-check -e ".[all]" 2>&1 \
-      | grep -vE "is ignored: it is neither a file nor a directory" >&2 || true
-    "$VENV/bin/python" -c 'import open3d, pinocchio, mink, ompl, pybullet, launch_scripts.cli' \
-      || { say "the installation did not complete: see the pip messages above"; exit 1; }
+    if ! "$VENV/bin/python" -m pip install -q --disable-pip-version-check -e ".[all]" > "$VENV/pip-install.log" 2>&1 \
+       || ! "$VENV/bin/python" -c 'import open3d, pinocchio, mink, ompl, pybullet, launch_scripts.cli' > /dev/null 2>> "$VENV/pip-install.log"; then
+      grep -vE "is ignored: it is neither a file nor a directory" "$VENV/pip-install.log" | tail -n 25 >&2
+      say "the installation did not complete (full log: .venv/pip-install.log)"; exit 1
+    fi
     echo "$want" > "$VENV/.nvp-install.stamp"
   fi
 }
