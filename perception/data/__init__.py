@@ -1,0 +1,1 @@
+"""The shipped default object database (binary PLY meshes + database.json), see perception.shapes."""
