@@ -186,6 +186,7 @@ class ActiveDetectionPomdp:
         movement: (X, X) float64 g_M(x, x') (for reporting movement); default move_cost − g₀.
         labels: Hypothesis labels (M,).
         source: Where h came from (e.g. ``"synthetic(seed=0)"`` or ``"perception"``).
+        g0: The measurement cost g₀ inside move_cost (for reporting measurements × g₀).
     """
 
     h: np.ndarray
@@ -198,6 +199,7 @@ class ActiveDetectionPomdp:
     movement: np.ndarray | None = None
     labels: tuple[str, ...] = ()
     source: str = "unspecified"
+    g0: float = 1.0
 
     def __post_init__(self) -> None:
         h = np.asarray(self.h, dtype=float)
@@ -227,7 +229,13 @@ class ActiveDetectionPomdp:
         start = mask / mask.sum() if self.start is None else np.asarray(self.start, dtype=float)
         if start.shape != (nx,) or np.any(start < 0) or start.sum() <= 0:
             raise InputError(f"start must be a ({nx},) distribution")
-        mv = g - np.min(g[np.isfinite(g)]) if self.movement is None else np.asarray(self.movement, dtype=float)
+        if self.movement is None:
+            mv = np.where(np.isfinite(g), np.maximum(g - self.g0, 0.0), np.inf)
+            np.fill_diagonal(mv, 0.0)
+        else:
+            mv = np.asarray(self.movement, dtype=float)
+        if mv.shape != (nx, nx):
+            raise InputError(f"movement must be ({nx}, {nx}), got {mv.shape}")
         labels = self.labels or tuple(f"H{i}" for i in range(m))
         if len(labels) != m:
             raise InputError(f"need {m} hypothesis labels, got {len(labels)}")
@@ -265,7 +273,12 @@ class ActiveDetectionPomdp:
         start = self.start * m
         start = m / m.sum() if start.sum() <= 0 else start
         return ActiveDetectionPomdp(self.h, self.move_cost, self.decision_cost, self.prior, self.discount, m, start,
-                                    self.movement, self.labels, self.source)
+                                    self.movement, self.labels, self.source, self.g0)
+
+    def with_prior(self, prior: np.ndarray) -> "ActiveDetectionPomdp":
+        """The same problem with another prior p₀."""
+        return ActiveDetectionPomdp(self.h, self.move_cost, self.decision_cost, prior, self.discount, self.mask,
+                                    self.start, self.movement, self.labels, self.source, self.g0)
 
     def to_momdp(self) -> Momdp:
         """The mixed-observability POMDP: X observed viewpoints, M hidden hypotheses, X + M actions."""
@@ -292,7 +305,7 @@ def build_active_detection(h: np.ndarray, move_cost: np.ndarray, decision_cost: 
                            prior: np.ndarray | None = None, discount: float = 0.99,
                            mask: np.ndarray | None = None, start: np.ndarray | int | None = None,
                            movement: np.ndarray | None = None, labels: tuple[str, ...] = (),
-                           source: str = "unspecified") -> ActiveDetectionPomdp:
+                           source: str = "unspecified", g0: float = 1.0) -> ActiveDetectionPomdp:
     """The active-detection POMDP from an observation model and costs.
 
     Args:
@@ -300,6 +313,7 @@ def build_active_detection(h: np.ndarray, move_cost: np.ndarray, decision_cost: 
         prior: (M,) p₀ (default uniform). discount: γ. mask: (X,) reachable viewpoints.
         start: a start viewpoint index, a (X,) distribution, or None (uniform over reachable).
         movement: (X, X) g_M for reporting. labels: hypothesis names. source: provenance of h.
+        g0: the measurement cost included in move_cost.
     """
     h = np.asarray(h, dtype=float)
     nx, m = h.shape[:2]
@@ -309,4 +323,5 @@ def build_active_detection(h: np.ndarray, move_cost: np.ndarray, decision_cost: 
         s = np.zeros(nx)
         s[int(start)] = 1.0
         start = s
-    return ActiveDetectionPomdp(h, move_cost, decision_cost, prior, discount, mask, start, movement, labels, source)
+    return ActiveDetectionPomdp(h, move_cost, decision_cost, prior, discount, mask, start, movement, labels, source,
+                                g0)

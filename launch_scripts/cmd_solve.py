@@ -1,0 +1,144 @@
+"""``nvp solve``: solve a POMDP with the package's point-based solver.
+
+    nvp solve FILE.pomdp|FILE.pomdpx [--time-limit S] [--target-gap G] [--json] [--policy-out P]
+    nvp solve --default [--yaws N --rolls N --viewpoints N] [...]
+    nvp solve --default --export-pomdpx PATH
+
+Values are printed in the file's own convention (a ``values: cost`` file reports costs); the
+active-detection problem reports reward = −cost, like the C++ SARSOP on its POMDPX.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+import numpy as np
+
+
+def default_problem(observation_h: np.ndarray | None = None, n_yaw: int = 6, n_roll: int = 1,
+                    n_viewpoints: int = 42, synthetic_seed: int = 0, **kwargs):
+    """The default active-detection problem (see :func:`planning.problem.default_problem`).
+
+    Until the perception layer's observation model exists the model is the seeded synthetic
+    one; pass ``observation_h`` (X, M, Z) to use a real one.
+    """
+    from dataclasses import replace
+
+    from planning.hypotheses import HypothesisConfig
+    from planning.problem import ProblemConfig, default_problem as build
+    from planning.synthetic import SyntheticModelConfig
+
+    cfg = ProblemConfig(n_viewpoints=n_viewpoints, hypotheses=HypothesisConfig(n_yaw=n_yaw, n_roll=n_roll))
+    cfg = replace(cfg, synthetic=SyntheticModelConfig(seed=synthetic_seed))
+    return build(observation_h, cfg, **kwargs)
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser(
+        "solve", help="solve a .pomdp / .pomdpx file or the default active-detection problem",
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("file", nargs="?", help="a Cassandra .pomdp file or a .pomdpx file (as written by --export-pomdpx)")
+    p.add_argument("--default", action="store_true", help="solve the default active-detection problem")
+    p.add_argument("--time-limit", type=float, default=60.0, metavar="S", help="wall-clock limit in seconds (60)")
+    p.add_argument("--target-gap", type=float, default=0.05, metavar="G",
+                   help="stop when upper − lower bound ≤ G (0.05, the authors' SARSOP precision)")
+    p.add_argument("--json", action="store_true", help="print the result as JSON")
+    p.add_argument("--policy-out", metavar="PATH", help="save the policy (alpha vectors) as .npz")
+    p.add_argument("--export-pomdpx", metavar="PATH", help="with --default: write the problem as POMDPX and exit")
+    p.add_argument("--yaws", type=int, default=6, help="default problem: yaw bins (6)")
+    p.add_argument("--rolls", type=int, default=1, help="default problem: roll bins (1)")
+    p.add_argument("--viewpoints", type=int, default=42, help="default problem: planning viewpoints (42)")
+    p.add_argument("--synthetic-seed", type=int, default=0, help="default problem: seed of the synthetic model")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=run)
+
+
+def _load(args):
+    from nvp.errors import InputError
+
+    if args.default == bool(args.file):
+        raise InputError("give either a problem FILE or --default")
+    if args.default:
+        problem = default_problem(n_yaw=args.yaws, n_roll=args.rolls, n_viewpoints=args.viewpoints,
+                                  synthetic_seed=args.synthetic_seed)
+        return problem, problem.to_momdp(), "default active-detection problem"
+    if args.export_pomdpx:
+        raise InputError("--export-pomdpx writes the default problem; use it with --default")
+    from pathlib import Path
+
+    path = Path(args.file)
+    if not path.exists():
+        raise InputError(f"no such file: {path}")
+    if path.suffix.lower() == ".pomdpx" or path.suffix.lower() == ".xml":
+        from planning.pomdpx import read_pomdpx
+
+        return None, read_pomdpx(path), str(path)
+    from planning.pomdp_file import read_pomdp
+
+    return None, read_pomdp(path).to_momdp(), str(path)
+
+
+def run(args: argparse.Namespace) -> int:
+    from nvp.errors import InputError
+    from planning.solver import Solver, SolverConfig
+
+    if not args.time_limit > 0 or not args.target_gap >= 0:
+        raise InputError("--time-limit must be > 0 and --target-gap >= 0")
+    problem, model, name = _load(args)
+    if args.export_pomdpx:
+        from planning.pomdpx import write_pomdpx
+
+        out = write_pomdpx(problem, args.export_pomdpx)
+        msg = {"pomdpx": str(out), "viewpoints": problem.n_viewpoints, "hypotheses": problem.n_hypotheses,
+               "observations": problem.n_observations, "discount": problem.discount, "source": problem.source}
+        print(json.dumps(msg) if args.json else f"wrote {out} ({problem.n_viewpoints} viewpoints + term, "
+                                                 f"{problem.n_hypotheses} hypotheses, {problem.n_observations} "
+                                                 f"observations; observation model: {problem.source})")
+        return 0
+    config = SolverConfig(target_gap=args.target_gap, time_limit_s=args.time_limit, trace_every_s=0.5)
+    solver = Solver(model, config)
+    bar = None
+    if not args.quiet and sys.stderr.isatty():
+        from tqdm import tqdm
+
+        bar = tqdm(total=round(args.time_limit, 1), unit="s", desc="solving", file=sys.stderr, leave=False)
+
+    def progress(tp) -> None:
+        if bar is not None:
+            bar.n = min(round(tp.time_s, 1), bar.total)
+            bar.set_postfix(lower=f"{tp.lower:.4g}", upper=f"{tp.upper:.4g}", vectors=tp.alpha_vectors)
+
+    res = solver.solve(progress=progress)
+    if bar is not None:
+        bar.close()
+    sign = model.value_sign
+    summary = res.summary(sign)
+    summary.update({"problem": name, "convention": "reward" if sign > 0 else "cost", "discount": model.discount,
+                    "observed_states": model.n_x, "hidden_states": model.n_y, "actions": model.n_a,
+                    "observations": model.n_z})
+    if problem is not None:
+        summary["convention"] = "reward = -cost"
+        summary["observation_model"] = problem.source
+    if args.policy_out:
+        res.policy.save(args.policy_out)
+        summary["policy"] = args.policy_out
+    if args.json:
+        print(json.dumps(summary))
+        return 0
+    print(f"problem: {name} ({model.n_x} observed × {model.n_y} hidden states, {model.n_a} actions, "
+          f"{model.n_z} observations, discount {model.discount:g})")
+    if problem is not None:
+        synth = problem.source.startswith("synthetic")
+        print(f"observation model: {problem.source}"
+              + (" — the perception layer's model is not wired in yet" if synth else ""))
+    print(f"values as {summary['convention']}")
+    print(f"lower bound   {summary['lower_bound']:.6g}")
+    print(f"upper bound   {summary['upper_bound']:.6g}")
+    print(f"gap           {summary['gap']:.6g}  (stopped: {res.reason})")
+    print(f"time          {res.time_s:.2f} s, {res.trials} trials, {res.backups} backups")
+    print(f"alpha vectors {res.alpha_vectors}")
+    if args.policy_out:
+        print(f"policy        {args.policy_out}")
+    return 0

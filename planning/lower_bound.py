@@ -1,0 +1,193 @@
+"""The lower bound of the point-based solver: continuation alpha vectors (reward convention).
+
+The bounds exploit the factoring of a :class:`~planning.pomdp.Momdp` by *continuation
+keys*: a key k = (a, x') is an action together with the observed state it leads to. The
+value of "take a in x, then act well" is R[x, a]·b + C_k(b), where the continuation
+
+    C_k(b) = γ Σ_z P(z | b, a) V(x', τ(b, a, z))
+
+does not depend on x. In the active-detection problem every viewpoint shares the same 42
+keys (a move's key is its destination), so one backup improves the bounds at *every*
+viewpoint at once.
+
+V_L(x, b) = max over actions of R[x, a]·b + max_{c ∈ Γ_k} c·b, each c the value of a
+conditional plan that starts with action a; terminal actions (decisions) contribute
+R[x, a]·b exactly, so the "decide now" vectors are the starting lower bound. Pruning keeps,
+per key, the vectors that are best at some sampled belief.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from planning.pomdp import Momdp
+
+_CHUNK = 4_000_000  # elements per temporary block
+
+
+class LowerBound:
+    """Continuation alpha vectors per key; V_L(x, b) = max_a R[x,a]·b + max_{c ∈ Γ_k(x,a)} c·b."""
+
+    def __init__(self, model: Momdp):
+        self.model = model
+        self.gamma = model.discount
+        k = model.n_keys
+        self._sets: list[np.ndarray] = [np.empty((0, model.n_y)) for _ in range(k)]
+        self._dirty = True
+        self._flat = np.empty((0, model.n_y))
+        self._starts = np.zeros(max(k, 1), dtype=np.int64)
+        init = self._initial_vectors()
+        self.init_vectors = init
+        for key in range(k):
+            a, xn = int(model.key_action[key]), int(model.key_next[key])
+            # "take a, then follow a known plan of x' whatever is observed": c = γ T_a α.
+            vecs = self.gamma * np.array([_adjoint(model, a, v) for v in init[xn]])
+            self._sets[key] = _prune_pointwise(vecs)
+
+    # -- construction -------------------------------------------------------------------
+    def _initial_vectors(self) -> list[np.ndarray]:
+        """Per observed state, alpha vectors of plans known without search.
+
+        Terminal actions (exact: R[x, a]), "repeat a forever" for self-loop actions
+        ((I − γT_a)⁻¹ R[x, a]), and as a fallback the constant min-reward plan.
+        """
+        m = self.model
+        rmin, _ = m.reward_range()
+        floor = (min(rmin, 0.0) if m.terminal.any() else rmin) / (1.0 - self.gamma)
+        out = []
+        for x in range(m.n_x):
+            vecs = [m.reward[x, a] for a in np.flatnonzero(m.terminal[x])]
+            for a in np.flatnonzero(m.available[x] & (m.next_x[x] == x)):
+                if m.transition is None or m.static_actions[a]:
+                    vecs.append(m.reward[x, a] / (1.0 - self.gamma))
+                else:
+                    vecs.append(np.linalg.solve(np.eye(m.n_y) - self.gamma * m.transition[a], m.reward[x, a]))
+            if not vecs:
+                vecs.append(np.full(m.n_y, floor))
+            out.append(np.array(vecs))
+        return out
+
+    # -- storage ------------------------------------------------------------------------
+    def _flatten(self) -> None:
+        if self._dirty:
+            sizes = np.array([len(s) for s in self._sets], dtype=np.int64)
+            self._starts = np.concatenate([[0], np.cumsum(sizes)[:-1]]) if len(sizes) else np.zeros(1, np.int64)
+            self._flat = np.concatenate(self._sets) if self._sets else np.empty((0, self.model.n_y))
+            self._dirty = False
+
+    @property
+    def n_vectors(self) -> int:
+        return int(sum(len(s) for s in self._sets))
+
+    def vectors(self) -> tuple[np.ndarray, np.ndarray]:
+        """All continuation vectors (N, Y) and their keys (N,)."""
+        self._flatten()
+        keys = np.repeat(np.arange(len(self._sets)), [len(s) for s in self._sets])
+        return self._flat, keys
+
+    def add(self, key: int, vector: np.ndarray) -> None:
+        self._sets[key] = np.vstack([self._sets[key], vector[None, :]])
+        self._dirty = True
+
+    # -- evaluation -----------------------------------------------------------------------
+    def continuation(self, beliefs: np.ndarray) -> np.ndarray:
+        """max_{c ∈ Γ_k} c·b for every belief and key: (N, K) (beliefs may be unnormalised)."""
+        self._flatten()
+        if not len(self._sets):
+            return np.zeros((len(beliefs), 0))
+        scores = beliefs @ self._flat.T
+        return np.maximum.reduceat(scores, self._starts, axis=1)
+
+    def best_vector(self, key: int, beliefs: np.ndarray) -> np.ndarray:
+        """The maximising continuation vector of key k at each belief: (N, Y)."""
+        s = self._sets[key]
+        return s[np.argmax(beliefs @ s.T, axis=1)]
+
+    def action_values(self, xs: np.ndarray, beliefs: np.ndarray, cont: np.ndarray | None = None) -> np.ndarray:
+        """Q_L(x, b, a) for beliefs at observed states xs: (N, A), −inf where not available."""
+        m = self.model
+        xs = np.asarray(xs, dtype=np.int64)
+        cont = self.continuation(beliefs) if cont is None else cont
+        q = np.einsum("ny,nay->na", beliefs, m.reward[xs])
+        keys = m.key_of[xs]
+        q += np.where(keys >= 0, np.take_along_axis(cont, np.maximum(keys, 0), axis=1), 0.0) if cont.shape[1] else 0.0
+        q[~m.available[xs]] = -np.inf
+        return q
+
+    def values(self, xs: np.ndarray, beliefs: np.ndarray) -> np.ndarray:
+        """V_L at beliefs (N, Y) (unnormalised allowed: the value scales) at observed states xs (N,)."""
+        return self.action_values(xs, beliefs).max(axis=1)
+
+    def argmax_alpha(self, xs: np.ndarray, beliefs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The best alpha vector of Γ_x at each belief (values and (N, Y) vectors)."""
+        m = self.model
+        cont = self.continuation(beliefs)
+        q = self.action_values(xs, beliefs, cont)
+        best = np.argmax(q, axis=1)
+        alphas = m.reward[xs, best].copy()
+        keys = m.key_of[xs, best]
+        for k in np.unique(keys[keys >= 0]):
+            sel = np.flatnonzero(keys == k)
+            alphas[sel] += self.best_vector(int(k), beliefs[sel])
+        return q[np.arange(len(best)), best], alphas
+
+    def cheap_alpha(self, xs: np.ndarray, beliefs: np.ndarray) -> np.ndarray:
+        """The best of the initial (search-free) vectors of each x at each belief: (N, Y)."""
+        out = np.empty((len(beliefs), self.model.n_y))
+        for x in np.unique(xs):
+            sel = np.flatnonzero(xs == x)
+            vecs = self.init_vectors[int(x)]
+            out[sel] = vecs[np.argmax(beliefs[sel] @ vecs.T, axis=1)]
+        return out
+
+    # -- pruning --------------------------------------------------------------------------
+    def prune(self, beliefs: np.ndarray) -> int:
+        """Keeps, per key, the vectors that are best at one of ``beliefs`` (N, Y); returns how many went."""
+        if len(beliefs) == 0:
+            return 0
+        removed = 0
+        for k, s in enumerate(self._sets):
+            if len(s) <= 1:
+                continue
+            keep = np.zeros(len(s), dtype=bool)
+            step = max(1, _CHUNK // len(s))
+            for lo in range(0, len(beliefs), step):
+                keep[np.argmax(beliefs[lo:lo + step] @ s.T, axis=1)] = True
+            removed += int((~keep).sum())
+            self._sets[k] = s[keep]
+        self._dirty = True
+        return removed
+
+
+def _adjoint(model: Momdp, a: int, v: np.ndarray) -> np.ndarray:
+    """Σ_{y'} T_a(y, y') v(y'): the expectation of v after the hidden transition, (Y,)."""
+    if model.transition is None or model.static_actions[a]:
+        return np.array(v, dtype=float)
+    return model.transition[a] @ v
+
+
+def _prune_pointwise(vecs: np.ndarray) -> np.ndarray:
+    """Drops vectors that another one dominates (≤ everywhere)."""
+    keep = []
+    for i, v in enumerate(vecs):
+        dominated = any(np.all(vecs[j] >= v) and (np.any(vecs[j] > v) or j < i) for j in range(len(vecs)) if j != i)
+        if not dominated:
+            keep.append(i)
+    return vecs[keep]
+
+
+def _adjoint(model: Momdp, a: int, v: np.ndarray) -> np.ndarray:
+    """Σ_{y'} T_a(y, y') v(y'): the expectation of v after the hidden transition, (Y,)."""
+    if model.transition is None or model.static_actions[a]:
+        return np.array(v, dtype=float)
+    return model.transition[a] @ v
+
+
+def _prune_pointwise(vecs: np.ndarray) -> np.ndarray:
+    """Drops vectors that another one dominates (≤ everywhere)."""
+    keep = []
+    for i, v in enumerate(vecs):
+        dominated = any(np.all(vecs[j] >= v) and (np.any(vecs[j] > v) or j < i) for j in range(len(vecs)) if j != i)
+        if not dominated:
+            keep.append(i)
+    return vecs[keep]
