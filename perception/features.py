@@ -46,7 +46,7 @@ class FeatureConfig:
         min_points: Clouds with fewer points (after downsampling) give no features.
     """
 
-    voxel_size: float = 0.006
+    voxel_size: float = 0.01
     keypoint_radius: float = 0.02
     normal_radius: float = 0.04
     fpfh_radius: float = 0.063
