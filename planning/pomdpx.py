@@ -6,7 +6,7 @@ state variable ``viewpoint`` (the X viewpoints plus an absorbing ``term``), a hi
 ``move_v<i>`` then decisions ``decide_<label>``) and one reward variable with rewards = −costs
 and the same discount the solver uses, so the C++ SARSOP (``pomdpsol file.pomdpx``) and this
 package's solver report comparable values. Moves to masked (unreachable) viewpoints cannot be
-left out of a POMDPX action set: they keep the sensor where it is and cost ``MASK_PENALTY``
+left out of a POMDPX action set: they end the episode (go to ``term``) and cost ``MASK_PENALTY``
 times the largest cost, so no optimal policy takes them.
 
 :func:`read_pomdpx` reads POMDPX files of that shape back (tables of type TBL with ``*`` and
@@ -85,7 +85,7 @@ def pomdpx_text(problem: ActiveDetectionPomdp, description: str | None = None) -
     entries = []
     for a in range(nx):
         for v in range(nx):
-            dest = views[a] if problem.mask[a] else views[v]
+            dest = views[a] if problem.mask[a] else "term"
             entries.append((f"{moves[a]} {views[v]} {dest}", "1.0"))
         entries.append((f"{moves[a]} term term", "1.0"))
     entries += [(f"{d} * term", "1.0") for d in decides]

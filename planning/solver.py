@@ -8,7 +8,8 @@ Algorithm (Kurniawati, Hsu & Lee 2008, with Ong et al.'s mixed observability):
 2. Trials. From a root (x₀, b₀) the solver walks down the belief tree choosing the action
    with the best upper bound and the observation with the largest weighted excess gap
    P(z)·(V_U − V_L − εγ^{-t}), and stops when the gap is below εγ^{-t} or the upper bound
-   falls below SARSOP's lower target L_t (the node cannot help the root any more).
+   is below both of SARSOP's targets L_t and max(U_t, V_L + εγ^{-t}) (the node cannot help the
+   root reach them).
 3. Backups. Each visited node is backed up on the way down and again on the way up. A backup
    at (x, b) evaluates every action's successors at once (vectorised over actions and
    observations) and adds one continuation alpha vector per improving key and one sawtooth
@@ -292,7 +293,10 @@ class Solver:
         for t in range(cfg.max_depth):
             e = self.expand(x, b)
             scale = eps * g ** (-t)
-            if e.upper - e.lower <= scale or (t > 0 and e.upper <= target_l) or not len(e.acts):
+            # HSVI's gap rule, or SARSOP's: nothing to gain for the root's targets here (the upper
+            # bound stands in for SARSOP's value prediction).
+            if e.upper - e.lower <= scale or not len(e.acts) or (
+                    e.upper <= target_l and e.upper <= max(target_u, e.lower + scale)):
                 break
             a = int(np.argmax(np.where(e.q_upper >= e.q_upper.max() - 1e-12, e.q_lower, -np.inf)))
             i = np.flatnonzero(e.acts == a)

@@ -1,0 +1,83 @@
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from nvp.errors import ModelFileError
+from planning.pomdp_file import parse_pomdp, read_pomdp
+
+FIX = Path(__file__).parent / "fixtures" / "pomdp"
+
+
+def test_tiger_names_identity_uniform_and_wildcards():
+    m = read_pomdp(FIX / "tiger.pomdp")
+    assert m.states == ("tiger-left", "tiger-right") and m.actions == ("listen", "open-left", "open-right")
+    assert m.discount == 0.95 and m.value_sign == 1.0
+    np.testing.assert_allclose(m.transition[0], np.eye(2))
+    np.testing.assert_allclose(m.transition[1], 0.5)
+    np.testing.assert_allclose(m.observation[0], [[0.85, 0.15], [0.15, 0.85]])
+    np.testing.assert_allclose(m.observation[2], 0.5)
+    np.testing.assert_allclose(m.reward, [[-1, -1], [-100, 10], [10, -100]])
+    np.testing.assert_allclose(m.start, [0.5, 0.5])
+
+
+def test_counts_rows_matrix_rewards_and_costs():
+    m = read_pomdp(FIX / "counts_rows.pomdp")
+    assert m.states == ("0", "1", "2") and len(m.actions) == 2 and len(m.observations) == 2
+    assert m.value_sign == -1.0  # values: cost → rewards are −costs
+    np.testing.assert_allclose(m.start, [0.5, 0.25, 0.25])
+    np.testing.assert_allclose(m.transition[0], [[0.8, 0.2, 0], [0, 0.8, 0.2], [0.2, 0, 0.8]])
+    np.testing.assert_allclose(m.transition[1], 1 / 3)
+    np.testing.assert_allclose(m.observation[1], [[0.9, 0.1], [0.5, 0.5], [0.1, 0.9]])
+    np.testing.assert_allclose(m.reward, [[-1, -1, -1], [0, 0, -5]])
+
+
+def test_single_entries_overwrite_in_order_and_full_rewards_are_expected_over_s_and_z():
+    m = read_pomdp(FIX / "entries_wildcards.pomdp")
+    np.testing.assert_allclose(m.start, [0, 1, 0])  # start by state name
+    np.testing.assert_allclose(m.transition[1], [[0, 1, 0], [0, 0, 1], [0.5, 0, 0.5]])
+    np.testing.assert_allclose(m.observation[1, 2], [0, 1])
+    np.testing.assert_allclose(m.observation[0, 2], [0.5, 0.5])
+    # R(stay, mid) = Σ_z O(z | mid) R(stay, mid, mid, z) = 0.5·1 + 0.5·3
+    np.testing.assert_allclose(m.reward, [[0, 2, 0], [0, 0, -1]])
+
+
+def test_matrix_forms_identity_observation_and_uniform_start():
+    m = read_pomdp(FIX / "matrix_identity.pomdp")
+    np.testing.assert_allclose(m.transition[0], [[0.9, 0.1], [0.3, 0.7]])
+    np.testing.assert_allclose(m.observation[0], np.eye(2))
+    np.testing.assert_allclose(m.start, [0.5, 0.5])
+
+
+def test_start_include_and_exclude():
+    np.testing.assert_allclose(read_pomdp(FIX / "start_include.pomdp").start, [0, 0.5, 0, 0.5])
+    np.testing.assert_allclose(read_pomdp(FIX / "start_exclude.pomdp").start, [0, 1 / 3, 1 / 3, 1 / 3])
+
+
+@pytest.mark.parametrize("name, line, words", [
+    ("bad_row_sum.pomdp", 8, "sums to 1.4"),
+    ("bad_unknown_state.pomdp", 8, "unknown state 's2'"),
+    ("bad_too_few.pomdp", 7, "expected 4 numbers"),
+    ("bad_number.pomdp", 8, "expected a number"),
+    ("bad_preamble.pomdp", 2, "reward or cost"),
+])
+def test_malformed_files_name_the_line(name, line, words):
+    with pytest.raises(ModelFileError) as exc:
+        read_pomdp(FIX / name)
+    assert exc.value.line == line and exc.value.path.endswith(name)
+    assert words in str(exc.value) and f"{name}:{line}:" in str(exc.value)
+
+
+def test_missing_row_and_missing_preamble():
+    with pytest.raises(ModelFileError, match="never given"):
+        read_pomdp(FIX / "bad_missing_row.pomdp")
+    with pytest.raises(ModelFileError, match="discount"):
+        parse_pomdp("states: 2\nactions: 1\nobservations: 1\nT: 0 identity\n")
+    with pytest.raises(ModelFileError, match="cannot read"):
+        read_pomdp(FIX / "does_not_exist.pomdp")
+
+
+def test_flat_pomdp_is_a_momdp_with_one_observed_state():
+    mo = read_pomdp(FIX / "tiger.pomdp").to_momdp()
+    assert (mo.n_x, mo.n_y, mo.n_a, mo.n_z) == (1, 2, 3, 2)
+    assert np.all(mo.next_x == 0) and mo.n_keys == 3
