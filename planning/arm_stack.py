@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-from typing import Mapping
+from dataclasses import dataclass, field
+from typing import Mapping, Sequence
 
 import numpy as np
 
@@ -13,7 +13,7 @@ from planning.camera_motion import CameraMover, RadiusConfig
 from robot.description import RobotConfig
 from robot.ik import CameraIK, IKConfig
 from robot.kinematics import ArmKinematics
-from robot.obstacles import Mesh, scene_obstacles
+from robot.obstacles import BoxObstacle, Mesh, scene_obstacles
 from robot.world import PyBulletWorld, WorldConfig
 
 # A collision-free arm configuration with the camera 0.5 m above the default object of
@@ -31,6 +31,20 @@ class ArmStack:
     ik: CameraIK
     planner: ArmMotionPlanner
     mover: CameraMover
+
+    perceived_bodies: list[int] = field(default_factory=list)
+
+    def set_perceived_obstacles(self, boxes: Sequence[BoxObstacle]) -> None:
+        """Replaces the obstacles the arm plans around by ``boxes`` (besides the table and the
+        scene objects given at construction), in both the pybullet world and the IK."""
+        for body in self.perceived_bodies:
+            self.world.remove_body(body)
+        self.perceived_bodies = [self.world.add_box(b.name, b.center, b.half_extents, b.rotation) for b in boxes]
+        base = [o for o in self.ik.obstacles if not o.name.startswith("perceived")]
+        bank = self.ik._bank
+        self.ik = CameraIK(self.kinematics, base + list(boxes), self.ik.config)
+        self.ik._bank = bank
+        self.mover.ik = self.ik
 
     def close(self) -> None:
         self.world.close()

@@ -71,7 +71,7 @@ class PyBulletWorld:
         p.setPhysicsEngineParameter(contactBreakingThreshold=max(0.02, self.config.collision_margin + 0.01),
                                     physicsClientId=self.cid)
         self._names: dict[int, str] = {}
-        self.floor = self._add_box("floor", np.array([0.0, 0.0, -0.005]), np.array([5.0, 5.0, 0.005]), np.eye(3),
+        self.floor = self.add_box("floor", np.array([0.0, 0.0, -0.005]), np.array([5.0, 5.0, 0.005]), np.eye(3),
                                    (0.8, 0.8, 0.8, 1))
         self.table = None
         self.objects: list[int] = []
@@ -80,7 +80,8 @@ class PyBulletWorld:
             self.set_scene(scene, meshes or {})
 
     # -- construction ---------------------------------------------------------------------------
-    def _add_box(self, name: str, center, half, R, color) -> int:
+    def add_box(self, name: str, center, half, R, color=(0.9, 0.6, 0.2, 0.6)) -> int:
+        """Adds a static box obstacle (centre (3,), half extents (3,), rotation (3, 3)); returns its body id."""
         p = self.p
         col = p.createCollisionShape(p.GEOM_BOX, halfExtents=list(map(float, half)), physicsClientId=self.cid)
         vis = p.createVisualShape(p.GEOM_BOX, halfExtents=list(map(float, half)), rgbaColor=color,
@@ -139,7 +140,7 @@ class PyBulletWorld:
             p.removeBody(body, physicsClientId=self.cid)
             self._names.pop(body, None)
         t = scene.table
-        self.table = self._add_box("table", np.array([t.center_xy[0], t.center_xy[1], t.height - t.thickness / 2]),
+        self.table = self.add_box("table", np.array([t.center_xy[0], t.center_xy[1], t.height - t.thickness / 2]),
                                    np.array([t.size_xy[0] / 2, t.size_xy[1] / 2, t.thickness / 2]), np.eye(3),
                                    (0.6, 0.45, 0.3, 1))
         self.objects = []
@@ -165,6 +166,11 @@ class PyBulletWorld:
                                  list(Rotation.from_matrix(pose[:3, :3]).as_quat()), physicsClientId=self.cid)
         self._names[body] = name
         return body
+
+    def remove_body(self, body: int) -> None:
+        """Removes an obstacle added with add_box or add_mesh."""
+        self.p.removeBody(body, physicsClientId=self.cid)
+        self._names.pop(body, None)
 
     def close(self) -> None:
         if self.cid >= 0:
