@@ -1,0 +1,32 @@
+"""ROS 2 (Jazzy, rclpy) interface of the arm: message conversions, safety checks, the simulated
+PR2 node, :class:`~robot.ros.ros_arm.RosArm` (an ``ArmInterface`` over the wire) and the planner
+node shell. See ``docs/ros.md``.
+
+``conversions`` and ``safety`` import no ROS package at module level (they work on anything
+shaped like the messages); the node modules need the ``ros`` extra (``pip install -e '.[ros]'``).
+"""
+
+from __future__ import annotations
+
+from nvp.errors import MissingDependencyError, NvpError
+
+ROS_EXTRA_HINT = ("the ROS 2 Python packages are not installed: install the ros extra "
+                  "(pip install -e '.[ros]', or ./run.sh setup), which brings rclpy and the message packages "
+                  "(ros-jazzy-rclpy[fastrtps], ros-jazzy-sensor-msgs, ...)")
+
+
+def require_ros() -> None:
+    """Raises :class:`MissingDependencyError` (one clear line) if rclpy or a message package is missing."""
+    try:
+        import rclpy  # noqa: F401
+        import geometry_msgs.msg  # noqa: F401
+        import sensor_msgs.msg  # noqa: F401
+        import std_msgs.msg  # noqa: F401
+        import trajectory_msgs.msg  # noqa: F401
+        import visualization_msgs.msg  # noqa: F401
+    except (ImportError, OSError) as exc:  # OSError: a shared library of the wheels is missing
+        raise MissingDependencyError(f"{ROS_EXTRA_HINT} ({exc})") from None
+
+
+class ArmConnectionError(NvpError):
+    """Expected data did not arrive on the wire in time (no joint states, no capture)."""
