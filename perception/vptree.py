@@ -58,7 +58,7 @@ class VPTreeConfig:
         min_split: A node with fewer features is a leaf.
     """
 
-    branching: int = 0
+    branching: int = 16
     levels: int = 5
     kmeans_iterations: int = 15
     max_fit_samples: int = 20000

@@ -1,0 +1,126 @@
+"""``nvp train``: train the VP-Tree detector and its observation model, and report accuracies."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser(
+        "train",
+        help="train the VP-Tree detector and the observation model (cached), report accuracies",
+        description=(
+            "Renders the templates of every model (G = 48 viewpoints on a 1 m viewsphere), trains the "
+            "VP-Tree, builds the nominal observation model h°(z | v, c, ψ) on the 128 fine viewpoints, "
+            "and evaluates the detector on fresh renders from the fine viewpoints (none of them a "
+            "template viewpoint): clean, noisy (σ = 0.5 cm) and at the viewing radii the arm can reach. "
+            "Artefacts are cached by configuration hash; a second run only evaluates."),
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    p.add_argument("--objects", metavar="DIR", help="directory of .ply/.obj/.stl/.dae meshes (metres) "
+                   "instead of the shipped database")
+    p.add_argument("--interest", metavar="NAME[,NAME]", default=None,
+                   help="objects of interest I (default: handlebottle,watercan for the shipped database; "
+                        "required with --objects)")
+    p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
+    p.add_argument("--workers", type=int, default=0, help="worker processes (0 = all cores)")
+    p.add_argument("--seed", type=int, default=0, help="training seed")
+    p.add_argument("--tiny", action="store_true", help="a tiny configuration (12 templates, 16 fine views, "
+                   "2 renders) for a quick check")
+    p.add_argument("--eval-views", type=int, default=128, help="fine viewpoints used by the evaluation")
+    p.add_argument("--no-eval", action="store_true", help="train only, skip the accuracy evaluation")
+    p.add_argument("--force", action="store_true", help="retrain even if a cached artefact exists")
+    p.add_argument("--report", metavar="DIR", help="also write the detector report (figures and "
+                   "perception_report.json) into DIR, e.g. docs")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from pathlib import Path
+
+    from nvp.errors import InputError
+    from nvp.io import atomic_write_json
+    from perception.objects import ObjectDatabase
+    from perception.pipeline import PerceptionConfig, load_or_train, model_key, tree_key
+    from nvp.paths import cache_dir
+
+    if args.objects:
+        if not args.interest:
+            raise InputError("--objects needs --interest NAME[,NAME] (the objects of interest among the meshes)")
+        db = ObjectDatabase.from_directory(args.objects, args.interest)
+    else:
+        db = ObjectDatabase.default(args.interest or "handlebottle,watercan")
+    if args.eval_views < 1:
+        raise InputError("--eval-views must be ≥ 1")
+    cfg = PerceptionConfig.tiny() if args.tiny else PerceptionConfig()
+    from dataclasses import replace
+
+    cfg = replace(cfg, seed=args.seed)
+    progress = not args.json and sys.stderr.isatty()
+    if args.force:
+        folder = cache_dir("perception")
+        for path in (folder / f"vptree-{tree_key(db, cfg)}.npz", folder / f"obsmodel-{model_key(db, cfg)}.npz"):
+            path.unlink(missing_ok=True)
+    t0 = time.perf_counter()
+    tree, model, info = load_or_train(db, cfg, progress=progress, workers=args.workers, with_info=True)
+    train_s = time.perf_counter() - t0
+    out = {
+        "database": {"source": db.source, "models": list(db.names), "interest": list(db.interest)},
+        "templates": len(db.names) * tree.n_views,
+        "template_entries": tree.n_entries,
+        "template_noise_sigmas": list(cfg.templates.noise_sigmas),
+        "vptree": {"branching": cfg.vptree.branching or len(db.names), "levels": cfg.vptree.levels,
+                   "nodes": tree.n_nodes},
+        "n_observations": model.n_observations,
+        "occlusion_states": len(model.occlusion_states),
+        "train_s": round(train_s, 2),
+        "vptree_s": round(info.tree_s, 2),
+        "observation_model_s": round(info.model_s, 2),
+        "cached": {"vptree": info.tree_cached, "observation_model": info.model_cached},
+        "artefacts": {"vptree": info.tree_path, "observation_model": info.model_path},
+    }
+    if not args.no_eval:
+        from perception.reports import evaluate
+
+        t1 = time.perf_counter()
+        out.update(evaluate(tree, db, cfg, views=args.eval_views, workers=args.workers, progress=progress))
+        out["eval_s"] = round(time.perf_counter() - t1, 2)
+    if args.report:
+        from perception.reports import write_report
+
+        out["report"] = write_report(tree, model, db, cfg, Path(args.report), out, workers=args.workers,
+                                     progress=progress)
+    if args.json:
+        print(json.dumps(out, indent=2))
+    else:
+        print(_summary(out))
+    return 0
+
+
+def _summary(out: dict) -> str:
+    lines = [
+        f"database: {len(out['database']['models'])} models ({out['database']['source']}), "
+        f"interest {', '.join(out['database']['interest'])}",
+        f"templates: {out['templates']} ({out['template_entries']} entries with noise copies "
+        f"σ = {', '.join(f'{100 * s:g}' for s in out['template_noise_sigmas'])} cm)",
+        f"VP-Tree: branching {out['vptree']['branching']}, {out['vptree']['levels']} levels, "
+        f"{out['vptree']['nodes']} nodes",
+        f"observation model: |Z| = {out['n_observations']}, |Ψ| = {out['occlusion_states']}",
+        f"training: {out['train_s']:.1f} s (VP-Tree {out['vptree_s']:.1f} s"
+        f"{', cached' if out['cached']['vptree'] else ''}; observation model {out['observation_model_s']:.1f} s"
+        f"{', cached' if out['cached']['observation_model'] else ''})",
+    ]
+    if "novel_view_accuracy" in out:
+        radius = ", ".join(f"{r} m {100 * a:.1f}%" for r, a in out["accuracy_by_query_radius"].items())
+        lines += [
+            f"novel-view accuracy ({out['queries']} clean renders, fine viewpoints): "
+            f"{100 * out['novel_view_accuracy']:.1f}%",
+            f"novel-view accuracy, σ = {100 * out['noisy_sigma']:g} cm: {100 * out['novel_view_accuracy_noisy']:.1f}%",
+            f"accuracy by query radius (templates at 1 m): {radius}",
+            f"evaluation: {out['eval_s']:.1f} s",
+        ]
+    if "report" in out:
+        lines.append(f"report: {', '.join(out['report'])}")
+    return "\n".join(lines)

@@ -1,0 +1,311 @@
+"""The observation model of the VP-Tree detector (paper, section "Observation Model").
+
+Observations. The detector's output is the index of its top template P_{g,l}, kept with its
+viewpoint only for objects of interest (they come first in D)::
+
+    z = (l − 1)·G + g − 1        if l ≤ |I|      (0-based here)
+    z = G·|I| + (l − |I|) − 1    if l > |I|      →  |Z| = G·|I| + |D| − |I|
+
+Nominal model h°(z | v, c, ψ) on the fine viewpoints V° (128, whole sphere, radius 1 m) for
+every c ∈ D and every ψ ∈ Ψ: each (v, c) is rendered ``renders_per_view`` times with fresh
+noise (σ = ``noise_sigma``); every render is cropped to each partial occlusion state ψ
+(:func:`perception.occlusion.occlude`) and classified, and the top matches are counted.
+Smoothing (no zero probabilities): h° = (counts + α) / (n + α·|Z|) with α = ``smoothing``
+(a symmetric Dirichlet prior); crops that leave too little to classify are not counted (at
+run time such a cloud is a "no observation"), and ψ = full is uniform (it carries no
+information, so a Bayes update with it changes nothing).
+
+Planning model h_z(x, c, r, ψ) by the paper's four steps, for planning viewpoints x (unit
+directions object → sensor, world frame) and hypotheses (c, r) with r a (3, 3) rotation
+(world from model): (1) the sensor direction in the model frame w = rᵀx; (2) the nearest
+v ∈ V°; (3) the occlusion lines of ψ, drawn in the x-camera's image (look-at, image up =
+world z), are rotated into the v-camera's frame, the stored clean cloud of (v, c) is cropped
+there and its occlusion state ψ° measured; (4) h_z(x, c, r, ψ) = h°_z(v, c, ψ°). The null
+hypothesis c∅ (``None``) is the mixture over the models D ∖ I and ``n_null_yaws`` yaws
+about the world z axis (objects rest upright on the table).
+
+Interface::
+
+    model.n_observations, model.occlusion_states, model.nominal   # (V°, |D|, |Ψ|, |Z|)
+    h = model.planning_model(directions, hypotheses, psi=0)       # (X, M, |Z|), rows sum to 1
+    lik = model.likelihood(direction, z, psi, hypotheses)         # (M,), for the Bayes update
+    tree, model = load_or_train(db, config, seed, progress=True)  # cached by configuration hash
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+
+from nvp.errors import CacheError, InputError
+from nvp.geometry import look_at_rotation, rotation_from_euler
+from nvp.io import load_npz, save_npz_atomic
+from perception.occlusion import FULL, N_STATES, NONE, STATE_NAMES, OcclusionConfig, occlude, occlusion_mask, \
+    occlusion_state
+
+FORMAT_VERSION = 1
+Hypothesis = tuple[str | None, np.ndarray]
+
+
+def n_observations(n_views: int, n_models: int, n_interest: int) -> int:
+    """|Z| = G·|I| + |D| − |I|."""
+    return n_views * n_interest + n_models - n_interest
+
+
+def observation_index(model: int, view: int, n_views: int, n_interest: int) -> int:
+    """The paper's Z index of template P_{g,l} (0-based model l − 1 and view g − 1)."""
+    if model < n_interest:
+        return model * n_views + view
+    return n_views * n_interest + (model - n_interest)
+
+
+def decode_observation(z: int, n_views: int, n_interest: int) -> tuple[int, int | None]:
+    """(model index, view index or None) of an observation z (inverse of observation_index)."""
+    if z < n_views * n_interest:
+        return z // n_views, z % n_views
+    return n_interest + (z - n_views * n_interest), None
+
+
+@dataclass(frozen=True)
+class ObservationModelConfig:
+    """Parameters of the nominal observation model.
+
+    Attributes:
+        n_fine_views: |V°| (paper: 128).
+        renders_per_view: Noisy renders per (v, c) (paper: 20 scores per (v, c, ψ)).
+        radius: Radius of the fine viewsphere, metres (paper: 1 m).
+        noise_sigma: σ of the renders, metres.
+        smoothing: α, the Dirichlet pseudo-count added to every observation.
+        n_null_yaws: Yaws of the clutter mixture of the null hypothesis.
+        max_stored_points: Points kept per (v, c) clean cloud for the occlusion mapping.
+        occlusion: ε, E and the crop of the occlusion states.
+    """
+
+    n_fine_views: int = 128
+    renders_per_view: int = 20
+    radius: float = 1.0
+    noise_sigma: float = 0.002
+    smoothing: float = 0.1
+    n_null_yaws: int = 12
+    max_stored_points: int = 512
+    occlusion: OcclusionConfig = field(default_factory=OcclusionConfig)
+
+
+class ObservationModel:
+    """h°(z | v, c, ψ) and the planning model h_z(x, c, r, ψ) derived from it."""
+
+    def __init__(self, nominal: np.ndarray, counts: np.ndarray, clouds: np.ndarray, fine: np.ndarray,
+                 model_names: Sequence[str], n_interest: int, n_views: int, config: ObservationModelConfig,
+                 key: str = ""):
+        self.nominal = nominal              # (V°, |D|, |Ψ|, |Z|) float64
+        self.counts = counts                # (V°, |D|, |Ψ|, |Z| + 1) int32, last = no observation
+        self.clouds = clouds                # (V°, |D|, P, 3) float32 clean cloud points (NaN padded)
+        self.fine = fine                    # (V°, 3) fine directions, model frame
+        self.model_names = tuple(model_names)
+        self.n_interest = int(n_interest)
+        self.n_views = int(n_views)
+        self.config = config
+        self.key = key
+        self._fine_rot = np.stack([look_at_rotation(d, np.zeros(3)) for d in fine])
+
+    @property
+    def n_observations(self) -> int:
+        return int(self.nominal.shape[-1])
+
+    @property
+    def occlusion_states(self) -> tuple[str, ...]:
+        return STATE_NAMES
+
+    @staticmethod
+    def from_counts(counts: np.ndarray, clouds: np.ndarray, fine: np.ndarray, model_names: Sequence[str],
+                    n_interest: int, n_views: int, config: ObservationModelConfig, key: str = "") -> "ObservationModel":
+        """Smooths the histogram counts (see the module docstring) into h°."""
+        c = counts[..., :-1].astype(float)
+        a = float(config.smoothing)
+        nz = c.shape[-1]
+        h = (c + a) / (c.sum(axis=-1, keepdims=True) + a * nz)
+        h[:, :, FULL, :] = 1.0 / nz
+        return ObservationModel(h, counts, clouds, fine, model_names, n_interest, n_views, config, key)
+
+    # ------------------------------------------------------------------ the planning model
+    def _model_index(self, name: str) -> int:
+        try:
+            return self.model_names.index(name)
+        except ValueError:
+            raise InputError(f"unknown object '{name}' in a hypothesis; known objects: {list(self.model_names)}") \
+                from None
+
+    def mapped_state(self, x: np.ndarray, m: int, R: np.ndarray, psi: int) -> tuple[int, int]:
+        """Steps 1–3 of the mapping: (nearest fine viewpoint v, occlusion state ψ° in v's image).
+
+        Args:
+            x: (3,) unit direction object → sensor, world frame.
+            m: Model index of c in D.
+            R: (3, 3) orientation r of the model (world ← model).
+            psi: ψ in the x-camera's image (look-at, image up = world z).
+        """
+        w = R.T @ x
+        v = int(np.argmax(self.fine @ w))
+        if psi == NONE or psi == FULL:
+            return v, psi
+        # The x-camera expressed in the model frame, relative to the nominal v-camera;
+        # crop the stored clean v-cloud by ψ's lines drawn in the x-image, measure ψ° in v's.
+        rho = self.config.radius
+        R_o = R.T @ look_at_rotation(x, np.zeros(3))  # x-camera axes in the model frame
+        pts = self.clouds[v, m]
+        pts = pts[np.isfinite(pts[:, 0])].astype(float)
+        p_obj = rho * self.fine[v] + pts @ self._fine_rot[v].T   # v-camera → model frame
+        in_x = (p_obj - rho * w) @ R_o                           # model frame → x-camera
+        kept = pts[occlusion_mask(in_x, psi, self.config.occlusion)]
+        return v, (occlusion_state(kept, self.config.occlusion) if len(kept) else FULL)
+
+    def _row(self, x: np.ndarray, m: int, R: np.ndarray, psi: int) -> np.ndarray:
+        """h_z(x, c_m, R, ψ) = h°_z(v, c_m, ψ°): (|Z|,)."""
+        v, psi_o = self.mapped_state(x, m, R, psi)
+        return self.nominal[v, m, psi_o]
+
+    def planning_model(self, directions: np.ndarray, hypotheses: Sequence[Hypothesis], psi: int = 0) -> np.ndarray:
+        """h_z(x, c, r, ψ) as an array h[x, m, z].
+
+        Args:
+            directions: (X, 3) unit directions object centroid → sensor, world frame.
+            hypotheses: M pairs (model name or None for c∅, (3, 3) rotation world ← model).
+            psi: Occlusion state ψ of the planned measurement (0 = none, the planning default).
+
+        Returns:
+            (X, M, |Z|) float64, every row sums to 1 and has no zeros.
+        """
+        X = np.asarray(directions, dtype=float).reshape(-1, 3)
+        X = X / np.linalg.norm(X, axis=1, keepdims=True)
+        if not 0 <= int(psi) < N_STATES:
+            raise InputError(f"occlusion state {psi} out of range [0, {N_STATES - 1}]")
+        out = np.empty((len(X), len(hypotheses), self.n_observations))
+        clutter = range(self.n_interest, len(self.model_names))
+        yaws = [rotation_from_euler(2 * np.pi * k / self.config.n_null_yaws) for k in range(self.config.n_null_yaws)]
+        for j, (name, R) in enumerate(hypotheses):
+            R = np.asarray(R, dtype=float)
+            if R.shape != (3, 3):
+                raise InputError(f"hypothesis {j}: the orientation must be a (3, 3) rotation matrix")
+            if name is None:
+                for i, x in enumerate(X):
+                    out[i, j] = np.mean([self._row(x, m, R @ Ry, psi) for m in clutter for Ry in yaws], axis=0)
+            else:
+                m = self._model_index(name)
+                for i, x in enumerate(X):
+                    out[i, j] = self._row(x, m, R, psi)
+        return out
+
+    def likelihood(self, direction: np.ndarray, z: int | None, psi: int, hypotheses: Sequence[Hypothesis]) -> np.ndarray:
+        """P(z | x, H(c, r), ψ) for every hypothesis: (M,) float64 (for the Bayes update).
+
+        ``z = None`` (no observation, ψ = full) gives a constant vector: no information.
+        """
+        if z is None or psi == FULL:
+            return np.full(len(hypotheses), 1.0 / self.n_observations)
+        if not 0 <= int(z) < self.n_observations:
+            raise InputError(f"observation {z} out of range [0, {self.n_observations - 1}]")
+        return self.planning_model(np.asarray(direction, float)[None], hypotheses, psi)[0, :, int(z)]
+
+    # ------------------------------------------------------------------ persistence
+    def save(self, path: str | Path) -> None:
+        """Writes the model as a versioned npz (atomic, no pickle)."""
+        save_npz_atomic(path, format_version=np.array(FORMAT_VERSION), key=np.array(self.key),
+                        config=np.array(json.dumps(asdict(self.config))), counts=self.counts,
+                        clouds=self.clouds, fine=self.fine, model_names=np.array(self.model_names),
+                        n_interest=np.array(self.n_interest), n_views=np.array(self.n_views))
+
+    @staticmethod
+    def load(path: str | Path, expected_key: str | None = None) -> "ObservationModel":
+        """Reads a saved model; CacheError if it is missing, corrupt, of another version or key."""
+        a = load_npz(path)
+        try:
+            if int(a["format_version"]) != FORMAT_VERSION:
+                raise CacheError(f"{path}: observation model format {int(a['format_version'])}, "
+                                 f"expected {FORMAT_VERSION}")
+            key = str(a["key"])
+            if expected_key is not None and key != expected_key:
+                raise CacheError(f"{path}: observation model built for {key}, expected {expected_key}")
+            raw = json.loads(str(a["config"]))
+            raw["occlusion"] = OcclusionConfig(**raw["occlusion"])
+            return ObservationModel.from_counts(a["counts"], a["clouds"], a["fine"],
+                                                [str(n) for n in a["model_names"]], int(a["n_interest"]),
+                                                int(a["n_views"]), ObservationModelConfig(**raw), key)
+        except CacheError:
+            raise
+        except Exception as exc:
+            raise CacheError(f"{path}: not a valid observation-model file ({exc})") from exc
+
+
+# ---------------------------------------------------------------- building h° (worker side)
+def _nominal_task(task: tuple) -> tuple[np.ndarray, np.ndarray]:
+    """Worker: counts (views, |Ψ|, |Z| + 1) and clean clouds (views, P, 3) of model m.
+
+    Each cropped render goes through the run-time detector (occlusion check, features,
+    VP-Tree), so a crop the detector would call "no observation" is counted as such.
+    """
+    from perception.detector import Detector
+    from perception.training import _STATE, view_pose
+
+    m, directions, cfg, seed = task
+    extra = _STATE["extra"]
+    tree, nz = extra["tree"], extra["nz"]
+    det = Detector(tree, None, _STATE["features"], cfg.occlusion, n_interest=extra["n_interest"])
+    v, t = _STATE["meshes"][m]
+    cam = _STATE["camera"]
+    rng = np.random.default_rng(seed)
+    counts = np.zeros((len(directions), N_STATES, nz + 1), np.int32)
+    clouds = np.full((len(directions), cfg.max_stored_points, 3), np.nan, np.float32)
+    for i, d in enumerate(directions):
+        pose = view_pose(d, cfg.radius)
+        clean = cam.render_model(v, t, pose, rng, noise_sigma=0.0).points_cam
+        if len(clean):
+            cells = np.unique(np.floor(clean / cfg.occlusion.voxel_size).astype(np.int64), axis=0,
+                              return_index=True)[1]
+            keep = clean[cells]
+            if len(keep) > cfg.max_stored_points:
+                keep = keep[rng.choice(len(keep), cfg.max_stored_points, replace=False)]
+            clouds[i, : len(keep)] = keep
+        for _ in range(cfg.renders_per_view):
+            pts = cam.render_model(v, t, pose, rng, noise_sigma=cfg.noise_sigma).points_cam
+            for psi in range(N_STATES - 1):
+                obs = det.observe_camera_points(occlude(pts, psi, cfg.occlusion) if psi else pts)
+                counts[i, psi, nz if obs.z is None else obs.z] += 1
+    return counts, clouds
+
+
+def build_observation_model(tree, db, camera, features, config: ObservationModelConfig, seed: int = 0,
+                            workers: int = 0, progress: bool = True, key: str = "") -> ObservationModel:
+    """Renders, crops and classifies every (v, c, ψ) in worker processes and smooths the counts."""
+    from nvp.sphere import fine_directions
+    from perception.training import run_parallel
+
+    fine = fine_directions(config.n_fine_views)
+    nz = n_observations(tree.n_views, len(db.names), len(db.interest))
+    chunk = 4
+    tasks, labels = [], []
+    for m in range(len(db.names)):
+        for s in range(0, len(fine), chunk):
+            tasks.append((m, fine[s:s + chunk], config, int(np.random.SeedSequence([seed, 4, m, s]).generate_state(1)[0])))
+            labels.append((m, s))
+    extra = {"tree": tree, "n_interest": len(db.interest), "nz": nz}
+    res = run_parallel(_nominal_task, tasks, db, camera, features, workers, progress, "observation model", extra)
+    counts = np.zeros((len(fine), len(db.names), N_STATES, nz + 1), np.int32)
+    clouds = np.full((len(fine), len(db.names), config.max_stored_points, 3), np.nan, np.float32)
+    for (m, s), (c, cl) in zip(labels, res):
+        counts[s:s + len(c), m] = c
+        clouds[s:s + len(c), m] = cl
+    return ObservationModel.from_counts(counts, clouds, fine, db.names, len(db.interest), tree.n_views, config, key)
+
+
+def load_or_train(db, config=None, seed: int | None = None, progress: bool = True, workers: int = 0):
+    """The trained (VPTree, ObservationModel) for a database, from the cache or trained now.
+
+    See :func:`perception.pipeline.load_or_train` (this is a re-export).
+    """
+    from perception.pipeline import load_or_train as _impl
+
+    return _impl(db, config, seed=seed, progress=progress, workers=workers)
