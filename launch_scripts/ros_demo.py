@@ -1,0 +1,120 @@
+"""The ROS 2 demo (``nvp ros2 demo`` or ``python -m launch_scripts.ros_demo``): the simulated PR2
+and the planner as two processes talking over DDS.
+
+Starts ``launch_scripts.ros_sim_arm`` and, once it is up, ``launch_scripts.ros_planner``, each
+in its own process group, with localhost-only discovery and one ROS_DOMAIN_ID. When the
+planner's runner finishes, the simulated arm is stopped too (``--keep-sim`` keeps it until
+Ctrl-C). Ctrl-C (SIGINT) or SIGTERM stops both cleanly (SIGINT to each process group, SIGKILL
+after a grace period); no process is left behind. Exit status: the planner's.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+from launch_scripts.ros_env import add_ros_arguments, configure_environment, forward_arguments
+
+HELP = "the simulated PR2 and the planner as two ROS 2 processes (localhost-only discovery)"
+GRACE_S = 5.0
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--runner", choices=("probe", "episode"), default="probe",
+                   help="the planner's runner (default probe: capture, one motion, capture, a decision)")
+    p.add_argument("--scene", type=Path, help="scene JSON for the simulated arm (default: one object)")
+    p.add_argument("--object", default="handlebottle", help="the default scene's object (default handlebottle)")
+    p.add_argument("--result-json", type=Path, help="write the planner's result to this JSON file")
+    p.add_argument("--keep-sim", action="store_true", help="keep the simulated arm running until Ctrl-C")
+    p.add_argument("--timeout", type=float, default=600.0, help="stop everything after this many seconds (600)")
+    add_ros_arguments(p)
+
+
+def _stop(proc: subprocess.Popen, sig: int = signal.SIGINT) -> None:
+    """Signals a child's process group, waits up to GRACE_S, then kills the group."""
+    if proc.poll() is not None:
+        return
+    try:
+        os.killpg(proc.pid, sig)
+        proc.wait(timeout=GRACE_S)
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait()
+    except ProcessLookupError:
+        pass
+
+
+def _interrupt(signum, frame) -> None:
+    raise KeyboardInterrupt
+
+
+def run(args: argparse.Namespace) -> int:
+    from robot.ros import require_ros
+
+    require_ros()
+    env = dict(os.environ)
+    configure_environment(args, env)
+    env.setdefault("ROS_DOMAIN_ID", "0")
+    ros = forward_arguments(args)
+    sim_cmd = [sys.executable, "-m", "launch_scripts.ros_sim_arm", "--object", args.object, *ros]
+    if args.scene:
+        sim_cmd += ["--scene", str(args.scene)]
+    plan_cmd = [sys.executable, "-m", "launch_scripts.ros_planner", "--runner", args.runner, *ros]
+    if args.result_json:
+        plan_cmd += ["--result-json", str(args.result_json)]
+    print(f"ros2 demo: ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']}, discovery "
+          f"{env.get('ROS_AUTOMATIC_DISCOVERY_RANGE', 'from the environment')}; Ctrl-C stops both processes",
+          file=sys.stderr, flush=True)
+    procs: list[subprocess.Popen] = []
+    previous = signal.signal(signal.SIGTERM, _interrupt)
+    previous_int = signal.signal(signal.SIGINT, signal.default_int_handler)  # even if started with SIGINT ignored
+    code = 1
+    try:
+        sim = subprocess.Popen(sim_cmd, env=env, start_new_session=True)
+        procs.append(sim)
+        planner = subprocess.Popen(plan_cmd, env=env, start_new_session=True)
+        procs.append(planner)
+        deadline = time.monotonic() + args.timeout
+        while planner.poll() is None:
+            if sim.poll() is not None:
+                print(f"ros2 demo: the simulated arm exited with status {sim.returncode}", file=sys.stderr)
+                return sim.returncode or 1
+            if time.monotonic() > deadline:
+                print(f"ros2 demo: timed out after {args.timeout:g} s", file=sys.stderr)
+                return 1
+            time.sleep(0.1)
+        code = planner.returncode
+        if args.keep_sim:
+            print("ros2 demo: the planner finished; the simulated arm keeps running until Ctrl-C", file=sys.stderr)
+            sim.wait()
+        return code
+    except KeyboardInterrupt:
+        print("ros2 demo: interrupted, stopping both processes", file=sys.stderr)
+        return 130
+    finally:
+        for proc in reversed(procs):
+            _stop(proc)
+        signal.signal(signal.SIGTERM, previous)
+        signal.signal(signal.SIGINT, previous_int)
+
+
+def main(argv: list[str] | None = None) -> int:
+    from nvp.errors import NvpError
+
+    parser = argparse.ArgumentParser(prog="ros_demo", description=__doc__)
+    add_arguments(parser)
+    args = parser.parse_args(argv)
+    try:
+        return run(args)
+    except NvpError as exc:
+        print(f"ros_demo: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,81 @@
+"""Shared set-up of the ROS 2 processes: discovery range, domain id, parameter overrides, spinning.
+
+Discovery is localhost-only by default: ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` (Jazzy's
+replacement of the deprecated ``ROS_LOCALHOST_ONLY=1``, which is not set because Jazzy then
+warns and ignores the range). ``--network`` leaves the discovery range to the environment
+(Jazzy's default: the subnet). ``--domain-id`` sets ``ROS_DOMAIN_ID`` (default: the
+environment's, else 0).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+from typing import MutableMapping
+
+MAX_DOMAIN_ID = 101  # the largest id whose DDS ports are valid on every platform
+
+
+def add_ros_arguments(p: argparse.ArgumentParser) -> None:
+    """Adds --domain-id, --network and -p NAME:=VALUE to a parser."""
+    g = p.add_argument_group("ROS 2")
+    g.add_argument("--domain-id", type=int, default=None,
+                   help=f"ROS_DOMAIN_ID, 0-{MAX_DOMAIN_ID} (default: $ROS_DOMAIN_ID, else 0)")
+    g.add_argument("--network", action="store_true",
+                   help="discover peers on the network (default: localhost only, "
+                        "ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST)")
+    g.add_argument("-p", "--param", action="append", default=[], metavar="NAME:=VALUE",
+                   help="a node parameter (YAML value, as in --ros-args -p), e.g. "
+                        "-p trajectory_topic:=/arm_controller/joint_trajectory; repeatable")
+
+
+def configure_environment(args: argparse.Namespace, env: MutableMapping[str, str] | None = None) -> dict[str, str]:
+    """Sets the ROS discovery variables in ``env`` (default ``os.environ``) and returns them."""
+    from nvp.errors import InputError
+
+    env = os.environ if env is None else env
+    if args.domain_id is not None:
+        if not 0 <= args.domain_id <= MAX_DOMAIN_ID:
+            raise InputError(f"--domain-id must be between 0 and {MAX_DOMAIN_ID}, got {args.domain_id}")
+        env["ROS_DOMAIN_ID"] = str(args.domain_id)
+    if not args.network:
+        env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    return {k: env[k] for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_LOCALHOST_ONLY") if k in env}
+
+
+def ros_arguments(args: argparse.Namespace) -> list[str]:
+    """The rclpy command-line arguments (``--ros-args -p ...``) for the -p options."""
+    from nvp.errors import InputError
+
+    out = []
+    for item in args.param:
+        if ":=" not in item or not item.split(":=", 1)[0]:
+            raise InputError(f"a parameter is NAME:=VALUE, got '{item}'")
+        out += ["-p", item]
+    return ["--ros-args", *out] if out else []
+
+
+def forward_arguments(args: argparse.Namespace) -> list[str]:
+    """The ROS options of ``args`` as command-line arguments for a child process."""
+    out = []
+    if args.domain_id is not None:
+        out += ["--domain-id", str(args.domain_id)]
+    if args.network:
+        out.append("--network")
+    for item in args.param:
+        out += ["-p", item]
+    return out
+
+
+def spin(node) -> None:
+    """Spins ``node`` until Ctrl-C (SIGINT), SIGTERM or an external shutdown."""
+    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+
+    executor = SingleThreadedExecutor(context=node.context)
+    executor.add_node(node)
+    try:
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        executor.shutdown(timeout_sec=1.0)

@@ -1,0 +1,100 @@
+"""The planner as a ROS 2 process (``nvp ros2 planner`` or ``python -m launch_scripts.ros_planner``).
+
+Connects to whatever arm is on the wire (the simulated PR2 of ``nvp ros2 sim`` or a real
+ros2_control arm), runs an episode runner against it through :class:`robot.ros.ros_arm.RosArm`
+and publishes decisions, status and markers. Topics, joint and frame names are node
+parameters (``-p NAME:=VALUE``); see docs/ros.md.
+
+Runners: ``probe`` (capture, one small wrist motion, capture, one placeholder decision — checks
+the whole interface) and ``episode`` (the episode loop, Algorithm 1, via
+``planning.episode.ros_runner(arm, reporter)`` once that exists).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from launch_scripts.ros_env import add_ros_arguments, configure_environment, ros_arguments
+
+HELP = "the planner node: drives the arm on the wire, publishes decisions, status and markers"
+RUNNERS = ("probe", "episode")
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--runner", choices=RUNNERS, default="probe",
+                   help="what to run against the arm (default probe; episode needs planning.episode)")
+    p.add_argument("--result-json", type=Path, help="write the runner's result to this JSON file")
+    add_ros_arguments(p)
+
+
+def episode_runner(args: argparse.Namespace):
+    """The episode loop's runner ``(arm, reporter) -> result`` (planning.episode.ros_runner)."""
+    from nvp.errors import ConfigError
+
+    try:
+        from planning import episode
+    except ImportError as exc:
+        raise ConfigError(f"the episode loop (planning.episode) cannot be imported ({exc}); use --runner probe") \
+            from None
+    runner = getattr(episode, "ros_runner", None)
+    if runner is None:
+        raise ConfigError("planning.episode has no ros_runner(arm, reporter) yet; use --runner probe")
+    return runner
+
+
+def run(args: argparse.Namespace) -> int:
+    from robot.ros import require_ros
+
+    require_ros()
+    import json
+
+    import rclpy
+
+    from nvp.io import atomic_write_json, to_jsonable
+    from robot.ros.planner_node import PlannerNode, probe_runner
+
+    runner = probe_runner if args.runner == "probe" else episode_runner(args)
+    env = configure_environment(args)
+    rclpy.init(args=ros_arguments(args))
+    planner = None
+    try:
+        planner = PlannerNode()
+        planner.node.get_logger().info(f"runner '{args.runner}'; discovery: {env}")
+        result = planner.run(runner)
+    except KeyboardInterrupt:
+        print("ros_planner: interrupted", file=sys.stderr)
+        return 130
+    finally:
+        if planner is not None:
+            planner.close()
+        rclpy.try_shutdown()
+    data = to_jsonable(result if isinstance(result, dict) else {"result": result})
+    if args.result_json:
+        atomic_write_json(args.result_json, data)
+    print(json.dumps(data))
+    return 0 if data.get("executed", True) else 1
+
+
+def main(argv: list[str] | None = None) -> int:
+    from nvp.errors import NvpError
+
+    parser = argparse.ArgumentParser(prog="ros_planner", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    add_arguments(parser)
+    args = parser.parse_args(argv)
+    try:
+        return run(args)
+    except NvpError as exc:
+        print(f"ros_planner: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    code = main()
+    sys.stdout.flush()
+    sys.stderr.flush()
+    import os
+
+    os._exit(code)

@@ -1,0 +1,97 @@
+"""The simulated PR2 as a ROS 2 process (``nvp ros2 sim`` or ``python -m launch_scripts.ros_sim_arm``).
+
+Runs :class:`robot.ros.sim_arm_node.SimArmNode` — joint states at 50 Hz, trajectory commands
+executed with their timing, a depth cloud and camera pose after every motion — until Ctrl-C.
+Topics and frames are node parameters (``-p NAME:=VALUE``); see docs/ros.md.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from launch_scripts.ros_env import add_ros_arguments, configure_environment, ros_arguments, spin
+
+HELP = "the simulated PR2 arm + wrist depth camera behind the ROS 2 topics"
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--scene", type=Path, help="scene JSON (nvp.scene.Scene); default: one object on the table")
+    p.add_argument("--object", default="handlebottle",
+                   help="the default scene's object (a model of the object database; default handlebottle)")
+    p.add_argument("--initial-q", metavar="Q1,...,Q7",  # negative values: --initial-q=-0.9,...
+                   help="start configuration, rad, written --initial-q=-0.99,-0.48,... (default: the planner's "
+                        "ready pose planning.arm_stack.READY_Q)")
+    p.add_argument("--torso", type=float, default=None, help="torso height, m (default 0.30)")
+    p.add_argument("--noise", type=float, default=None, help="depth noise sigma, m (default: the camera's, 0.002)")
+    p.add_argument("--status-file", type=Path,
+                   help="write the trajectory counts as JSON to this file after every event")
+    add_ros_arguments(p)
+
+
+def run(args: argparse.Namespace) -> int:
+    from robot.ros import require_ros
+
+    require_ros()
+    import numpy as np
+    import rclpy
+
+    from nvp.errors import InputError
+    from nvp.io import atomic_write_json
+    from nvp.scene import Scene
+    from perception.camera import CameraConfig
+    from perception.objects import ObjectDatabase
+    from robot.description import RobotConfig
+    from robot.ros.sim_arm_node import SimArmNode, default_sim_scene
+
+    env = configure_environment(args)
+    if args.initial_q:
+        try:
+            q0 = np.array([float(v) for v in args.initial_q.split(",")])
+        except ValueError:
+            raise InputError(f"--initial-q must be 7 comma-separated numbers, got '{args.initial_q}'") from None
+        if q0.shape != (7,) or not np.all(np.isfinite(q0)):
+            raise InputError(f"--initial-q must be 7 finite numbers, got '{args.initial_q}'")
+    else:
+        from planning.arm_stack import READY_Q
+
+        q0 = READY_Q
+    db = ObjectDatabase.default()
+    scene = Scene.load(args.scene) if args.scene else default_sim_scene(db, args.object)
+    robot = RobotConfig() if args.torso is None else RobotConfig(torso_height=args.torso)
+    camera = CameraConfig() if args.noise is None else CameraConfig(noise_sigma=args.noise)
+    status = (lambda s: atomic_write_json(args.status_file, s)) if args.status_file else None
+    rclpy.init(args=ros_arguments(args))
+    node = None
+    try:
+        node = SimArmNode(scene, db, robot, camera, initial_q=q0, status_callback=status)
+        node.get_logger().info(f"discovery: {env}")
+        spin(node)
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    from nvp.errors import NvpError
+
+    parser = argparse.ArgumentParser(prog="ros_sim_arm", description=__doc__)
+    add_arguments(parser)
+    args = parser.parse_args(argv)
+    try:
+        return run(args)
+    except NvpError as exc:
+        print(f"ros_sim_arm: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    code = main()
+    sys.stdout.flush()
+    sys.stderr.flush()
+    import os
+
+    os._exit(code)  # skip interpreter teardown (OMPL's nanobind leak warnings)

@@ -1,0 +1,242 @@
+"""The planner node shell: parameters, the :class:`~robot.ros.ros_arm.RosArm` and the reporting topics.
+
+:class:`PlannerNode` creates the rclpy node ``active_detection_planner`` with every topic,
+joint and frame name as a parameter, a :class:`RosArm` on it (spun in a background thread)
+and a :class:`RosReporter` that publishes
+
+* ``/active_detection/decisions`` — std_msgs/String, one JSON object per decision,
+* ``/active_detection/status`` — std_msgs/String JSON (current object, belief, next viewpoint…),
+* ``/active_detection/markers`` — visualization_msgs/MarkerArray: per object a sphere at its
+  cloud centroid and, once decided, an arrow along its decided pose's x axis, coloured as in the
+  paper's Fig. 7 (yellow: under evaluation, green: of interest, red: not of interest), and a label.
+
+:meth:`PlannerNode.run` calls an *episode runner* ``runner(arm, reporter) -> result`` in the
+calling thread: the episode loop (Algorithm 1) plugs in there; :func:`probe_runner` is a
+minimal one (capture, one small move, capture, one decision) for tests and the demo.
+"""
+
+from __future__ import annotations
+
+import json
+from typing import Any, Callable, Mapping, Sequence
+
+import numpy as np
+
+from nvp.errors import InputError
+from nvp.io import to_jsonable
+from robot.arm_interface import ArmInterface
+from robot.description import ARM_JOINTS, CAMERA_FRAME
+from robot.ros import require_ros
+from robot.ros.ros_arm import BackgroundSpinner, RosArm, RosArmConfig
+from robot.ros.safety import SafetyConfig
+from robot.trajectory import time_parameterize
+
+require_ros()
+
+from geometry_msgs.msg import Point  # noqa: E402
+from rclpy.node import Node  # noqa: E402
+from rclpy.qos import DurabilityPolicy, QoSProfile  # noqa: E402
+from std_msgs.msg import ColorRGBA, String  # noqa: E402
+from visualization_msgs.msg import Marker, MarkerArray  # noqa: E402
+
+PARAMETERS = {
+    "joint_states_topic": "/joint_states",
+    "trajectory_topic": "/r_arm_controller/joint_trajectory",
+    "cloud_topic": "/wrist_camera/depth/points",
+    "pose_topic": "/wrist_camera/pose",
+    "stop_topic": "/active_detection/stop",
+    "decisions_topic": "/active_detection/decisions",
+    "markers_topic": "/active_detection/markers",
+    "status_topic": "/active_detection/status",
+    "joint_names": list(ARM_JOINTS),
+    "world_frame": "world",
+    "camera_frame": CAMERA_FRAME,
+    "connect_timeout": 30.0,
+    "state_timeout": 5.0,
+    "max_state_age": 0.5,
+    "start_tolerance": 0.05,
+    "goal_tolerance": 0.02,
+    "execute_margin": 5.0,
+    "capture_timeout": 10.0,
+    "acceleration_limit": 4.0,
+    "allow_extra_joints": False,
+    "max_cloud_points": 2_000_000,
+    "best_effort_sensors": False,
+}
+
+# Fig. 7 of the paper: yellow = under evaluation, green = of interest, red = not of interest.
+MARKER_COLORS = {"evaluating": (1.0, 0.85, 0.0), "interest": (0.0, 0.8, 0.0), "not_interest": (0.9, 0.0, 0.0)}
+
+
+def _json_msg(data: Mapping[str, Any]) -> String:
+    msg = String()
+    msg.data = json.dumps(to_jsonable(dict(data)))
+    return msg
+
+
+class RosReporter:
+    """Publishes an episode's progress; the episode loop calls ``status``, ``decision`` and ``markers``.
+
+    Attributes:
+        decisions, statuses: Everything reported so far (for the caller and tests).
+    """
+
+    def __init__(self, node, decisions_topic: str, markers_topic: str, status_topic: str, world_frame: str):
+        latched = QoSProfile(depth=10, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        self.node = node
+        self.world_frame = world_frame
+        self._decisions = node.create_publisher(String, decisions_topic, latched)
+        self._status = node.create_publisher(String, status_topic, latched)
+        self._markers = node.create_publisher(MarkerArray, markers_topic, latched)
+        self.decisions: list[dict] = []
+        self.statuses: list[dict] = []
+
+    def status(self, data: Mapping[str, Any]) -> None:
+        """Publishes the planner's state, e.g. ``{"object": 0, "belief": [...], "next_viewpoint": [...]}``."""
+        self.statuses.append(dict(data))
+        self._status.publish(_json_msg(data))
+
+    def decision(self, data: Mapping[str, Any]) -> None:
+        """Publishes one decision, e.g. ``{"object": 0, "decision": "interest", "label": "mug", "yaw": 1.2}``."""
+        self.decisions.append(dict(data))
+        self._decisions.publish(_json_msg(data))
+        self.node.get_logger().info(f"decision: {json.dumps(to_jsonable(dict(data)))}")
+
+    def markers(self, objects: Sequence[Mapping[str, Any]]) -> None:
+        """Publishes the objects as a MarkerArray (replacing the previous one).
+
+        Args:
+            objects: One dict per object: ``centroid`` (3,) world point, ``state`` (one of
+                "evaluating", "interest", "not_interest"), optional ``pose`` (4, 4) decided
+                pose, ``label`` text and ``id`` (default: the position in the list).
+        """
+        self._markers.publish(markers_message(objects, self.world_frame, self.node.get_clock().now().to_msg()))
+
+
+def markers_message(objects: Sequence[Mapping[str, Any]], frame_id: str, stamp) -> MarkerArray:
+    """The MarkerArray of :meth:`RosReporter.markers` (a DELETEALL first, then 2-3 markers per object)."""
+    from robot.ros.conversions import pose_to_msg
+
+    out = MarkerArray()
+    clear = Marker()
+    clear.action = Marker.DELETEALL
+    out.markers.append(clear)
+    for k, obj in enumerate(objects):
+        oid = int(obj.get("id", k))
+        state = str(obj.get("state", "evaluating"))
+        if state not in MARKER_COLORS:
+            raise InputError(f"marker state must be one of {sorted(MARKER_COLORS)}, got '{state}'")
+        r, g, b = MARKER_COLORS[state]
+        c = np.asarray(obj["centroid"], dtype=float).reshape(3)
+
+        def marker(kind: int, ns: str) -> Marker:
+            m = Marker()
+            m.header.frame_id, m.header.stamp = frame_id, stamp
+            m.ns, m.id, m.type, m.action = ns, oid, kind, Marker.ADD
+            m.color = ColorRGBA(r=r, g=g, b=b, a=1.0)
+            m.pose.orientation.w = 1.0
+            m.pose.position.x, m.pose.position.y, m.pose.position.z = (float(v) for v in c)
+            return m
+
+        sphere = marker(Marker.SPHERE, "centroid")
+        sphere.scale.x = sphere.scale.y = sphere.scale.z = 0.04
+        out.markers.append(sphere)
+        if obj.get("pose") is not None:
+            arrow = marker(Marker.ARROW, "pose")
+            arrow.pose = pose_to_msg(np.asarray(obj["pose"], dtype=float), frame_id, 0.0).pose
+            arrow.scale.x, arrow.scale.y, arrow.scale.z = 0.12, 0.012, 0.012
+            out.markers.append(arrow)
+        text = marker(Marker.TEXT_VIEW_FACING, "label")
+        text.pose.position.z += 0.08
+        text.scale.z = 0.04
+        text.text = str(obj.get("label", f"object {oid}: {state}"))
+        out.markers.append(text)
+    return out
+
+
+class PlannerNode:
+    """The planner process's node: parameters, :class:`RosArm`, :class:`RosReporter`.
+
+    Args:
+        context: The rclpy context (default: the global one).
+        parameter_overrides: ``rclpy.parameter.Parameter`` values for :data:`PARAMETERS`
+            (command-line ``--ros-args -p name:=value`` work too).
+        node_name: The node's name.
+    """
+
+    def __init__(self, *, context=None, parameter_overrides=None, node_name: str = "active_detection_planner"):
+        self.node = Node(node_name, context=context, parameter_overrides=parameter_overrides or [])
+        for name, default in PARAMETERS.items():
+            self.node.declare_parameter(name, default)
+        p = self.params = {name: self.node.get_parameter(name).value for name in PARAMETERS}
+        names = tuple(p["joint_names"])
+        safety = SafetyConfig(max_state_age=float(p["max_state_age"]), start_tolerance=float(p["start_tolerance"]),
+                              acceleration=(float(p["acceleration_limit"]),) * len(ARM_JOINTS),
+                              allow_extra_joints=bool(p["allow_extra_joints"]),
+                              max_cloud_points=int(p["max_cloud_points"]))
+        config = RosArmConfig(
+            joint_states_topic=p["joint_states_topic"], trajectory_topic=p["trajectory_topic"],
+            cloud_topic=p["cloud_topic"], pose_topic=p["pose_topic"], stop_topic=p["stop_topic"],
+            joint_names=names, world_frame=p["world_frame"], camera_frame=p["camera_frame"],
+            state_timeout=float(p["state_timeout"]), goal_tolerance=float(p["goal_tolerance"]),
+            execute_margin=float(p["execute_margin"]), capture_timeout=float(p["capture_timeout"]),
+            best_effort_sensors=bool(p["best_effort_sensors"]))
+        self.arm = RosArm(self.node, config, safety)
+        self.reporter = RosReporter(self.node, p["decisions_topic"], p["markers_topic"], p["status_topic"],
+                                    p["world_frame"])
+        self._spinner = BackgroundSpinner(self.node)
+
+    def run(self, episode_runner: Callable[[ArmInterface, RosReporter], Any]) -> Any:
+        """Runs ``episode_runner(arm, reporter)`` in this thread and returns its result."""
+        self.node.get_logger().info(f"waiting for joint states on {self.params['joint_states_topic']} ...")
+        self.arm.wait_for_state(float(self.params["connect_timeout"]))
+        self.arm.configuration()  # raises ArmConnectionError if the arm is not there
+        return episode_runner(self.arm, self.reporter)
+
+    def close(self) -> None:
+        self._spinner.stop()
+        self.node.destroy_node()
+
+
+def probe_runner(arm: ArmInterface, reporter, joint: int = 5, delta: float = 0.15, min_height: float | None = None,
+                 velocity_scale: float = 0.5, acceleration: float = 2.0) -> dict:
+    """A minimal episode: capture, move one joint by ``delta``, capture, report one decision.
+
+    The decision is a placeholder (``"decision": "probe"``) carrying the centroid of the
+    points above the table in the second capture; it exercises every topic of the interface.
+
+    Args:
+        arm: The arm.
+        reporter: A :class:`RosReporter` (or anything with ``status``/``decision``/``markers``).
+        joint: Index of the joint to move (default: the wrist flex).
+        delta: Joint displacement, rad (reversed if it would leave the limits).
+        min_height: Points below this z (m) are the table (default: table top + 2 cm).
+        velocity_scale, acceleration: Timing limits (fraction of the URDF velocity; rad/s²).
+
+    Returns:
+        The decision dict plus ``executed`` (bool), the two capture stamps and point counts,
+        the final configuration and the motion's target.
+    """
+    from nvp.scene import Table
+
+    limits = SafetyConfig()
+    z_min = Table().height + 0.02 if min_height is None else float(min_height)
+    q0 = arm.configuration()
+    first = arm.capture()
+    reporter.status({"phase": "probe", "object": None, "configuration": q0, "points": len(first.points_world)})
+    target = q0.copy()
+    lo, hi = limits.lower[joint] + 1e-3, limits.upper[joint] - 1e-3
+    target[joint] = q0[joint] + delta if q0[joint] + delta <= hi else max(q0[joint] - delta, lo)
+    traj = time_parameterize(np.vstack([q0, target]), velocity_scale * np.asarray(limits.velocity),
+                             np.full(7, acceleration))
+    executed = arm.execute(traj)
+    second = arm.capture()
+    above = second.points_world[second.points_world[:, 2] > z_min] if len(second.points_world) else np.zeros((0, 3))
+    centroid = above.mean(axis=0) if len(above) else None
+    decision = {"object": 0, "decision": "probe", "centroid": centroid, "object_points": int(len(above))}
+    if centroid is not None:
+        reporter.markers([{"id": 0, "centroid": centroid, "state": "evaluating", "label": "probe"}])
+    reporter.decision(decision)
+    return {**decision, "executed": bool(executed), "target": target, "configuration": arm.configuration(),
+            "first_stamp": first.stamp, "second_stamp": second.stamp,
+            "first_points": int(len(first.points_world)), "second_points": int(len(second.points_world))}

@@ -1,0 +1,348 @@
+"""``RosArm``: the :class:`robot.arm_interface.ArmInterface` of an arm on the ROS 2 wire.
+
+The episode loop calls it synchronously; its subscriptions run on an rclpy executor in a
+background thread (:class:`BackgroundSpinner`). It
+
+* subscribes ``sensor_msgs/JointState`` (checked by :func:`robot.ros.safety.check_joint_state`;
+  bad ones are dropped and logged), the wrist camera's ``sensor_msgs/PointCloud2`` and its
+  ``geometry_msgs/PoseStamped`` (checked too), and pairs cloud and pose by identical stamps into
+  a :class:`~robot.arm_interface.Capture`. The cloud may be in the world frame or in the camera's
+  optical frame; the pose must be the optical frame's pose in the world frame;
+* publishes ``trajectory_msgs/JointTrajectory`` commands only after
+  :func:`robot.ros.safety.check_trajectory` accepted them against the current state, and never
+  from a stale state (it waits up to ``state_timeout`` for a fresh one, then refuses);
+* :meth:`RosArm.execute` blocks until the joint states reach the final point (within
+  ``goal_tolerance``, no earlier than the trajectory's duration) or a timeout, then waits for a
+  capture stamped after the motion ended (joint states and camera must share a clock);
+  :meth:`RosArm.capture` returns the latest such capture;
+* a ``std_msgs/Empty`` on ``stop_topic`` (default ``/active_detection/stop``), or
+  :meth:`RosArm.stop`, stops commanding at once — a motion being awaited returns False, later
+  commands are refused until :meth:`RosArm.resume` — and publishes a trajectory holding the
+  current position (an empty trajectory, which a ros2_control controller treats as "stop
+  here", if the state is stale).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import threading
+import time
+from collections import OrderedDict
+from dataclasses import dataclass
+
+import numpy as np
+
+from robot.arm_interface import Capture
+from robot.description import ARM_JOINTS, CAMERA_FRAME
+from robot.ros import ArmConnectionError, require_ros
+from robot.ros import conversions as cv
+from robot.ros.safety import (SafetyConfig, check_cloud, check_joint_state, check_pose, check_state_age,
+                              check_trajectory)
+from robot.trajectory import Trajectory
+
+require_ros()
+
+from geometry_msgs.msg import PoseStamped  # noqa: E402
+from rclpy.executors import SingleThreadedExecutor  # noqa: E402
+from rclpy.qos import QoSProfile, ReliabilityPolicy  # noqa: E402
+from sensor_msgs.msg import JointState, PointCloud2  # noqa: E402
+from std_msgs.msg import Empty  # noqa: E402
+from trajectory_msgs.msg import JointTrajectory  # noqa: E402
+
+
+@dataclass(frozen=True)
+class RosArmConfig:
+    """Topics, names and timeouts of :class:`RosArm`.
+
+    Attributes:
+        joint_states_topic, trajectory_topic, cloud_topic, pose_topic, stop_topic: Topic names.
+        joint_names: The 7 arm joints on the wire, in the order of the planner's model
+            (r_shoulder_pan … r_wrist_roll for the PR2).
+        world_frame: Frame of the camera pose (and of the cloud, unless it is in ``camera_frame``).
+        camera_frame: The optical frame a cloud may also be expressed in.
+        state_timeout: How long to wait for a fresh joint state before refusing to command, s.
+        goal_tolerance: Largest per-joint distance from the final point that counts as arrived, rad.
+        execute_margin: Time beyond the trajectory's duration to wait for arrival, s.
+        capture_timeout: How long to wait for a cloud + pose after a motion, s.
+        hold_time: time_from_start of the single point of a hold-position trajectory, s.
+        best_effort_sensors: Subscribe cloud and pose best-effort (for cameras publishing with
+            the sensor-data QoS); reliable otherwise.
+    """
+
+    joint_states_topic: str = "/joint_states"
+    trajectory_topic: str = "/r_arm_controller/joint_trajectory"
+    cloud_topic: str = "/wrist_camera/depth/points"
+    pose_topic: str = "/wrist_camera/pose"
+    stop_topic: str = "/active_detection/stop"
+    joint_names: tuple[str, ...] = ARM_JOINTS
+    world_frame: str = "world"
+    camera_frame: str = CAMERA_FRAME
+    state_timeout: float = 5.0
+    goal_tolerance: float = 0.02
+    execute_margin: float = 5.0
+    capture_timeout: float = 10.0
+    hold_time: float = 0.1
+    best_effort_sensors: bool = False
+
+
+class BackgroundSpinner:
+    """Spins a node's callbacks on a single-threaded executor in a daemon thread."""
+
+    def __init__(self, node):
+        self.executor = SingleThreadedExecutor(context=node.context)
+        self.executor.add_node(node)
+        self.thread = threading.Thread(target=self._spin, name=f"spin-{node.get_name()}", daemon=True)
+        self.thread.start()
+
+    def _spin(self) -> None:
+        try:
+            self.executor.spin()
+        except Exception:  # context shut down (Ctrl-C) while spinning
+            pass
+
+    def stop(self) -> None:
+        self.executor.shutdown(timeout_sec=2.0)
+        self.thread.join(timeout=2.0)
+
+
+class RosArm:
+    """An arm with a wrist depth camera on the ROS 2 wire (implements ``ArmInterface``).
+
+    Args:
+        node: The rclpy node to create the subscriptions and the publisher on. Its callbacks
+            must be spun by someone (:class:`BackgroundSpinner`, or use :meth:`connect`).
+        config: Topics, names and timeouts.
+        safety: Limits; by default the PR2 arm's, mapped in order onto ``config.joint_names``.
+
+    Attributes:
+        counts: published / rejected trajectories, holds, stops, rejected joint states,
+            clouds and poses, and assembled captures.
+        last_rejection: Why the last command was refused.
+    """
+
+    def __init__(self, node, config: RosArmConfig | None = None, safety: SafetyConfig | None = None):
+        self.node = node
+        self.config = cfg = config or RosArmConfig()
+        self.joint_names = tuple(cfg.joint_names)
+        self.safety = dataclasses.replace(safety or SafetyConfig(), joint_names=self.joint_names)
+        self.log = node.get_logger()
+        self._cv = threading.Condition()
+        self._q: np.ndarray | None = None
+        self._state_ns = 0
+        self._state_received = -np.inf
+        self._stopped = False
+        self._clouds: OrderedDict[int, tuple[str, np.ndarray]] = OrderedDict()
+        self._poses: OrderedDict[int, np.ndarray] = OrderedDict()
+        self._latest: Capture | None = None
+        self._latest_ns = -1
+        self._motion_end_ns: int | None = None
+        self._owned: tuple | None = None
+        self.counts = {k: 0 for k in ("published", "rejected", "holds", "stops", "bad_states", "bad_clouds",
+                                      "bad_poses", "captures")}
+        self.last_rejection = ""
+        reliable = QoSProfile(depth=10)
+        sensors = QoSProfile(depth=5, reliability=ReliabilityPolicy.BEST_EFFORT) if cfg.best_effort_sensors \
+            else QoSProfile(depth=5)
+        self._pub = node.create_publisher(JointTrajectory, cfg.trajectory_topic, reliable)
+        self._subs = [
+            node.create_subscription(JointState, cfg.joint_states_topic, self._on_state, reliable),
+            node.create_subscription(PointCloud2, cfg.cloud_topic, self._on_cloud, sensors),
+            node.create_subscription(PoseStamped, cfg.pose_topic, self._on_pose, sensors),
+            node.create_subscription(Empty, cfg.stop_topic, lambda _msg: self.stop(), reliable),
+        ]
+
+    @classmethod
+    def connect(cls, config: RosArmConfig | None = None, safety: SafetyConfig | None = None, *, context=None,
+                node_name: str = "ros_arm") -> "RosArm":
+        """A RosArm on its own node, spun in a background thread (release it with :meth:`close`)."""
+        from rclpy.node import Node
+
+        node = Node(node_name, context=context)
+        arm = cls(node, config, safety)
+        arm._owned = (node, BackgroundSpinner(node))
+        return arm
+
+    def close(self) -> None:
+        """Stops the background spinning and destroys the node, if :meth:`connect` created them."""
+        if self._owned is not None:
+            node, spinner = self._owned
+            spinner.stop()
+            node.destroy_node()
+            self._owned = None
+
+    # -- incoming -----------------------------------------------------------------------------
+    def _warn(self, what: str, reason: str) -> None:
+        self.log.warning(f"dropped {what}: {reason}", throttle_duration_sec=2.0)
+
+    def _on_state(self, msg) -> None:
+        verdict = check_joint_state(msg, self.safety)
+        if not verdict:
+            self.counts["bad_states"] += 1
+            self._warn("a joint state", verdict.reason)
+            return
+        q, _ = cv.joint_state_arrays(msg, self.joint_names)
+        with self._cv:
+            self._q = q
+            self._state_ns = cv.stamp_to_nanoseconds(msg.header.stamp)
+            self._state_received = time.monotonic()
+            self._cv.notify_all()
+
+    def _on_cloud(self, msg) -> None:
+        verdict = check_cloud(msg, self.safety, frames=(self.config.world_frame, self.config.camera_frame))
+        if not verdict:
+            self.counts["bad_clouds"] += 1
+            self._warn("a cloud", verdict.reason)
+            return
+        stamp = cv.stamp_to_nanoseconds(msg.header.stamp)
+        pts = cv.cloud_msg_to_points(msg)
+        with self._cv:
+            self._clouds[stamp] = (str(msg.header.frame_id), pts)
+            self._match(stamp)
+
+    def _on_pose(self, msg) -> None:
+        verdict = check_pose(msg, self.safety, frames=(self.config.world_frame,))
+        if not verdict:
+            self.counts["bad_poses"] += 1
+            self._warn("a camera pose", verdict.reason)
+            return
+        with self._cv:
+            self._poses[cv.stamp_to_nanoseconds(msg.header.stamp)] = cv.pose_from_msg(msg)
+            self._match(cv.stamp_to_nanoseconds(msg.header.stamp))
+
+    def _match(self, stamp: int) -> None:
+        """Pairs the cloud and pose of one stamp into the latest capture (lock held)."""
+        for d in (self._clouds, self._poses):
+            while len(d) > 8:
+                d.popitem(last=False)
+        if stamp not in self._clouds or stamp not in self._poses:
+            return
+        frame, pts = self._clouds.pop(stamp)
+        T = self._poses.pop(stamp)
+        R, t = T[:3, :3], T[:3, 3]
+        if frame == self.config.world_frame:
+            pw, pc = pts, (pts - t) @ R
+        else:
+            pc, pw = pts, pts @ R.T + t
+        if stamp > self._latest_ns:
+            self._latest = Capture(pw, T, stamp * 1e-9, pc)
+            self._latest_ns = stamp
+            self.counts["captures"] += 1
+            self._cv.notify_all()
+
+    # -- state ----------------------------------------------------------------------------------
+    @property
+    def stopped(self) -> bool:
+        return self._stopped
+
+    def _fresh(self) -> bool:
+        return self._q is not None and bool(check_state_age(time.monotonic() - self._state_received, self.safety))
+
+    def _wait_fresh(self) -> bool:
+        """Waits (lock held) up to ``state_timeout`` for a fresh state; False if stopped or none came."""
+        self._cv.wait_for(lambda: self._stopped or self._fresh(), timeout=self.config.state_timeout)
+        return not self._stopped and self._fresh()
+
+    def wait_for_state(self, timeout: float) -> bool:
+        """Waits up to ``timeout`` s for a fresh joint state (e.g. while the arm starts up)."""
+        with self._cv:
+            return bool(self._cv.wait_for(self._fresh, timeout=timeout))
+
+    def configuration(self) -> np.ndarray:
+        """(7,) current joint positions in ``joint_names`` order (waits up to ``state_timeout``)."""
+        with self._cv:
+            self._cv.wait_for(self._fresh, timeout=self.config.state_timeout)
+            if not self._fresh():
+                raise ArmConnectionError(self._no_state_message())
+            return self._q.copy()
+
+    def _no_state_message(self) -> str:
+        age = None if self._q is None else time.monotonic() - self._state_received
+        return (f"no fresh joint state on {self.config.joint_states_topic} within {self.config.state_timeout:g} s "
+                f"({check_state_age(age, self.safety).reason}); is the arm (or nvp ros2 sim) running on this "
+                "ROS_DOMAIN_ID?")
+
+    # -- commands ---------------------------------------------------------------------------------
+    def _refuse(self, reason: str) -> bool:
+        self.counts["rejected"] += 1
+        self.last_rejection = reason
+        self.log.error(f"trajectory not sent: {reason}")
+        return False
+
+    def execute(self, trajectory: Trajectory) -> bool:
+        """Sends a trajectory (after the safety checks) and blocks until it is executed and a
+        capture taken after it arrived; False if it was refused, stopped or not completed."""
+        cfg = self.config
+        with self._cv:
+            if self._stopped:
+                return self._refuse("stopped (send resume() to command again)")
+            if not self._wait_fresh():
+                if self._stopped:
+                    return self._refuse("stopped while waiting for a fresh joint state")
+                return self._refuse(self._no_state_message())
+            q = self._q.copy()
+            verdict = check_trajectory(trajectory, self.joint_names, q, self.safety)
+            if not verdict:
+                return self._refuse(verdict.reason)
+            self._pub.publish(cv.trajectory_to_msg(trajectory, self.joint_names))
+            self.counts["published"] += 1
+            t_done = time.monotonic() + trajectory.duration
+            goal = np.asarray(trajectory.positions[-1], dtype=float)
+
+            def arrived() -> bool:
+                return self._stopped or (self._state_received >= t_done and
+                                         float(np.max(np.abs(self._q - goal))) <= cfg.goal_tolerance)
+
+            self._cv.wait_for(arrived, timeout=trajectory.duration + cfg.execute_margin)
+            if self._stopped:
+                self.log.warning("motion interrupted by a stop")
+                return False
+            if not arrived():
+                err = float(np.max(np.abs(self._q - goal)))
+                self.log.error(f"the arm did not reach the trajectory's end within {cfg.execute_margin:g} s of its "
+                               f"{trajectory.duration:.2f} s duration (still {err:.3f} rad away)")
+                return False
+            self._motion_end_ns = end = self._state_ns
+            if not self._cv.wait_for(lambda: self._stopped or self._latest_ns >= end, timeout=cfg.capture_timeout):
+                self.log.warning(f"no capture on {cfg.cloud_topic} + {cfg.pose_topic} within "
+                                 f"{cfg.capture_timeout:g} s after the motion")
+            return not self._stopped
+
+    def capture(self) -> Capture:
+        """The latest capture taken after the last completed motion (any capture before the
+        first motion); waits up to ``capture_timeout`` for one."""
+        with self._cv:
+            after = 0 if self._motion_end_ns is None else self._motion_end_ns
+            if not self._cv.wait_for(lambda: self._latest is not None and self._latest_ns >= after,
+                                     timeout=self.config.capture_timeout):
+                raise ArmConnectionError(
+                    f"no matching cloud and pose (same stamp) on {self.config.cloud_topic} and {self.config.pose_topic} "
+                    f"within {self.config.capture_timeout:g} s (dropped: {self.counts['bad_clouds']} clouds, "
+                    f"{self.counts['bad_poses']} poses)")
+            return self._latest
+
+    def stop(self) -> None:
+        """Stops commanding at once and publishes a hold-position trajectory."""
+        with self._cv:
+            self._stopped = True
+            self.counts["stops"] += 1
+            self._cv.notify_all()
+            if self._fresh():
+                hold = Trajectory(np.array([self.config.hold_time]), self._q[None, :].copy(), np.zeros((1, 7)))
+                verdict = check_trajectory(hold, self.joint_names, self._q, self.safety)
+            else:
+                verdict = None
+            if verdict:
+                msg = cv.trajectory_to_msg(hold, self.joint_names)
+            else:  # stale or unknown state: an empty trajectory makes the controller stop where it is
+                msg = JointTrajectory()
+                msg.joint_names = list(self.joint_names)
+            self._pub.publish(msg)
+            self.counts["holds"] += 1
+        self.log.warning("stop requested: commanding halted, holding position "
+                         f"({'at the current state' if verdict else 'empty trajectory: state stale'})")
+
+    def resume(self) -> None:
+        """Allows commanding again after a stop."""
+        with self._cv:
+            self._stopped = False
+        self.log.info("commanding resumed")
