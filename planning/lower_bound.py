@@ -73,6 +73,8 @@ class LowerBound:
             sizes = np.array([len(s) for s in self._sets], dtype=np.int64)
             self._starts = np.concatenate([[0], np.cumsum(sizes)[:-1]]) if len(sizes) else np.zeros(1, np.int64)
             self._flat = np.concatenate(self._sets) if self._sets else np.empty((0, self.model.n_y))
+            self._flat32 = self._flat.astype(np.float32)
+            self._sets32 = [s.astype(np.float32) for s in self._sets]
             self._dirty = False
 
     @property
@@ -90,18 +92,24 @@ class LowerBound:
         self._dirty = True
 
     # -- evaluation -----------------------------------------------------------------------
-    def continuation(self, beliefs: np.ndarray) -> np.ndarray:
-        """max_{c ∈ Γ_k} c·b for every belief and key: (N, K) (beliefs may be unnormalised)."""
+    def continuation(self, beliefs: np.ndarray, exact: bool = True) -> np.ndarray:
+        """max_{c ∈ Γ_k} c·b for every belief and key: (N, K) (beliefs may be unnormalised).
+
+        ``exact=False`` computes in float32 — for choosing vectors only (values are recomputed
+        exactly from the chosen vectors, so a near-tie resolved wrongly only loosens the bound).
+        """
         self._flatten()
         if not len(self._sets):
             return np.zeros((len(beliefs), 0))
-        scores = beliefs @ self._flat.T
-        return np.maximum.reduceat(scores, self._starts, axis=1)
+        if exact:
+            return np.maximum.reduceat(beliefs @ self._flat.T, self._starts, axis=1)
+        scores = beliefs.astype(np.float32) @ self._flat32.T
+        return np.maximum.reduceat(scores, self._starts, axis=1).astype(np.float64)
 
     def best_vector(self, key: int, beliefs: np.ndarray) -> np.ndarray:
-        """The maximising continuation vector of key k at each belief: (N, Y)."""
-        s = self._sets[key]
-        return s[np.argmax(beliefs @ s.T, axis=1)]
+        """The maximising continuation vector of key k at each belief: (N, Y) (chosen in float32)."""
+        self._flatten()
+        return self._sets[key][np.argmax(beliefs.astype(np.float32) @ self._sets32[key].T, axis=1)]
 
     def action_values(self, xs: np.ndarray, beliefs: np.ndarray, cont: np.ndarray | None = None) -> np.ndarray:
         """Q_L(x, b, a) for beliefs at observed states xs: (N, A), −inf where not available."""
@@ -119,9 +127,9 @@ class LowerBound:
         return self.action_values(xs, beliefs).max(axis=1)
 
     def argmax_alpha(self, xs: np.ndarray, beliefs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """The best alpha vector of Γ_x at each belief (values and (N, Y) vectors)."""
+        """The best alpha vector of Γ_x at each belief: (approximate values, (N, Y) exact vectors)."""
         m = self.model
-        cont = self.continuation(beliefs)
+        cont = self.continuation(beliefs, exact=False)
         q = self.action_values(xs, beliefs, cont)
         best = np.argmax(q, axis=1)
         alphas = m.reward[xs, best].copy()
@@ -141,18 +149,43 @@ class LowerBound:
         return out
 
     # -- pruning --------------------------------------------------------------------------
-    def prune(self, beliefs: np.ndarray) -> int:
-        """Keeps, per key, the vectors that are best at one of ``beliefs`` (N, Y); returns how many went."""
+    def relevant_keys(self, beliefs: np.ndarray, margin: float = 1e-3) -> np.ndarray:
+        """(N, K) bool: keys whose action is (nearly) best at the belief in *some* observed state.
+
+        A key k = (a, x') can only matter at belief b if, for some observed state x with an action
+        of that key, R[x, a]·b + C_k(b) is within ``margin``·(1 + |V_L(x, b)|) of V_L(x, b).
+        """
+        m = self.model
+        cont = self.continuation(beliefs)  # (N, K)
+        out = np.zeros(cont.shape, dtype=bool)
+        for x in range(m.n_x):
+            q = self.action_values(np.full(len(beliefs), x), beliefs, cont)  # (N, A)
+            best = q.max(axis=1, keepdims=True)
+            near = q >= best - margin * (1.0 + np.abs(best))
+            keys = m.key_of[x]
+            for a in np.flatnonzero(keys >= 0):
+                out[:, keys[a]] |= near[:, a]
+        return out
+
+    def prune(self, beliefs: np.ndarray, relevant: np.ndarray | None = None) -> int:
+        """Keeps, per key, the vectors that are best at one of ``beliefs`` (N, Y) — only counting the
+        beliefs where the key is relevant (``relevant`` (N, K) bool, default all). Returns how many went.
+
+        Keys no belief needs keep their single best vector at the first belief.
+        """
         if len(beliefs) == 0:
             return 0
         removed = 0
         for k, s in enumerate(self._sets):
             if len(s) <= 1:
                 continue
+            rows = np.flatnonzero(relevant[:, k]) if relevant is not None else np.arange(len(beliefs))
+            if rows.size == 0:
+                rows = np.array([0])
             keep = np.zeros(len(s), dtype=bool)
             step = max(1, _CHUNK // len(s))
-            for lo in range(0, len(beliefs), step):
-                keep[np.argmax(beliefs[lo:lo + step] @ s.T, axis=1)] = True
+            for lo in range(0, len(rows), step):
+                keep[np.argmax(beliefs[rows[lo:lo + step]] @ s.T, axis=1)] = True
             removed += int((~keep).sum())
             self._sets[k] = s[keep]
         self._dirty = True

@@ -57,6 +57,9 @@ class SolverConfig:
             this are bounded cheaply (FIB above, the search-free plans below) instead of by the
             full bounds; the error this adds to a backed-up value is at most cheap_mass × (bound
             range) and the bounds stay valid. 0 evaluates every observation fully.
+        rollout_every: Every n-th search step follows the lower-bound policy with sampled
+            observations instead of a SARSOP trial (0: never).
+        seed: Seed of the sampled observations of rollouts.
     """
 
     target_gap: float = 0.05
@@ -68,14 +71,17 @@ class SolverConfig:
     prune_growth: float = 1.5
     trace_every_s: float = 0.0
     cheap_mass: float = 1e-3
+    rollout_every: int = 2
+    seed: int = 0
 
     def __post_init__(self) -> None:
         if not self.target_gap >= 0 or not self.time_limit_s > 0:
             raise ConfigError(f"need target_gap >= 0 and time_limit_s > 0, got {self.target_gap}, {self.time_limit_s}")
         if self.broadcast not in ("improving", "best"):
             raise ConfigError(f"broadcast must be 'improving' or 'best', got {self.broadcast!r}")
-        if not 0 <= self.trial_gap_fraction < 1 or self.max_depth < 1 or self.prune_growth <= 1:
-            raise ConfigError("need 0 <= trial_gap_fraction < 1, max_depth >= 1, prune_growth > 1")
+        if not 0 <= self.trial_gap_fraction < 1 or self.max_depth < 1 or self.prune_growth <= 1 \
+                or self.rollout_every < 0:
+            raise ConfigError("need 0 <= trial_gap_fraction < 1, max_depth >= 1, prune_growth > 1, rollout_every >= 0")
 
 
 @dataclass(frozen=True)
@@ -158,6 +164,8 @@ class Solver:
         self._last_upper_prune = 64
         self.backups = 0
         self.trials = 0
+        self._rng = np.random.default_rng(config.seed)
+        self._fraction: dict[int, float] = {}
         keys = [set(model.key_of[x][model.key_of[x] >= 0].tolist()) for x in range(model.n_x)]
         self._group = [np.array([x2 for x2 in range(model.n_x) if keys[x2] <= keys[x]], dtype=np.int64)
                        for x in range(model.n_x)]
@@ -208,15 +216,16 @@ class Solver:
             uc = g * vu.reshape(n, nz).sum(axis=1)  # upper continuation values at b
             qu[acts] = rb[acts] + uc
             self._update_lower(x, b, acts, cvec, ql)
-            self._update_upper(x, b, acts, uc)
+            here = self._update_upper(x, b, acts, uc)
             vl, vu = vl.reshape(n, nz), vu.reshape(n, nz)
             succ = succ.reshape(n, nz, ny)
         else:
             prob = vl = vu = np.zeros((0, nz))
             succ = np.zeros((0, nz, ny))
+            here = float(self.upper.values(np.array([x]), b[None])[0])
         self.backups += 1
         lower = float(ql.max())
-        upper = min(float(qu.max()), float(self.upper.values(np.array([x]), b[None])[0]))
+        upper = min(float(qu.max()), here)
         self._beliefs.append(b)
         return _Expansion(ql, qu, acts, prob, vl, vu, succ, lower, max(upper, lower))
 
@@ -245,7 +254,8 @@ class Solver:
             if gain[i] > tol[i]:
                 self.lower.add(int(keys[i]), cvec[i])
 
-    def _update_upper(self, x: int, b: np.ndarray, acts: np.ndarray, uc: np.ndarray) -> None:
+    def _update_upper(self, x: int, b: np.ndarray, acts: np.ndarray, uc: np.ndarray) -> float:
+        """Adds the backed-up point at b for every state sharing x's keys; returns V_U(x, b) before."""
         m = self.model
         uc_key = np.full(m.n_keys, np.nan)
         uc_key[m.key_of[x, acts]] = uc
@@ -259,6 +269,9 @@ class Solver:
             values = np.full(m.n_x, np.nan)
             values[group[better]] = cand[better]
             self.upper.add(b, values)
+        mine = np.flatnonzero(group == x)
+        here = float(current[mine[0]]) if mine.size else float(self.upper.values(np.array([x]), b[None])[0])
+        return here
 
     # -- root values ----------------------------------------------------------------------
     def root_bounds(self) -> tuple[np.ndarray, np.ndarray]:
@@ -281,14 +294,33 @@ class Solver:
 
     # -- trials ---------------------------------------------------------------------------
     def trial(self) -> None:
-        """One SARSOP sampling trial from the root with the largest weighted gap, then backups."""
-        cfg, g = self.config, self.gamma
+        """One search step: a SARSOP trial, or (every ``rollout_every``-th) a lower-bound rollout."""
+        cfg = self.config
+        if cfg.rollout_every and self.trials % cfg.rollout_every == cfg.rollout_every - 1:
+            self._rollout()
+        else:
+            self._sarsop_trial()
+        self.trials += 1
+        if self.lower.n_vectors > cfg.prune_growth * max(self._last_prune, 1):
+            self.prune()
+        if self.upper._n > 2 * self._last_upper_prune:
+            self.upper.prune()
+            self._last_upper_prune = max(64, self.upper._n)
+
+    def _pick_root(self) -> tuple[int, float, float]:
         lo, up = self.root_bounds()
         w = self.model.initial_x
         x = int(self.roots[np.argmax(w[self.roots] * (up[self.roots] - lo[self.roots]))])
-        eps = max(cfg.target_gap, cfg.trial_gap_fraction * (up[x] - lo[x]))
+        return x, float(lo[x]), float(up[x])
+
+    def _sarsop_trial(self) -> None:
+        """SARSOP sampling from the root with the largest weighted gap, then backups on the way up."""
+        cfg, g = self.config, self.gamma
+        x, lo, up = self._pick_root()
+        frac = self._fraction.get(x, cfg.trial_gap_fraction)
+        eps = max(cfg.target_gap, frac * (up - lo))
         b = self.b0
-        target_l, target_u = lo[x], lo[x] + eps
+        target_l, target_u = lo, lo + eps
         path: list[tuple[int, np.ndarray]] = []
         for t in range(cfg.max_depth):
             e = self.expand(x, b)
@@ -315,18 +347,42 @@ class Solver:
             target_l = ((l2 - rb) / g - (e.vl[i].sum() - e.vl[i, z])) / pz
             target_u = ((u2 - rb) / g - (e.vu[i].sum() - e.vu[i, z])) / pz
             x, b = int(self.model.next_x[x, a]), e.succ[i, z]
+        # A trial that could not leave the root aims lower next time; a deep one relaxes again.
+        root = path[0][0] if path else x
+        self._fraction[root] = frac * 0.5 if not path else min(cfg.trial_gap_fraction, frac * 1.5)
         for xb in reversed(path):
             self.expand(*xb)
-        self.trials += 1
-        if self.lower.n_vectors > cfg.prune_growth * max(self._last_prune, 1):
-            self.prune()
-        if self.upper._n > 2 * self._last_upper_prune:
-            self.upper.prune()
-            self._last_upper_prune = max(64, self.upper._n)
+
+    def _rollout(self) -> None:
+        """Follows the current lower-bound policy from a root with sampled observations, then backs
+        the visited beliefs up in reverse (the beliefs the policy actually reaches improve first)."""
+        cfg = self.config
+        x = int(self._rng.choice(self.roots, p=self.model.initial_x[self.roots]))
+        b = self.b0
+        lo, up = self.root_bounds()
+        eps = max(cfg.target_gap, self._fraction.get(x, cfg.trial_gap_fraction) * (up[x] - lo[x]))
+        path: list[tuple[int, np.ndarray]] = []
+        for t in range(cfg.max_depth):
+            e = self.expand(x, b)
+            if e.upper - e.lower <= eps * self.gamma ** (-t):
+                break
+            a = int(np.argmax(e.q_lower))
+            i = np.flatnonzero(e.acts == a)
+            if i.size == 0:
+                break
+            i = int(i[0])
+            pz = e.prob[i] / e.prob[i].sum()
+            z = int(self._rng.choice(len(pz), p=pz))
+            path.append((x, b))
+            x, b = int(self.model.next_x[x, a]), e.succ[i, z]
+        for xb in reversed(path):
+            self.expand(*xb)
 
     def prune(self) -> None:
+        """Drops lower-bound vectors not needed at any sampled belief where their key can be optimal."""
         beliefs = np.vstack([self.b0[None]] + [np.atleast_2d(b) for b in self._beliefs[-20000:]])
-        self.lower.prune(beliefs)
+        beliefs = np.unique(np.round(beliefs, 12), axis=0)
+        self.lower.prune(beliefs, self.lower.relevant_keys(beliefs))
         self._last_prune = self.lower.n_vectors
 
     def solve(self, time_limit_s: float | None = None, progress=None) -> SolveResult:

@@ -26,6 +26,7 @@ import numpy as np
 from planning.pomdp import Momdp
 
 _CHUNK = 3_000_000  # elements per temporary block
+_SMALL = 20_000  # beliefs × points × Y below which every point is evaluated exactly
 _BIG = 1e300  # finite stand-in for "no value" (0·_BIG = 0, never NaN)
 
 
@@ -42,11 +43,10 @@ class UpperBound:
         self._n = 0
         cap = 64
         self._points = np.empty((cap, ny))
-        self._inv = np.empty((cap, ny))
-        self._pen = np.empty((cap, ny))
         self._vals = np.empty((cap, nx))
         self._gains = np.empty((cap, nx))
         self._qrows = np.empty((cap, len(self._rows)))  # rows·b_i
+        self._inv32 = np.empty((ny, cap), dtype=np.float32)  # 1/b_i(y), +inf where b_i(y) = 0
 
     @property
     def n_points(self) -> int:
@@ -63,28 +63,66 @@ class UpperBound:
             out = np.maximum(out, qb.max(axis=1))
         return np.minimum(out, np.einsum("ny,ny->n", b, self.corners[xs]))
 
-    def values(self, xs: np.ndarray, beliefs: np.ndarray) -> np.ndarray:
-        """V_U(x, b) for normalised beliefs (N, Y) at observed states xs (N,): (N,)."""
+    def _phi(self, b32: np.ndarray, lo: int, hi: int) -> np.ndarray:
+        """φ_i(b) for beliefs (N, Y) float32 and points lo…hi: (N, c) float64, never above the exact φ.
+
+        Computed in float32 one component at a time (fast, little memory), then shrunk by 1e-6
+        relative — more than float32 rounding — so every φ used is ≤ the exact ratio, which keeps
+        the bound valid (any φ' ∈ [0, φ_i(b)] gives a valid sawtooth value).
+        """
+        inv = self._inv32[:, lo:hi]  # (Y, c), +inf where b_i(y) = 0
+        phi = np.full((len(b32), hi - lo), np.inf, dtype=np.float32)
+        tmp = np.empty_like(phi)
+        with np.errstate(invalid="ignore"):
+            for y in range(b32.shape[1]):
+                np.multiply.outer(b32[:, y], inv[y], out=tmp)  # 0·inf = nan is skipped by fmin
+                np.fmin(phi, tmp, out=phi)
+        out = phi.astype(np.float64)
+        out *= 1.0 - 1e-6
+        return np.clip(out, 0.0, 1.0, out=out)
+
+    def values(self, xs: np.ndarray, beliefs: np.ndarray, top_k: int = 1) -> np.ndarray:
+        """V_U(x, b) for normalised beliefs (N, Y) at observed states xs (N,): (N,).
+
+        All points are screened with conservative float32 ratios; the ``top_k`` best of each
+        belief are then evaluated exactly, with the FIB-residual refinement (a min over fewer
+        valid bounds is still a valid bound).
+        """
         b = np.atleast_2d(beliefs)
         xs = np.broadcast_to(np.asarray(xs, dtype=np.int64), (len(b),))
         base = np.einsum("ny,ny->n", b, self.corners[xs])
         const = self._const[xs]
-        qb = np.where(self._member[xs], b @ self._rows.T, -_BIG) if len(self._rows) else np.zeros((len(b), 0))
-        out = np.minimum(base, np.maximum(const, qb.max(axis=1)) if qb.shape[1] else const)
+        nf = len(self._rows)
+        qb = np.where(self._member[xs], b @ self._rows.T, -_BIG) if nf else np.zeros((len(b), 0))
+        out = np.minimum(base, np.maximum(const, qb.max(axis=1)) if nf else const)
         n_p = self._n
         if not n_p:
             return out
-        nf = max(1, qb.shape[1])
-        step = max(1, _CHUNK // max(1, len(b) * max(self.model.n_y, nf)))
+        small = len(b) * n_p * self.model.n_y <= _SMALL
+        b32 = None if small else b.astype(np.float32)
+        step = n_p if small else max(1, _CHUNK // max(1, len(b)))
         for lo in range(0, n_p, step):
             hi = min(n_p, lo + step)
-            phi = (b[:, None, :] * self._inv[None, lo:hi] + self._pen[None, lo:hi]).min(axis=2)  # (N, c)
-            saw = base[:, None] + phi * self._gains[lo:hi][:, xs].T
-            resid = (1.0 - phi) * const[:, None]
-            if qb.shape[1]:
-                resid = np.maximum(resid, (qb[:, None, :] - phi[:, :, None] * self._qrows[None, lo:hi]).max(axis=2))
-            enh = phi * self._vals[lo:hi][:, xs].T + resid
-            out = np.minimum(out, np.minimum(saw, enh).min(axis=1))
+            if small:  # few points: evaluate every one exactly
+                idx = np.broadcast_to(np.arange(hi - lo), (len(b), hi - lo))
+            else:
+                saw = self._phi(b32, lo, hi) * self._gains[lo:hi][:, xs].T
+                saw += base[:, None]
+                k = min(top_k, hi - lo)
+                idx = np.argmin(saw, axis=1)[:, None] if k == 1 else np.argpartition(saw, k - 1, axis=1)[:, :k]
+            # Exact ratios (float64) for the k best candidates: precise values at and near points.
+            pk = self._points[lo:hi][idx]  # (N, k, Y)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                ratio = np.where(pk > 0, b[:, None, :] / pk, np.inf)
+            ph = np.clip(ratio.min(axis=2), 0.0, 1.0)  # (N, k)
+            exact = base[:, None] + ph * self._gains[lo:hi][idx, xs[:, None]]
+            out = np.minimum(out, exact.min(axis=1))
+            resid = (1.0 - ph) * const[:, None]
+            if nf:
+                qr = self._qrows[lo:hi][idx]  # (N, k, F)
+                resid = np.maximum(resid, (qb[:, None, :] - ph[:, :, None] * qr).max(axis=2))
+            enh = ph * self._vals[lo:hi][idx, xs[:, None]] + resid
+            out = np.minimum(out, enh.min(axis=1))
         return out
 
     def add(self, belief: np.ndarray, values: np.ndarray) -> None:
@@ -99,14 +137,14 @@ class UpperBound:
                 self._gains[:self._n] = np.minimum(self._vals[:self._n] - pts @ self.corners.T, 0.0)
             return
         if self._n == len(self._points):
-            self._points, self._inv, self._pen, self._vals, self._gains, self._qrows = (
-                np.vstack([a, np.empty_like(a)])
-                for a in (self._points, self._inv, self._pen, self._vals, self._gains, self._qrows))
+            self._points, self._vals, self._gains, self._qrows = (
+                np.vstack([a, np.empty_like(a)]) for a in (self._points, self._vals, self._gains, self._qrows))
+            self._inv32 = np.hstack([self._inv32, np.empty_like(self._inv32)])
         i = self._n
         pos = b > 0
         self._points[i] = b
-        self._inv[i] = np.where(pos, 1.0 / np.where(pos, b, 1.0), 0.0)
-        self._pen[i] = np.where(pos, 0.0, np.inf)
+        with np.errstate(divide="ignore"):
+            self._inv32[:, i] = np.where(pos, 1.0 / np.where(pos, b, 1.0), np.inf).astype(np.float32)
         self._vals[i] = v
         self._gains[i] = np.minimum(v - self.corners @ b, 0.0)
         self._qrows[i] = self._rows @ b
@@ -114,7 +152,7 @@ class UpperBound:
 
 
     def prune(self, keep: np.ndarray | None = None) -> int:
-        """Drops points that the other, newer points already bound as well (at their own belief).
+        """Drops points that the newer points already bound as well (at their own belief).
 
         Args:
             keep: (n_points,) bool of points never to drop (e.g. the roots'), optional.
@@ -127,25 +165,24 @@ class UpperBound:
             return 0
         drop = np.zeros(n, dtype=bool)
         pts = self._points[:n]
-        step = max(1, _CHUNK // max(1, n * self.model.n_y))
+        pts32 = pts.astype(np.float32)
+        step = max(1, _CHUNK // max(1, n * self.model.n_x))
         for lo in range(0, n, step):
             hi = min(n, lo + step)
-            b = pts[lo:hi]
-            phi = (b[:, None, :] * self._inv[None, :n] + self._pen[None, :n]).min(axis=2)  # (c, n)
-            newer = np.arange(n)[None, :] > np.arange(lo, hi)[:, None]
-            base = b @ self.corners.T  # (c, X)
+            phi = self._phi(pts32[lo:hi], 0, n)  # (c, n)
+            phi[np.arange(n)[None, :] <= np.arange(lo, hi)[:, None]] = 0.0  # only newer points count
+            base = pts[lo:hi] @ self.corners.T  # (c, X)
             # best value each point's belief gets from newer points, per observed state: (c, X)
-            others = np.where(newer[:, :, None], base[:, None, :] + phi[:, :, None] * self._gains[None, :n],
-                              np.inf).min(axis=1)
+            others = (base[:, None, :] + phi[:, :, None] * self._gains[None, :n]).min(axis=1)
             mine = self._vals[lo:hi]
-            useless = np.all((others <= mine + 1e-12 * (1.0 + np.abs(mine))) | (mine >= _BIG / 2), axis=1)
-            drop[lo:hi] = useless
+            drop[lo:hi] = np.all((others <= mine + 1e-12 * (1.0 + np.abs(mine))) | (mine >= _BIG / 2), axis=1)
         if keep is not None:
             drop &= ~np.asarray(keep, dtype=bool)[:n]
         kept = np.flatnonzero(~drop)
-        for name in ("_points", "_inv", "_pen", "_vals", "_gains", "_qrows"):
+        for name in ("_points", "_vals", "_gains", "_qrows"):
             arr = getattr(self, name)
             arr[:len(kept)] = arr[kept]
+        self._inv32[:, :len(kept)] = self._inv32[:, kept]
         self._n = len(kept)
         return int(drop.sum())
 
