@@ -108,3 +108,4 @@ def test_factory_and_errors(problem, nvp):
     other = default_problem(config=ProblemConfig(n_viewpoints=8, hypotheses=HypothesisConfig(n_yaw=4)))
     with pytest.raises(InputError):
         NvpPolicy(other, nvp.policy)
+

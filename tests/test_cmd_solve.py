@@ -1,0 +1,47 @@
+import json
+from pathlib import Path
+
+import pytest
+
+from launch_scripts.cli import main
+
+FIX = Path(__file__).parent / "fixtures" / "pomdp"
+
+
+def test_solve_tiger_json(capsys):
+    assert main(["solve", str(FIX / "tiger.pomdp"), "--json", "--time-limit", "10", "--target-gap", "0.01"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert {"lower_bound", "upper_bound", "time_s", "alpha_vectors"} <= set(out)
+    assert out["lower_bound"] >= 19.3 and out["upper_bound"] >= out["lower_bound"]
+    assert out["convention"] == "reward"
+
+
+def test_cost_files_report_costs(capsys):
+    assert main(["solve", str(FIX / "counts_rows.pomdp"), "--json", "--time-limit", "5"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["convention"] == "cost" and 0 <= out["lower_bound"] <= out["upper_bound"]
+
+
+def test_default_export_and_solve_the_export(capsys, tmp_path):
+    path = tmp_path / "default.pomdpx"
+    assert main(["solve", "--default", "--viewpoints", "8", "--yaws", "3", "--export-pomdpx", str(path)]) == 0
+    assert "synthetic" in capsys.readouterr().out and path.exists()
+    assert main(["solve", str(path), "--time-limit", "2", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["observed_states"] == 8 and out["hidden_states"] == 4 and out["lower_bound"] < 0
+
+
+def test_default_problem_says_its_model_is_synthetic(capsys, tmp_path):
+    pol = tmp_path / "p.npz"
+    assert main(["solve", "--default", "--viewpoints", "8", "--yaws", "3", "--time-limit", "1",
+                 "--policy-out", str(pol)]) == 0
+    text = capsys.readouterr().out
+    assert "synthetic" in text and "reward = -cost" in text and pol.exists()
+
+
+@pytest.mark.parametrize("argv", [["solve"], ["solve", "nope.pomdp"], ["solve", str(FIX / "bad_row_sum.pomdp")],
+                                  ["solve", str(FIX / "tiger.pomdp"), "--time-limit", "0"]])
+def test_bad_input_is_one_error_line(argv, capsys):
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("nvp solve: error:")
