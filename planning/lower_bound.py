@@ -38,6 +38,8 @@ class LowerBound:
         self._starts = np.zeros(max(k, 1), dtype=np.int64)
         init = self._initial_vectors()
         self.init_vectors = init
+        same = all(v.shape == init[0].shape and np.array_equal(v, init[0]) for v in init)
+        self._init_shared = init[0] if same else None
         for key in range(k):
             a, xn = int(model.key_action[key]), int(model.key_next[key])
             # "take a, then follow a known plan of x' whatever is observed": c = γ T_a α.
@@ -116,7 +118,9 @@ class LowerBound:
         m = self.model
         xs = np.asarray(xs, dtype=np.int64)
         cont = self.continuation(beliefs) if cont is None else cont
-        q = np.einsum("ny,nay->na", beliefs, m.reward[xs])
+        q = np.empty((len(beliefs), m.n_a))
+        for x, sel in _groups(xs):
+            q[sel] = beliefs[sel] @ m.reward[x].T
         keys = m.key_of[xs]
         q += np.where(keys >= 0, np.take_along_axis(cont, np.maximum(keys, 0), axis=1), 0.0) if cont.shape[1] else 0.0
         q[~m.available[xs]] = -np.inf
@@ -141,9 +145,11 @@ class LowerBound:
 
     def cheap_alpha(self, xs: np.ndarray, beliefs: np.ndarray) -> np.ndarray:
         """The best of the initial (search-free) vectors of each x at each belief: (N, Y)."""
+        if self._init_shared is not None:
+            vecs = self._init_shared
+            return vecs[np.argmax(beliefs @ vecs.T, axis=1)]
         out = np.empty((len(beliefs), self.model.n_y))
-        for x in np.unique(xs):
-            sel = np.flatnonzero(xs == x)
+        for x, sel in _groups(xs):
             vecs = self.init_vectors[int(x)]
             out[sel] = vecs[np.argmax(beliefs[sel] @ vecs.T, axis=1)]
         return out
@@ -192,6 +198,19 @@ class LowerBound:
         return removed
 
 
+def _groups(xs: np.ndarray):
+    """(value, indices) for each distinct value of xs, in order of first appearance of runs."""
+    xs = np.asarray(xs)
+    if len(xs) and np.all(xs == xs[0]):
+        yield int(xs[0]), slice(None)
+        return
+    order = np.argsort(xs, kind="stable")
+    vals, starts = np.unique(xs[order], return_index=True)
+    ends = np.append(starts[1:], len(xs))
+    for v, a, b in zip(vals, starts, ends):
+        yield int(v), order[a:b]
+
+
 def _adjoint(model: Momdp, a: int, v: np.ndarray) -> np.ndarray:
     """Σ_{y'} T_a(y, y') v(y'): the expectation of v after the hidden transition, (Y,)."""
     if model.transition is None or model.static_actions[a]:
@@ -207,6 +226,19 @@ def _prune_pointwise(vecs: np.ndarray) -> np.ndarray:
         if not dominated:
             keep.append(i)
     return vecs[keep]
+
+
+def _groups(xs: np.ndarray):
+    """(value, indices) for each distinct value of xs, in order of first appearance of runs."""
+    xs = np.asarray(xs)
+    if len(xs) and np.all(xs == xs[0]):
+        yield int(xs[0]), slice(None)
+        return
+    order = np.argsort(xs, kind="stable")
+    vals, starts = np.unique(xs[order], return_index=True)
+    ends = np.append(starts[1:], len(xs))
+    for v, a, b in zip(vals, starts, ends):
+        yield int(v), order[a:b]
 
 
 def _adjoint(model: Momdp, a: int, v: np.ndarray) -> np.ndarray:
