@@ -33,7 +33,6 @@ from robot.trajectory import time_parameterize
 
 require_ros()
 
-from geometry_msgs.msg import Point  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from rclpy.qos import DurabilityPolicy, QoSProfile  # noqa: E402
 from std_msgs.msg import ColorRGBA, String  # noqa: E402

@@ -315,8 +315,8 @@ class RosArm:
             if not self._cv.wait_for(lambda: self._latest is not None and self._latest_ns >= after,
                                      timeout=self.config.capture_timeout):
                 raise ArmConnectionError(
-                    f"no matching cloud and pose (same stamp) on {self.config.cloud_topic} and {self.config.pose_topic} "
-                    f"within {self.config.capture_timeout:g} s (dropped: {self.counts['bad_clouds']} clouds, "
+                    f"no matching cloud and pose (same stamp) on {self.config.cloud_topic} and "
+                    f"{self.config.pose_topic} within {self.config.capture_timeout:g} s (dropped: {self.counts['bad_clouds']} clouds, "
                     f"{self.counts['bad_poses']} poses)")
             return self._latest
 
