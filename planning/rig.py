@@ -61,6 +61,9 @@ class FreeCameraRig:
         self.pose = look_at_transform(self.pose[:3, 3], np.asarray(point, dtype=float))
         return RigMove(True, self.pose.copy())
 
+    def perceive(self, grid) -> None:
+        """A free camera needs no obstacle model."""
+
     def capture(self) -> Capture:
         self._clock += 1.0
         cloud = self.camera.render(self.scene, self.db, self.pose, self.rng)
@@ -113,3 +116,31 @@ class ArmRig:
 
     def capture(self) -> Capture:
         return self.arm.capture()
+
+    def perceive(self, grid) -> None:
+        """Plans around the objects perceived so far (boxes around their accumulated points);
+        the IK's MuJoCo model is rebuilt only when an object appears or grows by > 2 cm."""
+        boxes = perceived_boxes(grid)
+        sig = [(b.name, b.center, b.half_extents) for b in boxes]
+        old = getattr(self, "_sig", None)
+        if old is not None and len(old) == len(sig) and all(
+                a[0] == b[0] and np.all(np.abs(a[1] - b[1]) < 0.02) and np.all(np.abs(a[2] - b[2]) < 0.02)
+                for a, b in zip(old, sig)):
+            return
+        self._sig = sig
+        self.stack.set_perceived_obstacles(boxes)
+
+
+def perceived_boxes(grid, inflate: float = 0.02, min_points: int = 30) -> list:
+    """Axis-aligned boxes (inflated) around every object the occupancy grid holds."""
+    from robot.obstacles import BoxObstacle
+
+    boxes = []
+    for oid in grid.object_ids():
+        pts = grid.object_points(oid)
+        if len(pts) < min_points:
+            continue
+        lo, hi = pts.min(axis=0) - inflate, pts.max(axis=0) + inflate
+        lo[2] = max(lo[2], grid.table.height + 0.005)  # the table slab is an obstacle of its own
+        boxes.append(BoxObstacle(f"perceived_{oid}", (lo + hi) / 2, (hi - lo) / 2, np.eye(3)))
+    return boxes

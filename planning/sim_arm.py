@@ -9,8 +9,6 @@ against what it has perceived, which can miss hidden parts of objects).
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
 
 from nvp.scene import Scene
@@ -34,10 +32,12 @@ class SimulatedArm:
     joint_names = ARM_JOINTS
 
     def __init__(self, scene: Scene, db, camera, rng: np.random.Generator, q0: np.ndarray,
-                 robot: RobotConfig | None = None, check_collisions: bool = True):
+                 robot: RobotConfig | None = None, check_collisions: bool = True, gui: bool = False):
         self.scene, self.db, self.camera, self.rng = scene, db, camera, rng
         meshes = {o.name: db.mesh(o.name) for o in scene.objects}
-        self.world = PyBulletWorld(robot or RobotConfig(), scene, meshes)
+        from robot.world import WorldConfig
+
+        self.world = PyBulletWorld(robot or RobotConfig(), scene, meshes, WorldConfig(gui=gui))
         self.world.set_configuration(q0)
         self.check_collisions = check_collisions
         self.collisions = 0

@@ -1,0 +1,143 @@
+"""``nvp episode``: Algorithm 1 on the simulated PR2 (the README's main job)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+POLICIES = ("static", "random", "gmi", "nvp")
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "episode",
+        help="run a simulated PR2 episode (Algorithm 1) on a table-top scene",
+        description=(
+            "The wrist camera of the simulated PR2 explores a table, detects every object with the VP-Tree, "
+            "and for each one chooses views with the selected policy until it decides whether it is an object "
+            "of interest and in which orientation (ICP-refined pose). Models are trained and cached on first "
+            "use. Writes runs/<id>/episode.json and PNG figures (beliefs, viewsphere paths, the scene)."),
+    )
+    p.add_argument("--policy", default="nvp", help="view selection: static, random, gmi or nvp (default nvp)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the sensor noise and the policies")
+    p.add_argument("--scene", default="default",
+                   help="'default' (the embedded scene), 'tabletop:K' (the K-th tabletop set-up), "
+                        "'sim:K' (the K-th Table I scene) or a scene JSON file")
+    p.add_argument("--objects", type=Path, help="directory of object meshes (.ply/.obj/.stl/.dae) instead of the default database")
+    p.add_argument("--interest", help="objects of interest, comma-separated (default: handlebottle, or the first mesh of --objects)")
+    p.add_argument("--free-camera", action="store_true", help="move the camera exactly to viewpoints (no arm)")
+    p.add_argument("--rho", type=float, default=0.5, help="preferred viewsphere radius in metres (default 0.5)")
+    p.add_argument("--gui", action="store_true", help="show the simulated arm in pybullet's GUI")
+    p.add_argument("--quick", action="store_true",
+                   help="small models that train in seconds (smoke tests; a less accurate detector, 10-s solve)")
+    p.add_argument("--out", type=Path, help="output directory (default runs/episode-<time>)")
+    p.add_argument("--json", action="store_true", help="print the results summary as JSON on stdout")
+    p.set_defaults(func=run)
+
+
+def load_database(objects: Path | None, interest: str | None):
+    """The object database from the CLI options (clear errors for bad input)."""
+    from nvp.errors import InputError
+    from perception.objects import ObjectDatabase
+
+    if objects is not None:
+        if not objects.is_dir():
+            raise InputError(f"--objects {objects}: no such directory")
+        if not interest:
+            raise InputError("--objects needs --interest NAME[,NAME] (which of its meshes are of interest)")
+        return ObjectDatabase.from_directory(objects, interest)
+    return ObjectDatabase.default(interest or ("handlebottle",))
+
+
+def load_scene(spec: str, db):
+    from nvp.errors import InputError
+    from nvp.scene import Scene
+    from planning.scenes import default_scene, simulation_scenes, tabletop_scenes
+
+    if spec == "default":
+        return default_scene(db)
+    for prefix, make in (("tabletop:", lambda: tabletop_scenes(db)), ("sim:", lambda: [s.scene for s in simulation_scenes(db)])):
+        if spec.startswith(prefix):
+            scenes = make()
+            try:
+                k = int(spec[len(prefix):])
+            except ValueError:
+                raise InputError(f"--scene {spec}: expected {prefix}K with an integer K") from None
+            if not 0 <= k < len(scenes):
+                raise InputError(f"--scene {spec}: K must be in [0, {len(scenes) - 1}]")
+            return scenes[k]
+    scene = Scene.load(spec)
+    unknown = sorted({o.name for o in scene.objects} - set(db.names))
+    if unknown:
+        raise InputError(f"scene {spec} uses unknown objects {unknown}; known objects: {list(db.names)}")
+    return scene
+
+
+def detection_config(quick: bool):
+    from planning.detection_stack import DetectionConfig
+
+    if not quick:
+        return DetectionConfig()
+    from perception.pipeline import PerceptionConfig
+
+    return DetectionConfig(perception=PerceptionConfig.tiny(), solver_time_s=10.0)
+
+
+def run(args: argparse.Namespace) -> int:
+    import numpy as np
+    from tqdm import tqdm
+
+    from nvp.errors import InputError
+    from nvp.paths import runs_dir
+    from planning.camera_motion import RadiusConfig
+    from planning.detection_stack import load_detection_stack
+    from planning.episode import EpisodeConfig
+    from planning.episode_run import SimulationSetup, new_run_dir, simulate_episode, write_run
+
+    if args.policy not in POLICIES:
+        raise InputError(f"unknown policy '{args.policy}'; choose one of {', '.join(POLICIES)}")
+    if not np.isfinite(args.rho) or not 0.2 <= args.rho <= 1.5:
+        raise InputError(f"--rho must be between 0.2 and 1.5 m, got {args.rho}")
+    db = load_database(args.objects, args.interest)
+    scene = load_scene(args.scene, db)
+    stack = load_detection_stack(db, detection_config(args.quick), progress=True)
+    if args.policy == "nvp":
+        stack.ensure_solved(progress=True)
+    radii = RadiusConfig(rho=args.rho, rho_min=min(0.3, args.rho), rho_max=max(0.8, args.rho))
+    setup = SimulationSetup(use_arm=not args.free_camera, gui=args.gui, radii=radii)
+    config = EpisodeConfig(policy=args.policy, rho=args.rho)
+    bar = tqdm(desc=f"episode ({args.policy})", unit=" step", file=sys.stderr, disable=None)
+
+    def on_step(rec: dict) -> None:
+        bar.update(1)
+        if rec["kind"] == "decide":
+            bar.set_postfix_str(f"object {rec['object']}: {rec['decision']}")
+
+    try:
+        results, _ = simulate_episode(scene, stack, config, setup, args.seed, on_step=on_step)
+    finally:
+        bar.close()
+    out = args.out or new_run_dir(runs_dir())
+    meta = {"command": "nvp episode", "policy": args.policy, "seed": args.seed, "scene": args.scene,
+            "free_camera": args.free_camera, "quick": args.quick, "rho": args.rho, "database": db.source, "interest": list(db.interest),
+            "solver": stack.solve_info}
+    write_run(out, results, scene, stack, meta)
+    if args.json:
+        print(json.dumps({"run": str(out), "summary": results["summary"], "totals": results["totals"],
+                          "objects": [{k: o[k] for k in ("id", "decision", "truth", "measurements", "movement",
+                                                         "decision_cost", "total_cost")} for o in results["objects"]]},
+                         indent=2))
+        return 0
+    print(f"{'object':>6}  {'decision':<22} {'truth':<22} {'meas':>4} {'move':>6} {'decide':>6} {'total':>7}")
+    for o in results["objects"]:
+        truth = o["truth"]["hypothesis"] if o["truth"] else "-"
+        dc = "-" if o["decision_cost"] is None else f"{o['decision_cost']:.0f}"
+        print(f"{o['id']:>6}  {str(o['decision']):<22} {truth:<22} {o['measurements']:>4} {o['movement']:>6.2f} "
+              f"{dc:>6} {o['total_cost']:>7.2f}")
+    s, t = results["summary"], results["totals"]
+    print(f"{s['decided']} objects decided ({s['correct']} of {s['with_truth']} right), {s['missed']} not seen; "
+          f"total cost {t['total_cost']:.2f}; {s['wall_s']:.1f} s; stop: {s['stop_reason']}")
+    print(f"run: {out}/episode.json, beliefs.png, viewsphere_paths.png, scene.png")
+    return 0
