@@ -81,3 +81,12 @@ def test_flat_pomdp_is_a_momdp_with_one_observed_state():
     mo = read_pomdp(FIX / "tiger.pomdp").to_momdp()
     assert (mo.n_x, mo.n_y, mo.n_a, mo.n_z) == (1, 2, 3, 2)
     assert np.all(mo.next_x == 0) and mo.n_keys == 3
+
+
+def test_names_over_several_lines_with_comments_and_tabs():
+    m = read_pomdp(FIX / "multiline_names.pomdp")
+    assert m.states == ("good", "worn", "broken") and m.actions == ("wait", "fix")
+    assert m.observations == ("0", "1")
+    np.testing.assert_allclose(m.transition[0, 1], [0, 0.8, 0.2])
+    np.testing.assert_allclose(m.observation[0, 2], [0, 1])
+    np.testing.assert_allclose(m.reward, [[0, 0, -10], [-3, -3, -3]])  # costs → rewards
