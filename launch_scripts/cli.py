@@ -16,6 +16,7 @@ from typing import Sequence
 
 # Subcommand modules, in the order ``nvp --help`` lists them.
 COMMAND_MODULES = [
+    "launch_scripts.cmd_benchmark",
     "launch_scripts.cmd_episode",
     "launch_scripts.cmd_reachability",
     "launch_scripts.cmd_ros2",

@@ -37,20 +37,6 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
-def load_database(objects: Path | None, interest: str | None):
-    """The object database from the CLI options (clear errors for bad input)."""
-    from nvp.errors import InputError
-    from perception.objects import ObjectDatabase
-
-    if objects is not None:
-        if not objects.is_dir():
-            raise InputError(f"--objects {objects}: no such directory")
-        if not interest:
-            raise InputError("--objects needs --interest NAME[,NAME] (which of its meshes are of interest)")
-        return ObjectDatabase.from_directory(objects, interest)
-    return ObjectDatabase.default(interest or ("handlebottle",))
-
-
 def load_scene(spec: str, db):
     from nvp.errors import InputError
     from nvp.scene import Scene
@@ -75,16 +61,6 @@ def load_scene(spec: str, db):
     return scene
 
 
-def detection_config(quick: bool):
-    from planning.detection_stack import DetectionConfig
-
-    if not quick:
-        return DetectionConfig()
-    from perception.pipeline import PerceptionConfig
-
-    return DetectionConfig(perception=PerceptionConfig.tiny(), solver_time_s=10.0)
-
-
 def run(args: argparse.Namespace) -> int:
     import numpy as np
     from tqdm import tqdm
@@ -92,7 +68,7 @@ def run(args: argparse.Namespace) -> int:
     from nvp.errors import InputError
     from nvp.paths import runs_dir
     from planning.camera_motion import RadiusConfig
-    from planning.detection_stack import load_detection_stack
+    from planning.detection_stack import detection_config, load_detection_stack, open_database
     from planning.episode import EpisodeConfig
     from planning.episode_run import SimulationSetup, new_run_dir, simulate_episode, write_run
 
@@ -100,7 +76,7 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"unknown policy '{args.policy}'; choose one of {', '.join(POLICIES)}")
     if not np.isfinite(args.rho) or not 0.2 <= args.rho <= 1.5:
         raise InputError(f"--rho must be between 0.2 and 1.5 m, got {args.rho}")
-    db = load_database(args.objects, args.interest)
+    db = open_database(args.objects, args.interest)
     scene = load_scene(args.scene, db)
     stack = load_detection_stack(db, detection_config(args.quick), progress=True)
     if args.policy == "nvp":

@@ -119,3 +119,30 @@ def load_detection_stack(db, config: DetectionConfig | None = None, progress: bo
                                      config.discount, None, None, graph.path_length, tuple(hyps.labels),
                                      "perception", config.motion.g0)
     return DetectionStack(db, detector, model, hyps, dirs, problem, decision_cost_matrix(hyps, config.costs), config)
+
+
+def open_database(objects: str | None, interest: str | tuple[str, ...] | None):
+    """The object database: the shipped one, or a directory of meshes (clear errors for bad input)."""
+    from pathlib import Path
+
+    from nvp.errors import InputError
+    from perception.objects import ObjectDatabase
+
+    if objects is not None:
+        if not Path(objects).is_dir():
+            raise InputError(f"--objects {objects}: no such directory")
+        if not interest:
+            raise InputError("--objects needs --interest NAME[,NAME] (which of its meshes are of interest)")
+        return ObjectDatabase.from_directory(objects, interest)
+    return ObjectDatabase.default(interest or ("handlebottle",))
+
+
+def detection_config(quick: bool = False, n_roll: int = 1) -> DetectionConfig:
+    """The default configuration, or with ``quick`` small models that train in seconds (smoke tests)."""
+    if not quick:
+        return DetectionConfig(n_roll=n_roll)
+    return DetectionConfig(perception=PerceptionConfig.tiny(), n_roll=n_roll, solver_time_s=10.0)
+
+
+def database_and_config(objects: str | None, interest, quick: bool, n_roll: int = 1):
+    return open_database(objects, interest), detection_config(quick, n_roll)
