@@ -40,6 +40,7 @@ import numpy as np
 
 from nvp.errors import ConfigError, InputError
 from planning.alpha_policy import AlphaPolicy
+from planning.belief import normalize
 from planning.hypotheses import best_decision
 from planning.pomdp import ActiveDetectionPomdp
 
@@ -77,6 +78,14 @@ def _unvisited(problem: ActiveDetectionPomdp, visited: Collection[int], mask: np
     return ok
 
 
+def _belief(problem: ActiveDetectionPomdp, belief: np.ndarray) -> np.ndarray:
+    """The belief as a checked (M,) distribution (InputError for NaN, negative or mis-sized)."""
+    p = normalize(belief)
+    if p.shape != (problem.n_hypotheses,):
+        raise InputError(f"belief must have {problem.n_hypotheses} entries, got {p.shape[0]}")
+    return p
+
+
 def _decide_min_cost(problem: ActiveDetectionPomdp, belief: np.ndarray) -> Action:
     return Action("decide", best_decision(belief, problem.decision_cost)[0])
 
@@ -93,7 +102,7 @@ class StaticPolicy:
         pass
 
     def act(self, x, belief, visited, mask) -> Action:
-        return _decide_min_cost(self.problem, belief)
+        return _decide_min_cost(self.problem, _belief(self.problem, belief))
 
 
 class RandomWalkPolicy:
@@ -115,7 +124,7 @@ class RandomWalkPolicy:
         self.rng = rng
 
     def act(self, x, belief, visited, mask) -> Action:
-        p = np.asarray(belief, dtype=float)
+        p = _belief(self.problem, belief)
         if p.max() >= self.threshold:
             return Action("decide", int(np.argmax(p)))
         cand = np.flatnonzero(_unvisited(self.problem, visited, mask))
@@ -153,7 +162,7 @@ class GreedyMIPolicy:
         pass
 
     def act(self, x, belief, visited, mask) -> Action:
-        p = np.asarray(belief, dtype=float)
+        p = _belief(self.problem, belief)
         if p.max() >= self.threshold:
             return Action("decide", int(np.argmax(p)))
         ok = _unvisited(self.problem, visited, mask)
@@ -207,7 +216,7 @@ class NvpPolicy:
         if mask is not None and self.on_mask_change == "resolve" and not np.array_equal(allowed_x, self.problem.mask):
             pol = self._policy_for(allowed_x)
         allowed = np.concatenate([allowed_x, np.ones(self.problem.n_hypotheses, dtype=bool)])
-        a = pol.action(int(x), np.asarray(belief, dtype=float), allowed)
+        a = pol.action(int(x), _belief(self.problem, belief), allowed)
         return Action("move", a) if a < nx else Action("decide", a - nx)
 
 

@@ -105,6 +105,11 @@ def test_factory_and_errors(problem, nvp):
     with pytest.raises(InputError):
         StaticPolicy(problem).act(0, np.full(5, 0.2), set(), None) and RandomWalkPolicy(problem).act(
             0, np.full(5, 0.2), set(), np.ones(3, bool))
+    for pol in (StaticPolicy(problem), RandomWalkPolicy(problem), GreedyMIPolicy(problem), nvp):
+        with pytest.raises(InputError):
+            pol.act(0, np.array([0.5, np.nan, 0.5, 0.0, 0.0]), {0}, None)
+        with pytest.raises(InputError):
+            pol.act(0, np.full(3, 1 / 3), {0}, None)
     other = default_problem(config=ProblemConfig(n_viewpoints=8, hypotheses=HypothesisConfig(n_yaw=4)))
     with pytest.raises(InputError):
         NvpPolicy(other, nvp.policy)
