@@ -136,3 +136,43 @@ def test_solver_on_a_masked_problem_never_moves_to_masked_viewpoints():
 def test_bad_solver_config(kw):
     with pytest.raises(ConfigError):
         SolverConfig(**kw)
+
+
+def flat_grid_value(model, n_grid=2001, tol=1e-9, max_iter=5000):
+    """Value iteration on a grid of p = P(s₀) for a flat two-state POMDP (reward convention)."""
+    r = model.reward[0]  # (A, 2)
+    grid = np.linspace(0.0, 1.0, n_grid)
+    b = np.stack([grid, 1 - grid], axis=1)
+    v = np.full(n_grid, r.max() / (1 - model.discount))  # an upper bound to start from
+    for _ in range(max_iter):
+        q = []
+        for a in range(model.n_a):
+            pred = model.predict(a, b)  # (G, 2)
+            joint = pred[:, :, None] * model.observation[a][None]  # (G, 2, Z)
+            pz = joint.sum(axis=1)
+            post = np.where(pz > 0, joint[:, 0, :] / np.where(pz > 0, pz, 1), 0.5)
+            q.append(b @ r[a] + model.discount * (pz * np.interp(post, grid, v)).sum(axis=1))
+        new = np.max(q, axis=0)
+        if np.abs(new - v).max() < tol:
+            return grid, new
+        v = new
+    return grid, v
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_random_two_state_pomdps_with_dynamics_are_bracketed(seed):
+    from planning.pomdp import Momdp
+
+    rng = np.random.default_rng(seed)
+    na, nz = 3, 3
+    trans = rng.dirichlet(np.ones(2) * 2, size=(na, 2))
+    obs = rng.dirichlet(np.ones(nz), size=(na, 2))
+    rew = rng.uniform(-5, 5, size=(1, na, 2))
+    model = Momdp(rew, np.ones((1, na), bool), np.zeros((1, na), np.int64), obs, trans, 0.8, np.ones(1),
+                  np.array([0.3, 0.7]))
+    grid, v = flat_grid_value(model)
+    exact = float(np.interp(0.3, grid, v))
+    res = solve(model, SolverConfig(target_gap=1e-3, time_limit_s=30))
+    assert res.lower_bound <= exact + 1e-4
+    assert res.upper_bound >= exact - 1e-4
+    assert res.upper_bound - res.lower_bound <= 1e-3
