@@ -40,6 +40,9 @@ class LowerBound:
         self.init_vectors = init
         same = all(v.shape == init[0].shape and np.array_equal(v, init[0]) for v in init)
         self._init_shared = init[0] if same else None
+        uniform = bool(np.all(model.key_of == model.key_of[:1]) and np.all(model.available == model.available[:1]))
+        self._shared_keys = model.key_of[0].copy() if uniform else None
+        self._shared_avail = model.available[0].copy() if uniform else None
         for key in range(k):
             a, xn = int(model.key_action[key]), int(model.key_next[key])
             # "take a, then follow a known plan of x' whatever is observed": c = γ T_a α.
@@ -121,9 +124,18 @@ class LowerBound:
         q = np.empty((len(beliefs), m.n_a))
         for x, sel in _groups(xs):
             q[sel] = beliefs[sel] @ m.reward[x].T
-        keys = m.key_of[xs]
-        q += np.where(keys >= 0, np.take_along_axis(cont, np.maximum(keys, 0), axis=1), 0.0) if cont.shape[1] else 0.0
-        q[~m.available[xs]] = -np.inf
+        if not cont.shape[1]:
+            pass
+        elif self._shared_keys is not None:  # every observed state has the same keys and actions
+            cols = np.flatnonzero(self._shared_keys >= 0)
+            q[:, cols] += cont[:, self._shared_keys[cols]]
+        else:
+            keys = m.key_of[xs]
+            q += np.where(keys >= 0, np.take_along_axis(cont, np.maximum(keys, 0), axis=1), 0.0)
+        if self._shared_avail is not None:
+            q[:, ~self._shared_avail] = -np.inf
+        else:
+            q[~m.available[xs]] = -np.inf
         return q
 
     def values(self, xs: np.ndarray, beliefs: np.ndarray) -> np.ndarray:

@@ -107,18 +107,19 @@ class Solver:
             if not live.all():
                 prof = m.observation[acts].transpose(0, 2, 1).reshape(n * nz, ny)
                 choose[~live] = prof[~live] / np.maximum(prof[~live].sum(axis=1, keepdims=True), 1e-300)
-            alphas = np.empty((n * nz, ny))
+            succ = np.where(live[:, None], bu / np.where(live, p, 1.0)[:, None], 0.0)
+            alphas = self.lower.cheap_alpha(xs, choose)  # search-free plans (decide now, …)
+            vu = np.zeros(n * nz)
+            if live.any():
+                vu[live] = self.upper.fib(xs[live], succ[live])
+            # Where FIB equals a search-free plan's value both bounds are exact: nothing to search.
+            known = np.einsum("sy,sy->s", succ, alphas)
+            full &= vu > known + 1e-12 * (1.0 + np.abs(known))
             if full.any():
                 alphas[full] = self.lower.argmax_alpha(xs[full], choose[full])[1]
-            if not full.all():
-                alphas[~full] = self.lower.cheap_alpha(xs[~full], choose[~full])
+                vu[full] = self.upper.values(xs[full], succ[full])
+            vu *= p
             vl = np.einsum("sy,sy->s", bu, alphas)
-            succ = np.where(live[:, None], bu / np.where(live, p, 1.0)[:, None], 0.0)
-            vu = np.zeros(n * nz)
-            vu[full] = p[full] * self.upper.values(xs[full], succ[full])
-            part = live & ~full
-            if part.any():
-                vu[part] = p[part] * self.upper.fib(xs[part], succ[part])
             # New continuation vectors c_a(y) = γ Σ_{y'} T_a(y,y') Σ_z O_a(y',z) α_z(y').
             w = np.einsum("ayz,azy->ay", m.observation[acts], alphas.reshape(n, nz, ny))
             cvec = np.stack([_adjoint(m, int(a), w[i]) for i, a in enumerate(acts)]) * g
