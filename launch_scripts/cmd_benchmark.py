@@ -40,6 +40,26 @@ def register(sub: argparse._SubParsersAction) -> None:
     s.add_argument("--rho", type=float, default=0.5, help="viewsphere radius in metres (default 0.5)")
     _common(s, 50)
     s.set_defaults(func=run_simulation)
+    o = bsub.add_parser("orientation", help="accuracy of the orientation estimates (NVP + ICP, 25 hypotheses)",
+                        description=("The paper's orientation study: a watering can (6 yaws x 4 rolls + null = 25 "
+                                     "hypotheses), true yaw and roll over 0-360 deg in --step deg steps (pitch 0), NVP "
+                                     "then ICP; error by the quaternion metric. Default: the paper's 7.5 deg grid "
+                                     "(2304 orientations) once each. Writes results.jsonl, results.json, "
+                                     "summary.md and orientation.png (like the paper's Fig. 6)."))
+    o.add_argument("--step", type=float, default=7.5, help="grid step of true yaw and roll, degrees (default 7.5)")
+    o.add_argument("--rho", type=float, default=0.5, help="viewsphere radius in metres (default 0.5)")
+    _common(o, 1)
+    o.set_defaults(func=run_orientation)
+    t = bsub.add_parser("tabletop", help="Table II in simulation: cluttered tables, the full Algorithm 1 on the PR2",
+                        description=("12 table set-ups with 2 objects of interest and 8-10 others each; the "
+                                     "simulated PR2 explores each table and decides every object it sees (NVP). "
+                                     "Writes results.jsonl, results.json, table.md and study.png."))
+    t.add_argument("--setups", type=int, default=12, help="table set-ups (default 12)")
+    t.add_argument("--policy", default="nvp", help="view selection policy (default nvp)")
+    t.add_argument("--free-camera", action="store_true", help="a free camera instead of the arm")
+    t.add_argument("--rho", type=float, default=0.5, help="preferred viewsphere radius in metres (default 0.5)")
+    _common(t, 10)
+    t.set_defaults(func=run_tabletop)
     p.set_defaults(func=lambda a: (p.print_help(), 2)[1])
 
 
@@ -119,6 +139,90 @@ def run_simulation(args: argparse.Namespace) -> int:
     table = markdown_table(agg, title)
     atomic_write_text(out / "table.md", table)
     plot_study(agg, out / "study.png", "overall average total cost")
+    if args.json:
+        print(json.dumps(agg, indent=2))
+    else:
+        print(table)
+        print(f"results: {out}/results.json, table.md, study.png, results.jsonl")
+    return 0
+
+
+def run_orientation(args: argparse.Namespace) -> int:
+    from dataclasses import asdict, replace
+
+    from nvp.errors import InputError
+    from nvp.io import atomic_write_json, atomic_write_text
+    from planning.detection_stack import database_and_config, load_detection_stack
+    from planning.study_orientation import OrientationConfig, orientation_tasks, plot_orientation, summarize
+
+    if not 0 < args.step <= 180 or args.reps < 1 or args.workers < 1:
+        raise InputError("--step must be in (0, 180] degrees and --reps, --workers positive")
+    cfg = OrientationConfig(step_deg=args.step, reps=args.reps, interest=args.interest or "watercan", rho=args.rho,
+                            seed=args.seed, quick=args.quick,
+                            objects=None if args.objects is None else str(args.objects.resolve()))
+    db, dconfig = database_and_config(cfg.objects, cfg.interest, cfg.quick, cfg.n_roll)
+    dconfig = replace(dconfig, n_yaw=cfg.n_yaw)
+    out = _out_dir(args, "orientation")
+    _check_resume(out, {"study": "orientation", **asdict(cfg)}, args.resume)
+    stack = load_detection_stack(db, dconfig, progress=True)
+    stack.ensure_solved(progress=True)
+    records = _sweep(orientation_tasks(cfg), "planning.study_orientation:orientation_worker", out, args)
+    summary = summarize(records, cfg)
+    atomic_write_json(out / "results.json", {"summary": summary, "records": records})
+    plot_orientation(records, cfg, out / "orientation.png")
+    e, h = summary["orientation_error_deg"], summary["hypothesis_error_deg"]
+    text = (f"### Orientation study ({summary['episodes']} episodes, {cfg.step_deg}° grid, {cfg.reps} rep(s))\n\n"
+            f"- average orientation error after ICP: {e['mean']:.1f}° ± {e['ci95']:.1f}° (paper: 39°)\n"
+            f"- error of the decided hypothesis alone: {h['mean']:.1f}° ± {h['ci95']:.1f}°\n"
+            f"- watering can detected (class right): {summary['detected_percent']:.1f} %\n"
+            f"- average measurements {summary['mean_measurements']:.2f} (paper 2.85), movement "
+            f"{summary['mean_movement']:.2f} (paper 2.61)\n") if e["mean"] is not None else "no orientation estimates\n"
+    atomic_write_text(out / "summary.md", text)
+    if args.json:
+        print(json.dumps(summary, indent=2))
+    else:
+        print(text)
+        print(f"results: {out}/results.json, summary.md, orientation.png, results.jsonl")
+    return 0
+
+
+def run_tabletop(args: argparse.Namespace) -> int:
+    from dataclasses import asdict
+
+    from nvp.errors import InputError
+    from nvp.io import atomic_write_json, atomic_write_text
+    from planning.detection_stack import database_and_config, load_detection_stack
+    from planning.study_report import markdown_table, plot_study
+    from planning.study_simulation import METHODS
+    from planning.study_tabletop import TabletopConfig, aggregate_tabletop, tabletop_tasks
+
+    if args.policy not in METHODS:
+        raise InputError(f"unknown policy '{args.policy}'; choose one of {', '.join(METHODS)}")
+    if args.setups < 1 or args.reps < 1 or args.workers < 1:
+        raise InputError("--setups, --reps and --workers must be positive")
+    cfg = TabletopConfig(args.setups, args.reps, args.policy, args.rho, args.seed, args.quick,
+                         None if args.objects is None else str(args.objects.resolve()),
+                         args.interest or "handlebottle", args.free_camera)
+    db, dconfig = database_and_config(cfg.objects, cfg.interest, cfg.quick)
+    out = _out_dir(args, "tabletop")
+    _check_resume(out, {"study": "tabletop", **asdict(cfg)}, args.resume)
+    stack = load_detection_stack(db, dconfig, progress=True)
+    if cfg.method == "nvp":
+        stack.ensure_solved(progress=True)
+    records = _sweep(tabletop_tasks(cfg), "planning.study_tabletop:tabletop_worker", out, args)
+    agg = aggregate_tabletop(records, stack)
+    agg["config"] = asdict(cfg)
+    atomic_write_json(out / "results.json", agg)
+    table = markdown_table(agg, f"Cluttered tables: {cfg.setups} set-ups × {cfg.reps} repetitions, "
+                                f"{'free camera' if cfg.free_camera else 'simulated PR2'}, {cfg.method}")
+    table += (f"\nTrue positives (right class and yaw): {agg['true_positive_percent']:.1f} %, objects of interest "
+              f"detected (right class): {agg['class_detected_percent']:.1f} %, true negatives: "
+              f"{agg['true_negative_percent']:.1f} % (paper, real PR2: 76 %, -, 98 %); {agg['objects_evaluated']} "
+              f"objects evaluated, {agg['missed_objects']} never seen ({agg['missed_objects_of_interest']} of interest); "
+              f"table explored {100 * agg['mean_explored_fraction']:.0f} % on average; "
+              f"{agg['mean_episode_wall_s']:.0f} s per episode.\n") if agg["true_positive_percent"] is not None else ""
+    atomic_write_text(out / "table.md", table)
+    plot_study(agg, out / "study.png", "overall average total cost per object")
     if args.json:
         print(json.dumps(agg, indent=2))
     else:

@@ -10,6 +10,7 @@ problem, so later episodes start at once.
 
 from __future__ import annotations
 
+import sys
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -93,7 +94,7 @@ class DetectionStack:
             cfg = SolverConfig(time_limit_s=self.config.solver_time_s, target_gap=self.config.solver_target_gap)
             if progress:
                 print(f"nvp: the NVP policy for {self.problem.n_viewpoints} viewpoints × {self.problem.n_hypotheses} "
-                      f"hypotheses is solved once (≤ {cfg.time_limit_s:.0f} s) and cached", flush=True)
+                      f"hypotheses is solved once (≤ {cfg.time_limit_s:.0f} s) and cached", file=sys.stderr, flush=True)
             self.alpha = solve_cached(self.problem, cfg)
             self.solve_info = dict(self.alpha.meta or {})
         return self.alpha
