@@ -7,7 +7,7 @@ parameters (``-p NAME:=VALUE``); see docs/ros.md.
 
 Runners: ``probe`` (capture, one small wrist motion, capture, one placeholder decision — checks
 the whole interface) and ``episode`` (the episode loop, Algorithm 1, via
-``planning.episode.ros_runner(arm, reporter)`` once that exists).
+``planning.episode_run.ros_runner(arm, reporter)``).
 """
 
 from __future__ import annotations
@@ -24,24 +24,23 @@ RUNNERS = ("probe", "episode")
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--runner", choices=RUNNERS, default="probe",
-                   help="what to run against the arm (default probe; episode needs planning.episode)")
+                   help="what to run against the arm: probe (capture, move, decide) or episode (Algorithm 1; default probe)")
     p.add_argument("--result-json", type=Path, help="write the runner's result to this JSON file")
+    p.add_argument("--policy", default="nvp", help="episode runner: view selection policy (default nvp)")
+    p.add_argument("--quick", action="store_true", help="episode runner: small, fast-to-train models")
+    p.add_argument("--objects", help="episode runner: directory of object meshes (default: the shipped database)")
+    p.add_argument("--interest", help="episode runner: objects of interest (default handlebottle)")
     add_ros_arguments(p)
 
 
 def episode_runner(args: argparse.Namespace):
-    """The episode loop's runner ``(arm, reporter) -> result`` (planning.episode.ros_runner)."""
-    from nvp.errors import ConfigError
+    """The episode loop's runner ``(arm, reporter) -> result`` (``planning.episode_run.ros_runner``)."""
+    import functools
 
-    try:
-        from planning import episode
-    except ImportError as exc:
-        raise ConfigError(f"the episode loop (planning.episode) cannot be imported ({exc}); use --runner probe") \
-            from None
-    runner = getattr(episode, "ros_runner", None)
-    if runner is None:
-        raise ConfigError("planning.episode has no ros_runner(arm, reporter) yet; use --runner probe")
-    return runner
+    from planning.episode_run import ros_runner
+
+    return functools.partial(ros_runner, policy=args.policy, quick=args.quick, objects=args.objects,
+                             interest=args.interest)
 
 
 def run(args: argparse.Namespace) -> int:

@@ -165,9 +165,9 @@ def run_episode(rig, stack: DetectionStack, table: Table, config: EpisodeConfig 
             state_name = "evaluating" if tr.oid == current else (
                 "undecided" if tr.decided is None else
                 ("interest" if not stack.hypotheses[tr.decided].is_null else "not_interest"))
+            label = f"object {tr.oid}: " + ("?" if tr.decided is None else stack.hypotheses[tr.decided].label)
             out.append({"id": tr.oid, "centroid": grid.object_centroid(tr.oid).tolist(), "state": state_name,
-                        "label": None if tr.decided is None else stack.hypotheses[tr.decided].label,
-                        "pose": None if tr.pose is None else tr.pose.tolist()})
+                        "label": label, "pose": None if tr.pose is None else tr.pose.tolist()})
         reporter.markers(out)
 
     def track(oid: int) -> Track:

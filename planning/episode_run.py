@@ -92,3 +92,33 @@ def new_run_dir(root: Path, prefix: str = "episode") -> Path:
         out = root / f"{prefix}-{stamp}-{k}"
         k += 1
     return out
+
+
+def ros_runner(arm, reporter, policy: str = "nvp", quick: bool = False, objects: str | None = None,
+               interest: str | None = None, seed: int = 0, rho: float = 0.5) -> dict:
+    """Algorithm 1 against an arm on the ROS 2 wire (``robot.ros.ros_arm.RosArm``).
+
+    The planner knows the default table (its collision model plans around it and around the
+    objects it perceives); the truth is unknown, so the result has decisions but no costs of
+    decisions. Returns a JSON-ready dict (``executed``: every commanded motion completed).
+    """
+    from nvp.scene import Table
+    from planning.detection_stack import database_and_config, load_detection_stack
+
+    db, config = database_and_config(objects, interest, quick)
+    stack = load_detection_stack(db, config, progress=False)
+    if policy == "nvp":
+        stack.ensure_solved()
+    table = Table()
+    planner = build_arm_stack(Scene(table), radii=RadiusConfig(rho=rho))
+    rng = np.random.default_rng(seed)
+    try:
+        rig = ArmRig(arm, planner, rng)
+        log = run_episode(rig, stack, table, EpisodeConfig(policy=policy, rho=rho), rng, reporter)
+        results = episode_results(log, stack, None)
+    finally:
+        planner.close()
+    failed = [s for s in log.steps if s["kind"] in ("unreachable", "turn_failed") and "did not complete" in s.get("reason", "")]
+    return {"executed": not failed, "summary": results["summary"], "totals": results["totals"],
+            "decisions": [{"id": o["id"], "decision": o["decision"], "centroid": o["centroid"], "pose": o["pose"],
+                           "measurements": o["measurements"], "movement": o["movement"]} for o in results["objects"]]}

@@ -64,7 +64,8 @@ PARAMETERS = {
 }
 
 # Fig. 7 of the paper: yellow = under evaluation, green = of interest, red = not of interest.
-MARKER_COLORS = {"evaluating": (1.0, 0.85, 0.0), "interest": (0.0, 0.8, 0.0), "not_interest": (0.9, 0.0, 0.0)}
+MARKER_COLORS = {"evaluating": (1.0, 0.85, 0.0), "interest": (0.0, 0.8, 0.0), "not_interest": (0.9, 0.0, 0.0),
+                 "undecided": (0.6, 0.6, 0.6)}
 
 
 def _json_msg(data: Mapping[str, Any]) -> String:
@@ -106,7 +107,7 @@ class RosReporter:
 
         Args:
             objects: One dict per object: ``centroid`` (3,) world point, ``state`` (one of
-                "evaluating", "interest", "not_interest"), optional ``pose`` (4, 4) decided
+                "evaluating", "interest", "not_interest", "undecided"), optional ``pose`` (4, 4) decided
                 pose, ``label`` text and ``id`` (default: the position in the list).
         """
         self._markers.publish(markers_message(objects, self.world_frame, self.node.get_clock().now().to_msg()))
