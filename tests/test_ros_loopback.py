@@ -150,7 +150,7 @@ def test_demo_shuts_both_processes_down_on_sigint(tmp_path, procs):
 
     domain = fresh_domain_id()
     result = tmp_path / "result.json"
-    demo = start(["-m", "launch_scripts.cli", "ros2", "demo", "--domain-id", str(domain), "--keep-sim",
+    demo = start(["-m", "launch_scripts.cli", "ros2", "demo", "--runner", "probe", "--domain-id", str(domain), "--keep-sim",
                   "--result-json", str(result)], ros_env(domain), tmp_path / "demo.log")
     procs.append(demo)
     assert wait_until(lambda: read_json(result) is not None, 90.0), (tmp_path / "demo.log").read_text()
