@@ -23,8 +23,8 @@ RUNNERS = ("probe", "episode")
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--runner", choices=RUNNERS, default="probe",
-                   help="what to run against the arm: probe (capture, move, decide) or episode (Algorithm 1; default probe)")
+    p.add_argument("--runner", choices=RUNNERS, default="episode",
+                   help="what to run against the arm: episode (Algorithm 1, default) or probe (capture, move, decide)")
     p.add_argument("--result-json", type=Path, help="write the runner's result to this JSON file")
     p.add_argument("--policy", default="nvp", help="episode runner: view selection policy (default nvp)")
     p.add_argument("--quick", action="store_true", help="episode runner: small, fast-to-train models")
