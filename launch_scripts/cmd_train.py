@@ -17,19 +17,25 @@ def register(subparsers) -> None:
             "VP-Tree, builds the nominal observation model h°(z | v, c, ψ) on the 128 fine viewpoints, "
             "and evaluates the detector on fresh renders from the fine viewpoints (none of them a "
             "template viewpoint): clean, noisy (σ = 0.5 cm) and at the viewing radii the arm can reach. "
-            "Artefacts are cached by configuration hash; a second run only evaluates."),
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+            "Artefacts are cached by configuration hash; a second run only evaluates."))
     p.add_argument("--objects", metavar="DIR", help="directory of .ply/.obj/.stl/.dae meshes (metres) "
                    "instead of the shipped database")
     p.add_argument("--interest", metavar="NAME[,NAME]", default=None,
                    help="objects of interest I (default: handlebottle,watercan for the shipped database; "
                         "required with --objects)")
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
-    p.add_argument("--workers", type=int, default=0, help="worker processes (0 = all cores)")
-    p.add_argument("--seed", type=int, default=0, help="training seed")
+    p.add_argument("--workers", type=int, default=0, help="worker processes (default 0 = all cores)")
+    p.add_argument("--seed", type=int, default=0, help="training seed (default 0)")
     p.add_argument("--tiny", action="store_true", help="a tiny configuration (12 templates, 16 fine views, "
                    "2 renders) for a quick check")
-    p.add_argument("--eval-views", type=int, default=128, help="fine viewpoints used by the evaluation")
+    p.add_argument("--branching", type=int, default=None,
+                   help="VP-Tree branching: 0 = |D| with one initial centre per model (the paper's text), "
+                        "k ≥ 2 = k-means++ with k children (default 16, the authors' code)")
+    p.add_argument("--levels", type=int, default=None, help="VP-Tree levels (default 5)")
+    p.add_argument("--template-sigmas", metavar="S[,S]", default=None,
+                   help="template noise copies σ in metres (default 0,0.005,0.01)")
+    p.add_argument("--vptree-only", action="store_true", help="skip the observation model (detector studies)")
+    p.add_argument("--eval-views", type=int, default=128, help="fine viewpoints used by the evaluation (default all 128)")
     p.add_argument("--no-eval", action="store_true", help="train only, skip the accuracy evaluation")
     p.add_argument("--force", action="store_true", help="retrain even if a cached artefact exists")
     p.add_argument("--report", metavar="DIR", help="also write the detector report (figures and "
@@ -58,13 +64,27 @@ def run(args) -> int:
     from dataclasses import replace
 
     cfg = replace(cfg, seed=args.seed)
+    if args.branching is not None or args.levels is not None:
+        cfg = replace(cfg, vptree=replace(cfg.vptree, branching=cfg.vptree.branching if args.branching is None
+                                          else args.branching, levels=args.levels or cfg.vptree.levels))
+    if args.template_sigmas:
+        try:
+            sig = tuple(float(s) for s in args.template_sigmas.split(","))
+        except ValueError:
+            raise InputError(f"--template-sigmas: not a list of numbers: {args.template_sigmas!r}") from None
+        if any(not (0 <= s < 0.1) for s in sig):
+            raise InputError("--template-sigmas: each σ must be in [0, 0.1) metres")
+        cfg = replace(cfg, templates=replace(cfg.templates, noise_sigmas=sig))
+    if args.vptree_only and args.report:
+        raise InputError("--report needs the observation model; drop --vptree-only")
     progress = not args.json and sys.stderr.isatty()
     if args.force:
         folder = cache_dir("perception")
         for path in (folder / f"vptree-{tree_key(db, cfg)}.npz", folder / f"obsmodel-{model_key(db, cfg)}.npz"):
             path.unlink(missing_ok=True)
     t0 = time.perf_counter()
-    tree, model, info = load_or_train(db, cfg, progress=progress, workers=args.workers, with_info=True)
+    tree, model, info = load_or_train(db, cfg, progress=progress, workers=args.workers, with_info=True,
+                                      vptree_only=args.vptree_only)
     train_s = time.perf_counter() - t0
     out = {
         "database": {"source": db.source, "models": list(db.names), "interest": list(db.interest)},
@@ -73,8 +93,8 @@ def run(args) -> int:
         "template_noise_sigmas": list(cfg.templates.noise_sigmas),
         "vptree": {"branching": cfg.vptree.branching or len(db.names), "levels": cfg.vptree.levels,
                    "nodes": tree.n_nodes},
-        "n_observations": model.n_observations,
-        "occlusion_states": len(model.occlusion_states),
+        "n_observations": None if model is None else model.n_observations,
+        "occlusion_states": None if model is None else len(model.occlusion_states),
         "train_s": round(train_s, 2),
         "vptree_s": round(info.tree_s, 2),
         "observation_model_s": round(info.model_s, 2),
@@ -107,7 +127,8 @@ def _summary(out: dict) -> str:
         f"σ = {', '.join(f'{100 * s:g}' for s in out['template_noise_sigmas'])} cm)",
         f"VP-Tree: branching {out['vptree']['branching']}, {out['vptree']['levels']} levels, "
         f"{out['vptree']['nodes']} nodes",
-        f"observation model: |Z| = {out['n_observations']}, |Ψ| = {out['occlusion_states']}",
+        f"observation model: |Z| = {out['n_observations']}, |Ψ| = {out['occlusion_states']}"
+        if out["n_observations"] else "observation model: skipped (--vptree-only)",
         f"training: {out['train_s']:.1f} s (VP-Tree {out['vptree_s']:.1f} s"
         f"{', cached' if out['cached']['vptree'] else ''}; observation model {out['observation_model_s']:.1f} s"
         f"{', cached' if out['cached']['observation_model'] else ''})",

@@ -72,7 +72,7 @@ def model_key(db: ObjectDatabase, cfg: PerceptionConfig) -> str:
 
 
 def load_or_train(db: ObjectDatabase, config: PerceptionConfig | None = None, seed: int | None = None,
-                  progress: bool = True, workers: int = 0, with_info: bool = False):
+                  progress: bool = True, workers: int = 0, with_info: bool = False, vptree_only: bool = False):
     """The trained VP-Tree and observation model of ``db``, cached by configuration hash.
 
     Args:
@@ -82,6 +82,7 @@ def load_or_train(db: ObjectDatabase, config: PerceptionConfig | None = None, se
         progress: Show tqdm progress bars while training.
         workers: Processes for training (0 = all cores).
         with_info: Also return a :class:`TrainingInfo`.
+        vptree_only: Skip the observation model (returned as None); for detector studies.
 
     Returns:
         (VPTree, ObservationModel), or (VPTree, ObservationModel, TrainingInfo) with ``with_info``.
@@ -107,6 +108,9 @@ def load_or_train(db: ObjectDatabase, config: PerceptionConfig | None = None, se
 
     t0 = time.perf_counter()
     model, model_cached = None, False
+    if vptree_only:
+        info = TrainingInfo(tree_cached, False, tree_s, 0.0, str(tree_path), "")
+        return (tree, None, info) if with_info else (tree, None)
     if model_path.exists():
         try:
             model, model_cached = ObservationModel.load(model_path, expected_key=mk), True
