@@ -212,7 +212,7 @@ class Solver:
         else:
             self._sarsop_trial()
         self.trials += 1
-        if self.lower.n_vectors > cfg.prune_growth * max(self._last_prune, 1):
+        if self.lower.n_vectors > cfg.prune_growth * max(self._last_prune, 64):
             self.prune()
         if self.upper._n > 2 * self._last_upper_prune:
             self.upper.prune()
@@ -291,7 +291,7 @@ class Solver:
 
     def prune(self) -> None:
         """Drops lower-bound vectors not needed at any sampled belief where their key can be optimal."""
-        beliefs = np.vstack([self.b0[None]] + [np.atleast_2d(b) for b in self._beliefs[-20000:]])
+        beliefs = np.vstack([self.b0[None], np.asarray(self._beliefs[-20000:]).reshape(-1, self.model.n_y)])
         beliefs = np.unique(np.round(beliefs, 12), axis=0)
         self.lower.prune(beliefs, self.lower.relevant_keys(beliefs))
         self._last_prune = self.lower.n_vectors
