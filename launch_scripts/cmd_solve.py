@@ -113,7 +113,8 @@ def run(args: argparse.Namespace) -> int:
     res = solver.solve(progress=progress)
     if bar is not None:
         bar.close()
-    sign = model.value_sign
+    # Files are reported in their own convention; the active-detection problem as reward = −cost.
+    sign = 1.0 if problem is not None else model.value_sign
     summary = res.summary(sign)
     summary.update({"problem": name, "convention": "reward" if sign > 0 else "cost", "discount": model.discount,
                     "observed_states": model.n_x, "hidden_states": model.n_y, "actions": model.n_a,

@@ -37,6 +37,9 @@ def test_default_problem_says_its_model_is_synthetic(capsys, tmp_path):
                  "--policy-out", str(pol)]) == 0
     text = capsys.readouterr().out
     assert "synthetic" in text and "reward = -cost" in text and pol.exists()
+    lower = float(next(line.split()[-1] for line in text.splitlines() if line.startswith("lower bound")))
+    upper = float(next(line.split()[-1] for line in text.splitlines() if line.startswith("upper bound")))
+    assert lower <= upper < 0  # rewards are minus costs
 
 
 @pytest.mark.parametrize("argv", [["solve"], ["solve", "nope.pomdp"], ["solve", str(FIX / "bad_row_sum.pomdp")],
