@@ -56,6 +56,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"bench: running {name} ...", file=sys.stderr, flush=True)
         module = importlib.import_module(f"bench.bench_{name}")
         body = module.run()
+        # Re-read just before writing, so a benchmark run elsewhere meanwhile keeps its section.
+        sections = read_sections(DOC.read_text()) if DOC.exists() else {}
         sections[name] = stamp + body.strip() + "\n"
         out = HEADER + "".join(f"\n<!-- bench:{k} -->\n{v}<!-- /bench:{k} -->\n" for k, v in sorted(sections.items()))
         atomic_write_text(DOC, out)
