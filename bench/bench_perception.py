@@ -54,9 +54,16 @@ def run() -> str:
     with tempfile.TemporaryDirectory() as tmp:
         os.environ["NVP_CACHE_DIR"] = tmp
         try:
+            import resource
+
+            cpu0 = resource.getrusage(resource.RUSAGE_CHILDREN)
+            load0 = os.getloadavg()[0]
             t0 = time.perf_counter()
             tree, model, info = load_or_train(db, cfg, progress=False, workers=0, with_info=True)
             total_train = time.perf_counter() - t0
+            cpu1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+            worker_cpu = (cpu1.ru_utime - cpu0.ru_utime) + (cpu1.ru_stime - cpu0.ru_stime)
+            load1 = os.getloadavg()[0]
         finally:
             if saved is None:
                 os.environ.pop("NVP_CACHE_DIR", None)
@@ -126,6 +133,10 @@ def run() -> str:
               f"| observation model h° | {info.model_s:.1f} s | ≤ 600 s | "
               f"{'yes' if info.model_s <= TARGETS['model_train'] else '**no**'} |",
               f"| total | {total_train:.1f} s | | |", "",
+              f"The worker processes used {worker_cpu:.0f} CPU-seconds in all, i.e. "
+              f"{worker_cpu / 2:.0f} s of wall time on two otherwise idle cores; the 1-minute load average "
+              f"was {load0:.1f} before and {load1:.1f} after training (other jobs share these 2 cores, so the "
+              "wall times above can exceed that).", "",
               f"Peak memory of the training run: {rss_self:.0f} MiB (main process), {rss_children:.0f} MiB "
               f"(largest worker process)."]
     return "\n".join(lines) + "\n"

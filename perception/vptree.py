@@ -30,6 +30,7 @@ Interface::
 from __future__ import annotations
 
 import json
+import warnings
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Sequence
@@ -150,8 +151,10 @@ class VPTree:
                 init = _initial_centres(X[fit], feat_model[fit], k, cfg.branching == 0, rng)
                 if init is None:
                     continue
-                cent, _ = kmeans2(X[fit].astype(np.float64), init.astype(np.float64), iter=cfg.kmeans_iterations,
-                                  minit="matrix", missing="warn", seed=rng)
+                with warnings.catch_warnings():  # an empty cluster keeps its centre; unused ones are dropped
+                    warnings.filterwarnings("ignore", message="One of the clusters is empty")
+                    cent, _ = kmeans2(X[fit].astype(np.float64), init.astype(np.float64),
+                                      iter=cfg.kmeans_iterations, minit="matrix", missing="warn", seed=rng)
                 label, _ = vq(X[idx].astype(np.float64), cent)
                 used = np.unique(label)
                 if len(used) < 2:
