@@ -74,7 +74,7 @@ setup() {
 cmd=${1:-demo}; [ $# -gt 0 ] && shift
 case "$cmd" in
   setup) setup ;;
-  demo)  setup; exec "$VENV/bin/nvp" reachability "$@" ;;
+  demo)  setup; exec "$VENV/bin/nvp" episode "$@" ;;
   test)  setup; exec "$VENV/bin/python" -m pytest "$@" ;;
   bench) setup; exec "$VENV/bin/python" -m bench "$@" ;;
   *) say "unknown command '$cmd' (use demo, test, bench or setup)"; exit 2 ;;
