@@ -201,7 +201,8 @@ def run_episode(rig, stack: DetectionStack, table: Table, config: EpisodeConfig 
         emit(_step_record(state["t"], kind, rig, object=tr.oid, rho=rho, viewpoint=v, z=obs.z, psi=int(obs.psi),
                           model=obs.model, template_view=obs.template_view, score=round(float(obs.score), 5),
                           points=int(obs.n_points), informative=bool(informative),
-                          belief=tr.belief.round(6).tolist(), measure_s=round(time.perf_counter() - t0, 4)))
+                          belief=tr.belief.round(6).tolist(), measurements=tr.measurements,
+                          movement=round(tr.movement, 6), measure_s=round(time.perf_counter() - t0, 4)))
         if tr.oid not in queued and tr.decided is None:
             queued.add(tr.oid)
             heapq.heappush(queue, (-(1.0 - tr.belief[stack.hypotheses.null_index]), tr.oid, tr.oid))
@@ -313,17 +314,20 @@ def run_episode(rig, stack: DetectionStack, table: Table, config: EpisodeConfig 
                 current = None
                 continue
             centroid = grid.object_centroid(current)
+            t_move = time.perf_counter()
             move = rig.move_to_viewpoint(centroid, dirs[action.index], config.rho)
+            move_s = round(time.perf_counter() - t_move, 4)
             state["joint"] += move.joint_path_length
             if not move.success:
                 tr.mask[action.index] = False
                 tr.unreachable.append(int(action.index))
                 emit(_step_record(it, "unreachable", rig, object=current, viewpoint=int(action.index),
-                                  reason=move.reason))
+                                  reason=move.reason, move_s=move_s))
                 continue
             tr.movement += float(gcd[tr.viewpoint, action.index])
-            emit(_step_record(it, "move", rig, object=current, viewpoint=int(action.index), rho=move.radius,
-                              joint_path_length=move.joint_path_length, radii_tried=list(move.radii_tried)))
+            emit(_step_record(it, "move", rig, object=current, action=f"move to viewpoint {action.index}",
+                              viewpoint=int(action.index), rho=move.radius, joint_path_length=move.joint_path_length,
+                              radii_tried=list(move.radii_tried), movement=round(tr.movement, 6), move_s=move_s))
             moved = True
         if not moved:
             break
