@@ -21,8 +21,7 @@ def default_problem(observation_h: np.ndarray | None = None, n_yaw: int = 6, n_r
                     n_viewpoints: int = 42, synthetic_seed: int = 0, **kwargs):
     """The default active-detection problem (see :func:`planning.problem.default_problem`).
 
-    Until the perception layer's observation model exists the model is the seeded synthetic
-    one; pass ``observation_h`` (X, M, Z) to use a real one.
+    Without ``observation_h`` (X, M, Z) the model is the seeded synthetic one.
     """
     from dataclasses import replace
 
@@ -50,6 +49,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--yaws", type=int, default=6, help="default problem: yaw bins (6)")
     p.add_argument("--rolls", type=int, default=1, help="default problem: roll bins (1)")
     p.add_argument("--viewpoints", type=int, default=42, help="default problem: planning viewpoints (42)")
+    p.add_argument("--model", choices=("perception", "synthetic"), default="perception",
+                   help="default problem: the observation model — the trained detector's (trained and cached "
+                        "on first use, as for nvp episode) or the seeded synthetic one (default perception)")
     p.add_argument("--synthetic-seed", type=int, default=0, help="default problem: seed of the synthetic model")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
@@ -61,7 +63,16 @@ def _load(args):
     if args.default == bool(args.file):
         raise InputError("give either a problem FILE or --default")
     if args.default:
-        problem = default_problem(n_yaw=args.yaws, n_roll=args.rolls, n_viewpoints=args.viewpoints,
+        h = None
+        if args.model == "perception":
+            from dataclasses import replace
+
+            from planning.detection_stack import database_and_config, load_detection_stack
+
+            db, cfg = database_and_config(None, None, False, args.rolls)
+            cfg = replace(cfg, n_yaw=args.yaws, n_viewpoints=args.viewpoints)
+            h = load_detection_stack(db, cfg, progress=not args.quiet).problem.h
+        problem = default_problem(h, n_yaw=args.yaws, n_roll=args.rolls, n_viewpoints=args.viewpoints,
                                   synthetic_seed=args.synthetic_seed)
         return problem, problem.to_momdp(), "default active-detection problem"
     if args.export_pomdpx:

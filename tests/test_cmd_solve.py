@@ -24,7 +24,7 @@ def test_cost_files_report_costs(capsys):
 
 def test_default_export_and_solve_the_export(capsys, tmp_path):
     path = tmp_path / "default.pomdpx"
-    assert main(["solve", "--default", "--viewpoints", "8", "--yaws", "3", "--export-pomdpx", str(path)]) == 0
+    assert main(["solve", "--default", "--model", "synthetic", "--viewpoints", "8", "--yaws", "3", "--export-pomdpx", str(path)]) == 0
     assert "synthetic" in capsys.readouterr().out and path.exists()
     assert main(["solve", str(path), "--time-limit", "2", "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
@@ -33,7 +33,7 @@ def test_default_export_and_solve_the_export(capsys, tmp_path):
 
 def test_default_problem_says_its_model_is_synthetic(capsys, tmp_path):
     pol = tmp_path / "p.npz"
-    assert main(["solve", "--default", "--viewpoints", "8", "--yaws", "3", "--time-limit", "1",
+    assert main(["solve", "--default", "--model", "synthetic", "--viewpoints", "8", "--yaws", "3", "--time-limit", "1",
                  "--policy-out", str(pol)]) == 0
     text = capsys.readouterr().out
     assert "synthetic" in text and "reward = -cost" in text and pol.exists()
