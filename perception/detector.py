@@ -31,7 +31,7 @@ import numpy as np
 
 from nvp.errors import InputError
 from nvp.geometry import look_at_rotation
-from perception.features import FeatureConfig, clean_points, extract_features
+from perception.features import FeatureConfig, clean_points, extract_features, voxel_downsample
 from perception.observation_model import observation_index
 from perception.occlusion import FULL, OcclusionConfig, occlusion_state
 from perception.vptree import VPTree
@@ -117,6 +117,8 @@ class Detector:
         n = len(pc)
         if n == 0:
             return self._none(0)
+        if self.occlusion.voxel_size == self.features.voxel_size:
+            pc = voxel_downsample(pc, self.features.voxel_size)  # one grid serves both (same counts)
         psi = occlusion_state(pc, self.occlusion)
         if psi == FULL:
             return self._none(n)

@@ -68,8 +68,10 @@ def _occupied(points: np.ndarray, voxel: float) -> np.ndarray:
     """(M, 3) one representative point per occupied voxel."""
     if len(points) == 0 or voxel <= 0:
         return points
-    cells = np.floor(points / voxel).astype(np.int64)
-    _, first = np.unique(cells, axis=0, return_index=True)
+    c = np.floor(points / voxel).astype(np.int64)
+    c -= c.min(axis=0)
+    keys = (c[:, 0] << 42) | (c[:, 1] << 21) | c[:, 2]
+    _, first = np.unique(keys, return_index=True)
     return points[first]
 
 

@@ -40,7 +40,7 @@ class TemplateConfig:
         n_views: G, template viewpoints (near-uniform on the whole sphere).
         radius: ρ of the template viewsphere, metres (paper: 1 m).
         noise_sigmas: One entry per viewpoint per σ (metres); 0 = a clean render. Noisy
-            copies make the tree robust to noise (1 cm: 57 % → 85 % accuracy, measured).
+            copies make the tree robust to noise (σ = 0.5 cm queries: 78 % → 88 %, docs/perception.md).
     """
 
     n_views: int = 48

@@ -103,6 +103,7 @@ class VPTree:
         self.n_views = int(n_views)
         self.config = config
         self.key = key
+        self._center_sq: np.ndarray | None = None
 
     # ------------------------------------------------------------------ training
     @staticmethod
@@ -195,26 +196,29 @@ class VPTree:
         return tree
 
     # ------------------------------------------------------------------ querying
-    def paths(self, descriptors: np.ndarray) -> np.ndarray:
+    def paths(self, descriptors: np.ndarray, batch: int = 8192) -> np.ndarray:
         """(F, levels) node ids visited by each feature below the root (-1 past a leaf)."""
         X = np.asarray(descriptors, dtype=np.float32)
+        if len(X) > batch:  # bounds the (F, K, 33) distance array
+            return np.vstack([self.paths(X[s:s + batch], batch) for s in range(0, len(X), batch)])
         out = np.full((len(X), self.config.levels), -1, np.int64)
+        if self._center_sq is None:
+            self._center_sq = np.einsum("ij,ij->i", self.centers, self.centers)
+        a = np.arange(len(X))
         cur = np.zeros(len(X), np.int64)
-        alive = np.ones(len(X), bool)
         for level in range(self.config.levels):
-            ch = self.children[cur]                      # (F, K)
-            has = ch >= 0
-            alive &= has[:, 0]
-            if not alive.any():
+            ch = self.children[cur]                      # (A, K) children of each live feature
+            live = ch[:, 0] >= 0
+            if not live.all():
+                a, cur, ch = a[live], cur[live], ch[live]
+            if len(a) == 0:
                 break
-            a = np.flatnonzero(alive)
-            cha = ch[a]
-            c = self.centers[np.maximum(cha, 0)]         # (A, K, 33)
-            d = ((c - X[a, None, :]) ** 2).sum(axis=2)
-            d[cha < 0] = np.inf
-            best = cha[np.arange(len(a)), np.argmin(d, axis=1)]
-            cur[a] = best
-            out[a, level] = best
+            safe = np.maximum(ch, 0)
+            # ‖c − x‖² − ‖x‖² = ‖c‖² − 2 c·x  (the ‖x‖² term does not change the argmin)
+            d = self._center_sq[safe] - 2.0 * np.einsum("akd,ad->ak", self.centers[safe], X[a])
+            d[ch < 0] = np.inf
+            cur = ch[np.arange(len(a)), np.argmin(d, axis=1)]
+            out[a, level] = cur
         return out
 
     def query_descriptor(self, descriptors: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
@@ -225,8 +229,9 @@ class VPTree:
         p = p[p >= 0]
         if len(p) == 0:
             return None
-        nodes, counts = np.unique(p, return_counts=True)
-        q = counts * self.weights[nodes]
+        counts = np.bincount(p, minlength=self.n_nodes)
+        nodes = np.flatnonzero(counts)
+        q = counts[nodes] * self.weights[nodes]
         total = q.sum()
         if total <= 0.0:
             return None
