@@ -101,11 +101,24 @@ def _sweep(tasks, worker: str, out: Path, args) -> list[dict]:
         bar.close()
 
 
+def _finish(args, out: Path, data: dict, text: str, text_name: str, figure: str) -> int:
+    """Writes results.json and the Markdown, prints JSON (``--json``) or the Markdown."""
+    from nvp.io import atomic_write_json, atomic_write_text
+
+    atomic_write_json(out / "results.json", data)
+    atomic_write_text(out / text_name, text)
+    if args.json:
+        print(json.dumps(data.get("summary", data), indent=2))
+    else:
+        print(text)
+        print(f"results: {out}/results.json, {text_name}, {figure}, results.jsonl")
+    return 0
+
+
 def run_simulation(args: argparse.Namespace) -> int:
     from dataclasses import asdict
 
     from nvp.errors import InputError
-    from nvp.io import atomic_write_json, atomic_write_text
     from planning.detection_stack import database_and_config, load_detection_stack
     from planning.study_report import aggregate, markdown_table, plot_study
     from planning.study_simulation import METHODS, StudyConfig, study_tasks
@@ -133,25 +146,16 @@ def run_simulation(args: argparse.Namespace) -> int:
     agg = aggregate(records, stack.hypotheses.labels, methods)
     agg["config"] = {**asdict(cfg), "methods": list(methods), "scenes": n_scenes, "mode": "robot" if cfg.robot else
                      "free camera (exact viewpoints)", "observations": "rendered noisy clouds through the VP-Tree"}
-    atomic_write_json(out / "results.json", agg)
     title = (f"Simulation study: {n_scenes} scenes × {cfg.reps} repetitions, "
              f"{'simulated PR2' if cfg.robot else 'free camera'}")
-    table = markdown_table(agg, title)
-    atomic_write_text(out / "table.md", table)
     plot_study(agg, out / "study.png", "overall average total cost")
-    if args.json:
-        print(json.dumps(agg, indent=2))
-    else:
-        print(table)
-        print(f"results: {out}/results.json, table.md, study.png, results.jsonl")
-    return 0
+    return _finish(args, out, agg, markdown_table(agg, title), "table.md", "study.png")
 
 
 def run_orientation(args: argparse.Namespace) -> int:
     from dataclasses import asdict, replace
 
     from nvp.errors import InputError
-    from nvp.io import atomic_write_json, atomic_write_text
     from planning.detection_stack import database_and_config, load_detection_stack
     from planning.study_orientation import OrientationConfig, orientation_tasks, plot_orientation, summarize
 
@@ -168,7 +172,6 @@ def run_orientation(args: argparse.Namespace) -> int:
     stack.ensure_solved(progress=True)
     records = _sweep(orientation_tasks(cfg), "planning.study_orientation:orientation_worker", out, args)
     summary = summarize(records, cfg)
-    atomic_write_json(out / "results.json", {"summary": summary, "records": records})
     plot_orientation(records, cfg, out / "orientation.png")
     e, h = summary["orientation_error_deg"], summary["hypothesis_error_deg"]
     text = (f"### Orientation study ({summary['episodes']} episodes, {cfg.step_deg}° grid, {cfg.reps} rep(s))\n\n"
@@ -177,20 +180,13 @@ def run_orientation(args: argparse.Namespace) -> int:
             f"- watering can detected (class right): {summary['detected_percent']:.1f} %\n"
             f"- average measurements {summary['mean_measurements']:.2f} (paper 2.85), movement "
             f"{summary['mean_movement']:.2f} (paper 2.61)\n") if e["mean"] is not None else "no orientation estimates\n"
-    atomic_write_text(out / "summary.md", text)
-    if args.json:
-        print(json.dumps(summary, indent=2))
-    else:
-        print(text)
-        print(f"results: {out}/results.json, summary.md, orientation.png, results.jsonl")
-    return 0
+    return _finish(args, out, {"summary": summary, "records": records}, text, "summary.md", "orientation.png")
 
 
 def run_tabletop(args: argparse.Namespace) -> int:
     from dataclasses import asdict
 
     from nvp.errors import InputError
-    from nvp.io import atomic_write_json, atomic_write_text
     from planning.detection_stack import database_and_config, load_detection_stack
     from planning.study_report import markdown_table, plot_study
     from planning.study_simulation import METHODS
@@ -212,7 +208,6 @@ def run_tabletop(args: argparse.Namespace) -> int:
     records = _sweep(tabletop_tasks(cfg), "planning.study_tabletop:tabletop_worker", out, args)
     agg = aggregate_tabletop(records, stack)
     agg["config"] = asdict(cfg)
-    atomic_write_json(out / "results.json", agg)
     table = markdown_table(agg, f"Cluttered tables: {cfg.setups} set-ups × {cfg.reps} repetitions, "
                                 f"{'free camera' if cfg.free_camera else 'simulated PR2'}, {cfg.method}")
     table += (f"\nTrue positives (right class and yaw): {agg['true_positive_percent']:.1f} %, objects of interest "
@@ -221,11 +216,5 @@ def run_tabletop(args: argparse.Namespace) -> int:
               f"objects evaluated, {agg['missed_objects']} never seen ({agg['missed_objects_of_interest']} of interest); "
               f"table explored {100 * agg['mean_explored_fraction']:.0f} % on average; "
               f"{agg['mean_episode_wall_s']:.0f} s per episode.\n") if agg["true_positive_percent"] is not None else ""
-    atomic_write_text(out / "table.md", table)
     plot_study(agg, out / "study.png", "overall average total cost per object")
-    if args.json:
-        print(json.dumps(agg, indent=2))
-    else:
-        print(table)
-        print(f"results: {out}/results.json, table.md, study.png, results.jsonl")
-    return 0
+    return _finish(args, out, agg, table, "table.md", "study.png")

@@ -19,3 +19,23 @@ def _isolated_dirs(tmp_path_factory):
             os.environ.pop(k, None)
         else:
             os.environ[k] = v
+
+
+@pytest.fixture(scope="session")
+def small_objects(tmp_path_factory):
+    """A factory: a directory holding copies of a few shipped meshes (``--objects DIR``)."""
+    import shutil
+
+    from nvp.paths import PACKAGE_ROOT
+
+    made = {}
+
+    def make(*names: str):
+        if names not in made:
+            d = tmp_path_factory.mktemp("objects")
+            for m in names:
+                shutil.copy(PACKAGE_ROOT / "perception" / "data" / f"{m}.ply", d / f"{m}.ply")
+            made[names] = d
+        return made[names]
+
+    return make

@@ -17,11 +17,8 @@ MODELS = ("handlebottle", "mug", "cerealbox")
 
 
 @pytest.fixture(scope="module")
-def objects_dir(tmp_path_factory):
-    d = tmp_path_factory.mktemp("objects")
-    for m in MODELS:
-        shutil.copy(PACKAGE_ROOT / "perception" / "data" / f"{m}.ply", d / f"{m}.ply")
-    return d
+def objects_dir(small_objects):
+    return small_objects(*MODELS)
 
 
 def sim_args(objects_dir, out, *extra):
@@ -107,13 +104,10 @@ def test_bad_options(argv, message, capsys):
 
 
 @pytest.mark.slow
-def test_orientation_study_smoke(tmp_path, capsys):
+def test_orientation_study_smoke(small_objects, tmp_path, capsys):
     from launch_scripts.cli import main
 
-    d = tmp_path / "objects"
-    d.mkdir()
-    for m in ("watercan", "mug", "cerealbox"):
-        shutil.copy(PACKAGE_ROOT / "perception" / "data" / f"{m}.ply", d / f"{m}.ply")
+    d = small_objects("watercan", "mug", "cerealbox")
     out = tmp_path / "orientation"
     assert main(["benchmark", "orientation", "--quick", "--objects", str(d), "--interest", "watercan",
                  "--step", "180", "--workers", "1", "--out", str(out), "--json"]) == 0

@@ -13,11 +13,8 @@ MODELS = ("handlebottle", "mug", "cerealbox")
 
 
 @pytest.fixture(scope="module")
-def objects_dir(tmp_path_factory):
-    d = tmp_path_factory.mktemp("objects")
-    for m in MODELS:
-        shutil.copy(PACKAGE_ROOT / "perception" / "data" / f"{m}.ply", d / f"{m}.ply")
-    return d
+def objects_dir(small_objects):
+    return small_objects(*MODELS)
 
 
 @pytest.fixture(scope="module")

@@ -2,15 +2,12 @@
 loopback (a fresh ROS_DOMAIN_ID), a one-object scene, small models (``--quick``)."""
 
 import json
-import shutil
-
 import numpy as np
 import pytest
 
 pytest.importorskip("rclpy")
 
 from helpers_ros import RosContext, fresh_domain_id, ros_env, start, stop, wait_until  # noqa: E402
-from nvp.paths import PACKAGE_ROOT  # noqa: E402
 from planning.arm_stack import READY_Q  # noqa: E402
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
@@ -24,15 +21,12 @@ def procs():
         stop(p)
 
 
-def test_a_short_episode_over_ros_ends_with_a_decision(tmp_path, procs):
+def test_a_short_episode_over_ros_ends_with_a_decision(small_objects, tmp_path, procs):
     from std_msgs.msg import String
 
     from robot.ros.ros_arm import BackgroundSpinner
 
-    objects = tmp_path / "objects"
-    objects.mkdir()
-    for m in ("handlebottle", "mug", "cerealbox"):
-        shutil.copy(PACKAGE_ROOT / "perception" / "data" / f"{m}.ply", objects / f"{m}.ply")
+    objects = small_objects("handlebottle", "mug", "cerealbox")
     # Train the small models before the clock starts (the planner process then loads them).
     from planning.detection_stack import database_and_config, load_detection_stack
 
