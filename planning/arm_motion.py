@@ -11,7 +11,7 @@ invalid start/goal gives a failure result with the reason, never an exception.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -124,7 +124,7 @@ class ArmMotionPlanner:
 
     def plan(self, q_start: np.ndarray, q_goal: np.ndarray) -> MotionPlan:
         """Plans a collision-free motion from q_start (7,) to q_goal (7,)."""
-        from ompl import base as ob, geometric as og
+        from ompl import geometric as og
 
         t0 = time.perf_counter()
         cfg = self.config

@@ -238,33 +238,3 @@ def _prune_pointwise(vecs: np.ndarray) -> np.ndarray:
         if not dominated:
             keep.append(i)
     return vecs[keep]
-
-
-def _groups(xs: np.ndarray):
-    """(value, indices) for each distinct value of xs, in order of first appearance of runs."""
-    xs = np.asarray(xs)
-    if len(xs) and np.all(xs == xs[0]):
-        yield int(xs[0]), slice(None)
-        return
-    order = np.argsort(xs, kind="stable")
-    vals, starts = np.unique(xs[order], return_index=True)
-    ends = np.append(starts[1:], len(xs))
-    for v, a, b in zip(vals, starts, ends):
-        yield int(v), order[a:b]
-
-
-def _adjoint(model: Momdp, a: int, v: np.ndarray) -> np.ndarray:
-    """Σ_{y'} T_a(y, y') v(y'): the expectation of v after the hidden transition, (Y,)."""
-    if model.transition is None or model.static_actions[a]:
-        return np.array(v, dtype=float)
-    return model.transition[a] @ v
-
-
-def _prune_pointwise(vecs: np.ndarray) -> np.ndarray:
-    """Drops vectors that another one dominates (≤ everywhere)."""
-    keep = []
-    for i, v in enumerate(vecs):
-        dominated = any(np.all(vecs[j] >= v) and (np.any(vecs[j] > v) or j < i) for j in range(len(vecs)) if j != i)
-        if not dominated:
-            keep.append(i)
-    return vecs[keep]

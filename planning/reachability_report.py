@@ -12,7 +12,7 @@ from planning.reachability import ViewpointReach
 
 
 def markdown_summary(summary: dict, rows: Sequence[ViewpointReach], center: np.ndarray, header: str = "") -> str:
-    lines = [f"# Reachability report", "", header, "",
+    lines = ["# Reachability report", "", header, "",
              f"Object centroid: ({center[0]:.3f}, {center[1]:.3f}, {center[2]:.3f}) m (world). "
              f"{summary['viewpoints']} planning viewpoints in the upper hemisphere.", "",
              "| radius (m) | IK success (%) | reachable + collision-free (%) | mean manipulability | median IK time (ms) |",

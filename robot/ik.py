@@ -19,7 +19,7 @@ iterations, time and, on failure, the reason (``invalid target``, ``out of reach
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Sequence
 
 import numpy as np

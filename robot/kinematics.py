@@ -7,7 +7,7 @@ camera's optical frame) in the world, frame Jacobians and manipulability.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 

@@ -10,7 +10,7 @@ camera pose for a configuration. Depth rendering is the perception layer's
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Mapping, Sequence
+from typing import Mapping
 
 import numpy as np
 from scipy.spatial.transform import Rotation
