@@ -1,12 +1,10 @@
 """Episodes end to end, on a one-object scene with small models (``--quick``)."""
 
 import json
-import shutil
 
 import numpy as np
 import pytest
 
-from nvp.paths import PACKAGE_ROOT
 from nvp.scene import PlacedObject, Scene, Table, resting_pose
 
 MODELS = ("handlebottle", "mug", "cerealbox")
