@@ -85,3 +85,33 @@ def test_missing_directory_and_all_interest_are_errors(tmp_path):
         ObjectDatabase.from_directory(tmp_path, "a")
     with pytest.raises(InputError, match="at least one"):
         ObjectDatabase.default().subset(["mug"], interest=["mug"])
+
+
+DAE = """<?xml version="1.0" encoding="utf-8"?>
+<COLLADA xmlns="http://www.collada.org/2005/11/COLLADASchema" version="1.4.1">
+  <asset><unit name="meter" meter="1"/><up_axis>Z_UP</up_axis></asset>
+  <library_geometries><geometry id="tet"><mesh>
+    <source id="pos"><float_array id="pa" count="12">0 0 0 0.1 0 0 0 0.1 0 0 0 0.1</float_array>
+      <technique_common><accessor source="#pa" count="4" stride="3">
+        <param name="X" type="float"/><param name="Y" type="float"/><param name="Z" type="float"/>
+      </accessor></technique_common></source>
+    <vertices id="verts"><input semantic="POSITION" source="#pos"/></vertices>
+    <triangles count="4"><input semantic="VERTEX" source="#verts" offset="0"/><p>0 2 1 0 1 3 0 3 2 1 2 3</p></triangles>
+  </mesh></geometry></library_geometries>
+  <library_visual_scenes><visual_scene id="S"><node id="n"><instance_geometry url="#tet"/></node></visual_scene>
+  </library_visual_scenes><scene><instance_visual_scene url="#S"/></scene>
+</COLLADA>
+"""
+
+
+def test_from_directory_reads_collada(tmp_path):
+    (tmp_path / "tetra.dae").write_text(DAE)
+    v, t = box((0.1, 0.1, 0.1))
+    _write_obj(tmp_path / "cube.obj", v, t)
+    db = ObjectDatabase.from_directory(tmp_path, "tetra")
+    assert db.names == ("tetra", "cube")
+    assert db.mesh("tetra")[1].shape == (4, 3)
+    np.testing.assert_allclose(db.extent("tetra"), 0.1, atol=1e-9)
+    (tmp_path / "bad.dae").write_text("<COLLADA>not really</COLLADA>")
+    with pytest.raises(InputError, match="bad.dae"):
+        ObjectDatabase.from_directory(tmp_path, "tetra")
