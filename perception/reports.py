@@ -165,6 +165,53 @@ def _save(fig, path) -> Path:
     return path
 
 
+def scene_check(tree, db, cfg, radii: Sequence[float] = (0.4, 0.6, 1.0), scenes: int = 6, views: int = 4,
+                seed: int = 21) -> dict:
+    """Class accuracy on table scenes: five objects (both objects of interest + three random
+    clutter models, random yaws), the camera at ρ from random upper-hemisphere viewpoints
+    (elevation > 17°) aimed at each object in turn, RANSAC/Euclidean segmentation
+    (``perception.segmentation``), the cluster nearest the object, and the detector facing the
+    object's centroid. Neighbours occlude and the table cuts the object's bottom off, unlike
+    the object-alone queries of :func:`evaluate`.
+
+    Returns:
+        {"scene_accuracy_by_radius": {ρ: accuracy}, "scene_measurements": per radius count}.
+    """
+    from nvp.geometry import look_at_transform
+    from nvp.scene import PlacedObject, Scene, Table, resting_pose
+    from nvp.sphere import planning_directions
+    from perception.camera import DepthCamera
+    from perception.detector import Detector
+    from perception.segmentation import segment
+
+    rng = np.random.default_rng(seed)
+    det = Detector(tree, db, cfg.features, cfg.observation.occlusion)
+    cam = DepthCamera(cfg.camera)
+    table = Table()
+    dirs = planning_directions()
+    dirs = dirs[dirs[:, 2] > 0.3]
+    xy = [(0.55, -0.30), (0.60, 0.05), (0.85, -0.35), (0.85, 0.05), (0.70, -0.15)]
+    hits: dict[float, list[bool]] = {float(r): [] for r in radii}
+    for _ in range(scenes):
+        names = list(db.interest[:2]) + list(rng.choice(db.clutter, 5 - len(db.interest[:2]), replace=False))
+        objs = tuple(PlacedObject(n, resting_pose(db.mesh(n)[0], table, x, y, rng.uniform(0, 2 * np.pi)))
+                     for n, (x, y) in zip(names, xy))
+        scene = Scene(table, objs)
+        for o in objs:
+            for r in hits:
+                for d in dirs[rng.choice(len(dirs), views, replace=False)]:
+                    target = o.position
+                    pose = look_at_transform(target + r * d, target)
+                    clusters = segment(cam.render(scene, db, pose, rng).points_world, table)
+                    if not clusters:
+                        hits[r].append(False)
+                        continue
+                    c = min(clusters, key=lambda c: np.linalg.norm(c.centroid[:2] - target[:2]))
+                    hits[r].append(det.observe(c.points_world, pose, centroid=target).model == o.name)
+    return {"scene_accuracy_by_radius": {f"{r:g}": float(np.mean(v)) for r, v in hits.items()},
+            "scene_measurements": {f"{r:g}": len(v) for r, v in hits.items()}}
+
+
 # The flat bag-of-FPFH-words baseline quoted in the issue (19-object household database).
 BASELINE_NOISE = {0.0005: 0.97, 0.005: 0.65, 0.01: 0.23}
 
@@ -198,6 +245,7 @@ def write_report(tree, model, db, cfg, folder: Path, summary: dict, workers: int
     paths.append(plot_observation_model(model, planning_directions(), hyps, labels, fig / "perception_h.png"))
     report = dict(summary)
     report.update(extra)
+    report.update(scene_check(tree, db, cfg))
     report_path = folder / "perception_report.json"
     atomic_write_json(report_path, report)
     return [str(p) for p in paths] + [str(report_path)]
