@@ -190,7 +190,15 @@ class ObservationModel:
             R = np.asarray(R, dtype=float)
             if R.shape != (3, 3):
                 raise InputError(f"hypothesis {j}: the orientation must be a (3, 3) rotation matrix")
-            if name is None:
+            if psi in (NONE, FULL):  # vectorised: no occlusion lines to carry over
+                pairs = ([(m, R @ Ry) for m in clutter for Ry in yaws] if name is None
+                         else [(self._model_index(name), R)])
+                rows = np.zeros((len(X), self.n_observations))
+                for m, Rm in pairs:
+                    v = np.argmax((X @ Rm) @ self.fine.T, axis=1)   # rows: nearest v to Rᵀx
+                    rows += self.nominal[v, m, psi]
+                out[:, j] = rows / len(pairs)
+            elif name is None:
                 for i, x in enumerate(X):
                     out[i, j] = np.mean([self._row(x, m, R @ Ry, psi) for m in clutter for Ry in yaws], axis=0)
             else:

@@ -94,6 +94,15 @@ def test_occlusion_lines_rotate_with_the_camera_roll(tiny_trained):
     assert v1 == v0 and psi_o in (TOP, BOTTOM)
 
 
+def test_vectorised_rows_equal_the_four_step_mapping(tiny_trained):
+    model = tiny_trained[3]
+    x = planning_directions()
+    R = rotation_from_euler(0.3, 0.2, -0.4)
+    h = model.planning_model(x, [("mug", R)], psi=NONE)[:, 0]
+    m = model.model_names.index("mug")
+    np.testing.assert_allclose(h, [model._row(xi, m, R, NONE) for xi in x])
+
+
 def test_null_hypothesis_is_the_clutter_mixture(tiny_trained):
     db, _cfg, _t, model, _ = tiny_trained
     x = planning_directions()[:5]
