@@ -111,7 +111,7 @@ def load_detection_stack(db, config: DetectionConfig | None = None, progress: bo
     """Trains or loads everything for ``db`` (the NVP policy is solved lazily, on first use)."""
     config = config or DetectionConfig()
     tree, model = load_or_train(db, config.perception, progress=progress, workers=workers)
-    detector = Detector(tree, db, config.perception.features)
+    detector = Detector(tree, db, config.perception.features, config.perception.observation.occlusion)
     hyps = HypothesisSet.from_config(HypothesisConfig(tuple(db.interest), config.n_yaw, config.n_roll))
     dirs = planning_directions(config.n_viewpoints)
     h = model.planning_model(dirs, [(hy.cls, hy.rotation) for hy in hyps], psi=0)
