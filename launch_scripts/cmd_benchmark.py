@@ -209,7 +209,8 @@ def run_tabletop(args: argparse.Namespace) -> int:
     agg = aggregate_tabletop(records, stack)
     agg["config"] = asdict(cfg)
     table = markdown_table(agg, f"Cluttered tables: {cfg.setups} set-ups × {cfg.reps} repetitions, "
-                                f"{'free camera' if cfg.free_camera else 'simulated PR2'}, {cfg.method}")
+                                f"{'free camera' if cfg.free_camera else 'simulated PR2'}, {cfg.method}",
+                           unit="objects")
     table += (f"\nTrue positives (right class and yaw): {agg['true_positive_percent']:.1f} %, objects of interest "
               f"detected (right class): {agg['class_detected_percent']:.1f} %, true negatives: "
               f"{agg['true_negative_percent']:.1f} % (paper, real PR2: 76 %, -, 98 %); {agg['objects_evaluated']} "

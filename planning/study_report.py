@@ -75,7 +75,7 @@ def _fmt(ci: dict, digits: int = 2) -> str:
 NAMES = {"static": "Static", "random": "Random", "gmi": "Greedy MI", "nvp": "NVP"}
 
 
-def markdown_table(agg: dict, title: str) -> str:
+def markdown_table(agg: dict, title: str, unit: str = "episodes") -> str:
     """The paper's layout (rows: true hypothesis; columns: predicted %, then average costs)."""
     labels = agg["hypotheses"]
     short = [("H(∅)" if l == "null" else "H(" + l.split("@", 1)[1].replace("yaw", "").replace(",roll", "/") + "°)")
@@ -102,7 +102,7 @@ def markdown_table(agg: dict, title: str) -> str:
         if "orientation_error_deg" in e:
             extra += f"; orientation error {_fmt(e['orientation_error_deg'], 1)}°"
         lines.append(f"- {NAMES.get(method, method)}: {_fmt(e['overall_total_cost'])}, accuracy "
-                     f"{100 * e['accuracy']:.1f} %, {e['episodes']} episodes{extra}")
+                     f"{100 * e['accuracy']:.1f} %, {e['episodes']} {unit}{extra}")
     return "\n".join(lines) + "\n"
 
 
