@@ -74,13 +74,16 @@ def run() -> str:
               "hypotheses, |Z| = 106), bounds in reward = −cost:", "",
               "| time | lower | upper | gap (% of |lower|) | vectors |", "| --- | --- | --- | --- | --- |"]
     for t_mark, p in picks:
-        lines.append(f"| {t_mark:g} s | {p.lower:.2f} | {p.upper:.2f} | {100 * (p.upper - p.lower) / abs(p.lower):.0f} % "
+        lines.append(f"| {t_mark:g} s | {p.lower:.2f} | {p.upper:.2f} | {100 * (p.upper - p.lower) / abs(p.lower):.1f} % "
                      f"| {p.alpha_vectors} |")
     from planning.policies import NvpPolicy
 
     tc = sweep(stack.problem, {"nvp": NvpPolicy(stack.problem, res.policy)}, 100, seed=0).to_json()
     tc = tc["policies"]["nvp"]["total_cost"]
-    lines += ["", f"Stopped by {res.reason} after {res.time_s:.0f} s. Model-sampled mean total cost of this policy "
+    gap60 = (picks[-1][1].upper - picks[-1][1].lower) / abs(picks[-1][1].lower) if picks else float("inf")
+    lines += ["", f"Solver goal \"gap within 5 % of the value in ≤ 60 s\" on this (the trained default) problem: "
+              f"{'met' if gap60 <= 0.05 else 'NOT met'} ({100 * gap60:.1f} % at {picks[-1][0]:g} s). "
+              f"Stopped by {res.reason} after {res.time_s:.0f} s. Model-sampled mean total cost of this policy "
               f"(700 episodes, model-sampled): {tc['mean']:.2f} ± {tc['ci95']:.2f}, beside the cost bounds from the "
               f"solve: at most {-res.lower_bound:.2f} (lower bound) and at least {-res.upper_bound:.2f} (upper "
               f"bound) (rendered-cloud results: docs/results.md)", ""]

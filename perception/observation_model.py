@@ -6,7 +6,7 @@ viewpoint only for objects of interest (they come first in D)::
     z = (l − 1)·G + g − 1        if l ≤ |I|      (0-based here)
     z = G·|I| + (l − |I|) − 1    if l > |I|      →  |Z| = G·|I| + |D| − |I|
 
-Nominal model h°(z | v, c, ψ) on the fine viewpoints V° (128, whole sphere, radius 1 m) for
+Nominal model h°(z | v, c, ψ) on the fine viewpoints V° (128, whole sphere, radius 0.5 m) for
 every c ∈ D and every ψ ∈ Ψ: each (v, c) is rendered ``renders_per_view`` times with fresh
 noise (σ = ``noise_sigma``); every render is cropped to each partial occlusion state ψ
 (:func:`perception.occlusion.occlude`) and classified, and the top matches are counted.
@@ -77,7 +77,10 @@ class ObservationModelConfig:
     Attributes:
         n_fine_views: |V°| (paper: 128).
         renders_per_view: Noisy renders per (v, c) (paper: 20 scores per (v, c, ψ)).
-        radius: Radius of the fine viewsphere, metres (paper: 1 m).
+        radius: Radius of the fine viewsphere, metres. The paper used 1 m, where its camera
+            was; the PR2 arm here holds the camera at ρ = 0.5 m (``planning.camera_motion``),
+            and a model built at 1 m but used at 0.5 m is over-confident (docs/results.md:
+            NVP's Table I cost 17.5 → 9.3 on the same episodes when built at 0.5 m).
         noise_sigma: σ of the renders, metres.
         smoothing: α, the Dirichlet pseudo-count added to every observation.
         n_null_yaws: Yaws of the clutter mixture of the null hypothesis.
@@ -87,7 +90,7 @@ class ObservationModelConfig:
 
     n_fine_views: int = 128
     renders_per_view: int = 20
-    radius: float = 1.0
+    radius: float = 0.5
     noise_sigma: float = 0.002
     smoothing: float = 0.1
     n_null_yaws: int = 12
