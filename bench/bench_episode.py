@@ -70,8 +70,10 @@ def run() -> str:
         before = [p for p in res.trace if p.time_s <= t_mark]
         if before:
             picks.append((t_mark, before[-1]))
-    lines += ["", "NVP solve of the default problem with the trained observation model (42 viewpoints, 7 "
-              "hypotheses, |Z| = 106), bounds in reward = −cost:", "",
+    sizes = (f"{len(stack.directions)} viewpoints, {len(stack.hypotheses)} hypotheses, "
+             f"|Z| = {stack.observation_model.n_observations}")
+    lines += ["", f"NVP solve of the default problem with the trained observation model ({sizes}), bounds in "
+              "reward = −cost:", "",
               "| time | lower | upper | gap (% of |lower|) | vectors |", "| --- | --- | --- | --- | --- |"]
     for t_mark, p in picks:
         lines.append(f"| {t_mark:g} s | {p.lower:.2f} | {p.upper:.2f} | {100 * (p.upper - p.lower) / abs(p.lower):.1f} % "

@@ -12,7 +12,7 @@ import pytest
 
 pytest.importorskip("rclpy")
 
-from helpers_ros import RosContext, fresh_domain_id, ros_env, start, stop, wait_until  # noqa: E402
+from helpers_ros import RosContext, fresh_domain_id, latched_qos, ros_env, start, stop, wait_until  # noqa: E402
 from robot.description import ARM_JOINTS  # noqa: E402
 
 pytestmark = pytest.mark.ros
@@ -62,7 +62,8 @@ def test_planner_process_commands_the_sim_process_and_gets_a_decision(tmp_path, 
     decisions = []
     try:
         listener = ctx.node("decision_listener")
-        listener.create_subscription(String, "/active_detection/decisions", lambda m: decisions.append(m.data), 10)
+        listener.create_subscription(String, "/active_detection/decisions", lambda m: decisions.append(m.data),
+                                     latched_qos())
         from robot.ros.ros_arm import BackgroundSpinner
 
         spinner = BackgroundSpinner(listener)

@@ -112,6 +112,18 @@ class RosReporter:
         """
         self._markers.publish(markers_message(objects, self.world_frame, self.node.get_clock().now().to_msg()))
 
+    def flush(self, timeout_s: float = 2.0) -> bool:
+        """Waits until the subscribers matched so far acknowledged everything published (True if so).
+
+        Called before the node goes away, so the last decision is not lost with the process.
+        """
+        from rclpy.duration import Duration
+
+        ok = True
+        for pub in (self._decisions, self._status, self._markers):
+            ok = pub.wait_for_all_acked(Duration(nanoseconds=int(timeout_s * 1e9))) and ok
+        return ok
+
 
 def markers_message(objects: Sequence[Mapping[str, Any]], frame_id: str, stamp) -> MarkerArray:
     """The MarkerArray of :meth:`RosReporter.markers` (a DELETEALL first, then 2-3 markers per object)."""
@@ -194,6 +206,7 @@ class PlannerNode:
         return episode_runner(self.arm, self.reporter)
 
     def close(self) -> None:
+        self.reporter.flush()
         self._spinner.stop()
         self.node.destroy_node()
 
