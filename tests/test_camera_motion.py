@@ -65,3 +65,11 @@ def test_unreachable_viewpoint_reports_every_radius():
     assert np.isnan(move.radius) and "ρ=0.50 m" in move.reason
     np.testing.assert_allclose(move.q, READY_Q)
     stack.close()
+
+
+def test_the_observation_model_is_built_at_the_radius_the_arm_works_at():
+    # A model built at another radius than the camera's is over-confident (docs/results.md).
+    from perception.observation_model import ObservationModelConfig
+    from planning.camera_motion import RadiusConfig
+
+    assert ObservationModelConfig().radius == RadiusConfig().rho
