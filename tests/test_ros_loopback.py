@@ -12,7 +12,7 @@ import pytest
 
 pytest.importorskip("rclpy")
 
-from helpers_ros import RosContext, fresh_domain_id, latched_qos, ros_env, start, stop, wait_until  # noqa: E402
+from helpers_ros import RosContext, fresh_domain_id, ros_env, start, stop, wait_until  # noqa: E402
 from robot.description import ARM_JOINTS  # noqa: E402
 
 pytestmark = pytest.mark.ros
@@ -54,43 +54,35 @@ def domain_processes(domain_id: int) -> list[int]:
 
 
 def test_planner_process_commands_the_sim_process_and_gets_a_decision(tmp_path, procs):
-    from std_msgs.msg import String
-
     domain = fresh_domain_id()
     env = ros_env(domain)
-    ctx = RosContext(domain)
-    decisions = []
-    try:
-        listener = ctx.node("decision_listener")
-        listener.create_subscription(String, "/active_detection/decisions", lambda m: decisions.append(m.data),
-                                     latched_qos())
-        from robot.ros.ros_arm import BackgroundSpinner
-
-        spinner = BackgroundSpinner(listener)
-        status = tmp_path / "sim.json"
-        procs.append(start([*SIM, "--status-file", str(status)], env, tmp_path / "sim.log"))
-        result = tmp_path / "result.json"
-        planner = start(["-m", "launch_scripts.ros_planner", "--runner", "probe", "--result-json", str(result)], env,
-                        tmp_path / "planner.log")
-        procs.append(planner)
-        planner.wait(timeout=90)
-        logs = (tmp_path / "planner.log").read_text() + (tmp_path / "sim.log").read_text()
-        assert planner.returncode == 0, logs
-        res = read_json(result)
-        assert res["executed"] and res["decision"] == "probe"
-        np.testing.assert_allclose(res["configuration"], res["target"], atol=1e-6)
-        assert res["second_stamp"] > res["first_stamp"] and res["second_points"] > 1000
-        # The one object stands at (0.55, -0.30) on the 0.65 m table: its points' centroid is there.
-        assert res["object_points"] > 100
-        np.testing.assert_allclose(res["centroid"][:2], [0.55, -0.30], atol=0.05)
-        assert wait_until(lambda: (read_json(status) or {}).get("executed") == 1, 10.0), logs
-        counts = read_json(status)
-        assert (counts["received"], counts["accepted"], counts["executed"], counts["rejected"]) == (1, 1, 1, 0), logs
-        assert wait_until(lambda: decisions, 10.0), logs
-        assert json.loads(decisions[0])["decision"] == "probe"
-        spinner.stop()
-    finally:
-        ctx.close()
+    # The decision topic is recorded by a third process (a listener inside the pytest process
+    # missed it when many other ROS tests had run before in the same process).
+    decisions = tmp_path / "decisions.txt"
+    procs.append(start([str(Path(__file__).with_name("ros_recorder.py")), "/active_detection/decisions",
+                        str(decisions)], env, tmp_path / "recorder.log"))
+    assert wait_until(lambda: Path(str(decisions) + ".ready").exists(), 30.0), (tmp_path / "recorder.log").read_text()
+    status = tmp_path / "sim.json"
+    procs.append(start([*SIM, "--status-file", str(status)], env, tmp_path / "sim.log"))
+    result = tmp_path / "result.json"
+    planner = start(["-m", "launch_scripts.ros_planner", "--runner", "probe", "--result-json", str(result),
+                     "-p", "shutdown_linger_s:=5.0"], env, tmp_path / "planner.log")
+    procs.append(planner)
+    planner.wait(timeout=90)
+    logs = (tmp_path / "planner.log").read_text() + (tmp_path / "sim.log").read_text()
+    assert planner.returncode == 0, logs
+    res = read_json(result)
+    assert res["executed"] and res["decision"] == "probe"
+    np.testing.assert_allclose(res["configuration"], res["target"], atol=1e-6)
+    assert res["second_stamp"] > res["first_stamp"] and res["second_points"] > 1000
+    # The one object stands at (0.55, -0.30) on the 0.65 m table: its points' centroid is there.
+    assert res["object_points"] > 100
+    np.testing.assert_allclose(res["centroid"][:2], [0.55, -0.30], atol=0.05)
+    assert wait_until(lambda: (read_json(status) or {}).get("executed") == 1, 10.0), logs
+    counts = read_json(status)
+    assert (counts["received"], counts["accepted"], counts["executed"], counts["rejected"]) == (1, 1, 1, 0), logs
+    assert wait_until(lambda: decisions.exists() and decisions.read_text().strip(), 10.0), logs
+    assert json.loads(decisions.read_text().splitlines()[0])["decision"] == "probe"
 
 
 def test_sim_rejects_unsafe_commands_and_executes_safe_ones(tmp_path, procs):

@@ -51,6 +51,7 @@ PARAMETERS = {
     "world_frame": "world",
     "camera_frame": CAMERA_FRAME,
     "connect_timeout": 30.0,
+    "shutdown_linger_s": 1.0,  # keep the latched reports up this long before exiting (late subscribers)
     "state_timeout": 5.0,
     "max_state_age": 0.5,
     "start_tolerance": 0.05,
@@ -206,6 +207,9 @@ class PlannerNode:
         return episode_runner(self.arm, self.reporter)
 
     def close(self) -> None:
+        import time
+
+        time.sleep(max(0.0, float(self.params["shutdown_linger_s"])))  # the spinner keeps discovery going
         self.reporter.flush()
         self._spinner.stop()
         self.node.destroy_node()
