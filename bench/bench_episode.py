@@ -82,9 +82,10 @@ def run() -> str:
 
     tc = sweep(stack.problem, {"nvp": NvpPolicy(stack.problem, res.policy)}, 100, seed=0).to_json()
     tc = tc["policies"]["nvp"]["total_cost"]
-    gap60 = (picks[-1][1].upper - picks[-1][1].lower) / abs(picks[-1][1].lower) if picks else float("inf")
+    t_last, last = picks[-1]  # the solve traces from its start, so the 1-s mark always exists
+    gap = (last.upper - last.lower) / abs(last.lower)
     lines += ["", f"Solver goal \"gap within 5 % of the value in ≤ 60 s\" on this (the trained default) problem: "
-              f"{'met' if gap60 <= 0.05 else 'NOT met'} ({100 * gap60:.1f} % at {picks[-1][0]:g} s). "
+              f"{'met' if gap <= 0.05 else 'NOT met'} ({100 * gap:.1f} % at {t_last:g} s). "
               f"Stopped by {res.reason} after {res.time_s:.0f} s. Model-sampled mean total cost of this policy "
               f"(700 episodes, model-sampled): {tc['mean']:.2f} ± {tc['ci95']:.2f}, beside the cost bounds from the "
               f"solve: at most {-res.lower_bound:.2f} (lower bound) and at least {-res.upper_bound:.2f} (upper "

@@ -54,14 +54,6 @@ def stop(proc: subprocess.Popen, grace: float = 5.0) -> None:
             pass
 
 
-def latched_qos():
-    """The planner's report topics are latched (TRANSIENT_LOCAL): a listener that matches late
-    still gets the last messages while the publisher lives."""
-    from rclpy.qos import DurabilityPolicy, QoSProfile
-
-    return QoSProfile(depth=10, durability=DurabilityPolicy.TRANSIENT_LOCAL)
-
-
 def wait_until(predicate, timeout: float, period: float = 0.05) -> bool:
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:

@@ -12,8 +12,9 @@ from pathlib import Path
 import rclpy
 import rclpy.executors
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, QoSProfile
 from std_msgs.msg import String
+
+from robot.ros.planner_node import report_qos
 
 
 def main() -> int:
@@ -25,7 +26,7 @@ def main() -> int:
         with out.open("a") as f:
             f.write(msg.data.replace("\n", " ") + "\n")
 
-    node.create_subscription(String, topic, record, QoSProfile(depth=10, durability=DurabilityPolicy.TRANSIENT_LOCAL))
+    node.create_subscription(String, topic, record, report_qos())
     Path(str(out) + ".ready").write_text("ready\n")
     try:
         rclpy.spin(node)

@@ -7,7 +7,7 @@ import pytest
 
 pytest.importorskip("rclpy")
 
-from helpers_ros import RosContext, fresh_domain_id, latched_qos, ros_env, start, stop, wait_until  # noqa: E402
+from helpers_ros import RosContext, fresh_domain_id, ros_env, start, stop, wait_until  # noqa: E402
 from planning.arm_stack import READY_Q  # noqa: E402
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
@@ -24,6 +24,7 @@ def procs():
 def test_a_short_episode_over_ros_ends_with_a_decision(small_objects, tmp_path, procs):
     from std_msgs.msg import String
 
+    from robot.ros.planner_node import report_qos
     from robot.ros.ros_arm import BackgroundSpinner
 
     objects = small_objects("handlebottle", "mug", "cerealbox")
@@ -40,7 +41,7 @@ def test_a_short_episode_over_ros_ends_with_a_decision(small_objects, tmp_path, 
     try:
         listener = ctx.node("decision_listener")
         listener.create_subscription(String, "/active_detection/decisions", lambda m: decisions.append(m.data),
-                                     latched_qos())
+                                     report_qos())
         spinner = BackgroundSpinner(listener)
         status = tmp_path / "sim.json"
         procs.append(start(["-m", "launch_scripts.ros_sim_arm", "--initial-q=" + ",".join(map(str, READY_Q)),

@@ -75,6 +75,13 @@ def _json_msg(data: Mapping[str, Any]) -> String:
     return msg
 
 
+def report_qos() -> QoSProfile:
+    """The QoS of the report topics (decisions, status, markers): latched (TRANSIENT_LOCAL), so a
+    subscriber that matches late still gets the last messages while the planner lives; subscribe
+    with the same profile to receive them."""
+    return QoSProfile(depth=10, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
 class RosReporter:
     """Publishes an episode's progress; the episode loop calls ``status``, ``decision`` and ``markers``.
 
@@ -83,7 +90,7 @@ class RosReporter:
     """
 
     def __init__(self, node, decisions_topic: str, markers_topic: str, status_topic: str, world_frame: str):
-        latched = QoSProfile(depth=10, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        latched = report_qos()
         self.node = node
         self.world_frame = world_frame
         self._decisions = node.create_publisher(String, decisions_topic, latched)
