@@ -30,7 +30,7 @@ runs. Targets come from the issues; a target that is not met says so.
 
 def available() -> list[str]:
     here = Path(__file__).resolve().parent
-    return sorted(m.name[len("bench_"):] for m in pkgutil.iter_modules([str(here)]) if m.name.startswith("bench_"))
+    return sorted(m.name[len("bench_") :] for m in pkgutil.iter_modules([str(here)]) if m.name.startswith("bench_"))
 
 
 def read_sections(text: str) -> dict[str, str]:
@@ -41,8 +41,9 @@ def read_sections(text: str) -> dict[str, str]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m bench", description=__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        prog="python -m bench", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     parser.add_argument("names", nargs="*", help=f"benchmarks to run (default: all of {available()})")
     args = parser.parse_args(argv)
     names = args.names or available()
@@ -64,6 +65,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"bench: {name} written to {DOC}", file=sys.stderr, flush=True)
     sys.stdout.flush()
     import os
+
     os._exit(0)  # skip interpreter teardown (nanobind leak warnings from OMPL)
 
 

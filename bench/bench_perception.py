@@ -13,7 +13,7 @@ import time
 
 import numpy as np
 
-from bench.common import Timing, peak_rss_mb, time_calls
+from bench.common import peak_rss_mb, time_calls
 
 TARGETS = {"render": 5e-3, "query": 2e-3, "measurement": 20e-3, "vptree_train": 120.0, "model_train": 600.0}
 
@@ -22,8 +22,13 @@ def _scene(db):
     from nvp.scene import DEFAULT_INTEREST_XY, PlacedObject, Scene, Table, resting_pose
 
     table = Table()
-    spec = [("handlebottle", *DEFAULT_INTEREST_XY, 0.7), ("mug", 0.70, -0.45, 0.2), ("cerealbox", 0.85, -0.05, 1.2),
-            ("watercan", 0.62, 0.10, 2.5), ("bowl", 0.45, -0.05, 0.0)]
+    spec = [
+        ("handlebottle", *DEFAULT_INTEREST_XY, 0.7),
+        ("mug", 0.70, -0.45, 0.2),
+        ("cerealbox", 0.85, -0.05, 1.2),
+        ("watercan", 0.62, 0.10, 2.5),
+        ("bowl", 0.45, -0.05, 0.0),
+    ]
     objs = tuple(PlacedObject(n, resting_pose(db.mesh(n)[0], table, x, y, yaw)) for n, x, y, yaw in spec)
     return Scene(table, objs, "bench")
 
@@ -39,14 +44,14 @@ def _poses(target, radius, n, seed=0):
 
 
 def run() -> str:
+    from nvp.geometry import rotation_from_euler
+    from nvp.sphere import planning_directions
     from perception.camera import DepthCamera
     from perception.detector import Detector
     from perception.features import extract_features
     from perception.objects import ObjectDatabase
     from perception.pipeline import PerceptionConfig, load_or_train
     from perception.segmentation import segment
-    from nvp.sphere import planning_directions
-    from nvp.geometry import rotation_from_euler
 
     db = ObjectDatabase.default(("handlebottle", "watercan"))
     cfg = PerceptionConfig()
@@ -92,7 +97,13 @@ def run() -> str:
     for r in (0.3, 1.0):
         pts = [det.camera_frame_points(p, np.eye(4)) for p in clouds[r]]
         k = iter(pts * 10)
-        rows.append((f"features of the object's cloud at ρ = {r} m", time_calls(lambda: extract_features(next(k), cfg.features), 100), None))
+        rows.append(
+            (
+                f"features of the object's cloud at ρ = {r} m",
+                time_calls(lambda: extract_features(next(k), cfg.features), 100),
+                None,
+            )
+        )
     descs = [extract_features(det.camera_frame_points(p, np.eye(4)), cfg.features).descriptors for p in clouds[0.5]]
     k = iter(descs * 10)
     t_query = time_calls(lambda: tree.top(next(k)), 200)
@@ -117,26 +128,37 @@ def run() -> str:
     t_h = time_calls(lambda: model.planning_model(planning_directions(), hyps), 5)
     rows.append(("planning model h (42 viewpoints × 7 hypotheses, ψ = none)", t_h, None))
 
-    lines = ["## Perception", "",
-             f"Default database ({len(db.names)} models, I = {{{', '.join(db.interest)}}}), default configuration "
-             f"(G = {tree.n_views}, {tree.n_entries} template entries, VP-Tree k = {cfg.vptree.branching}, "
-             f"{cfg.vptree.levels} levels, {tree.n_nodes} nodes; |V°| = {model.nominal.shape[0]}, "
-             f"{cfg.observation.renders_per_view} renders per (v, c), |Ψ| = 16, |Z| = {model.n_observations}).", "",
-             "| step | median | p95 | target | met |", "| --- | --- | --- | --- | --- |"]
+    lines = [
+        "## Perception",
+        "",
+        f"Default database ({len(db.names)} models, I = {{{', '.join(db.interest)}}}), default configuration "
+        f"(G = {tree.n_views}, {tree.n_entries} template entries, VP-Tree k = {cfg.vptree.branching}, "
+        f"{cfg.vptree.levels} levels, {tree.n_nodes} nodes; |V°| = {model.nominal.shape[0]}, "
+        f"{cfg.observation.renders_per_view} renders per (v, c), |Ψ| = 16, |Z| = {model.n_observations}).",
+        "",
+        "| step | median | p95 | target | met |",
+        "| --- | --- | --- | --- | --- |",
+    ]
     for name, t, target_s in rows:
         met = "" if target_s is None else ("yes" if t.median <= target_s else "**no**")
         tgt = "" if target_s is None else f"≤ {1e3 * target_s:g} ms"
         lines.append(f"| {name} | {1e3 * t.median:.2f} ms | {1e3 * t.p95:.2f} ms | {tgt} | {met} |")
-    lines += ["", "| training (2 cores, from scratch) | time | target | met |", "| --- | --- | --- | --- |",
-              f"| VP-Tree (templates + k-means) | {info.tree_s:.1f} s | ≤ 120 s | "
-              f"{'yes' if info.tree_s <= TARGETS['vptree_train'] else '**no**'} |",
-              f"| observation model h° | {info.model_s:.1f} s | ≤ 600 s | "
-              f"{'yes' if info.model_s <= TARGETS['model_train'] else '**no**'} |",
-              f"| total | {total_train:.1f} s | | |", "",
-              f"The worker processes used {worker_cpu:.0f} CPU-seconds in all, i.e. "
-              f"{worker_cpu / 2:.0f} s of wall time on two otherwise idle cores; the 1-minute load average "
-              f"was {load0:.1f} before and {load1:.1f} after training (other jobs share these 2 cores, so the "
-              "wall times above can exceed that).", "",
-              f"Peak memory of the training run: {rss_self:.0f} MiB (main process), {rss_children:.0f} MiB "
-              f"(largest worker process)."]
+    lines += [
+        "",
+        "| training (2 cores, from scratch) | time | target | met |",
+        "| --- | --- | --- | --- |",
+        f"| VP-Tree (templates + k-means) | {info.tree_s:.1f} s | ≤ 120 s | "
+        f"{'yes' if info.tree_s <= TARGETS['vptree_train'] else '**no**'} |",
+        f"| observation model h° | {info.model_s:.1f} s | ≤ 600 s | "
+        f"{'yes' if info.model_s <= TARGETS['model_train'] else '**no**'} |",
+        f"| total | {total_train:.1f} s | | |",
+        "",
+        f"The worker processes used {worker_cpu:.0f} CPU-seconds in all, i.e. "
+        f"{worker_cpu / 2:.0f} s of wall time on two otherwise idle cores; the 1-minute load average "
+        f"was {load0:.1f} before and {load1:.1f} after training (other jobs share these 2 cores, so the "
+        "wall times above can exceed that).",
+        "",
+        f"Peak memory of the training run: {rss_self:.0f} MiB (main process), {rss_children:.0f} MiB "
+        f"(largest worker process).",
+    ]
     return "\n".join(lines) + "\n"

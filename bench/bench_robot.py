@@ -12,20 +12,28 @@ from bench.common import Timing
 def run() -> str:
     from nvp.scene import Scene, Table
     from nvp.sphere import planning_directions
-    from planning.arm_motion import ArmMotionPlanner, MotionPlanConfig
-    from planning.arm_stack import READY_Q, build_arm_stack
-    from planning.reachability import reachability_at
+    from planning.motion.arm_motion import ArmMotionPlanner, MotionPlanConfig
+    from planning.motion.arm_stack import READY_Q, build_arm_stack
+    from planning.motion.reachability import reachability_at
     from robot.ik import CameraIK
 
     center = np.array([0.55, -0.30, 0.72])
     dirs = planning_directions()
     stack = build_arm_stack(Scene(Table()))
-    lines = ["## Robot stack (issue 2)", "",
-             f"Object at ({center[0]}, {center[1]}, {center[2]}) m, torso 0.30 m, table only; 42 planning viewpoints.", ""]
+    lines = [
+        "## Robot stack (issue 2)",
+        "",
+        f"Object at ({center[0]}, {center[1]}, {center[2]}) m, torso 0.30 m, table only; 42 planning viewpoints.",
+        "",
+    ]
 
     # IK: a fresh solver per repetition, warm start from the previous success (as an episode does).
-    lines += ["### IK onto the viewsphere (mink)", "",
-              "| radius (m) | success (%) | time per viewpoint | time per successful viewpoint |", "| --- | --- | --- | --- |"]
+    lines += [
+        "### IK onto the viewsphere (mink)",
+        "",
+        "| radius (m) | success (%) | time per viewpoint | time per successful viewpoint |",
+        "| --- | --- | --- | --- |",
+    ]
     all_t = []
     for rho in (0.6, 0.8, 1.0):
         ts, tok, ok = [], [], 0
@@ -42,11 +50,17 @@ def run() -> str:
                     tok.append(dt)
                     q = r.q
         all_t += ts
-        lines.append(f"| {rho} | {100 * ok / (3 * len(dirs)):.1f} | {Timing.of(ts).ms()} | "
-                     f"{Timing.of(tok).ms() if tok else '-'} |")
+        lines.append(
+            f"| {rho} | {100 * ok / (3 * len(dirs)):.1f} | {Timing.of(ts).ms()} | "
+            f"{Timing.of(tok).ms() if tok else '-'} |"
+        )
     med = Timing.of(all_t).median
-    lines += ["", f"All three radii together: {Timing.of(all_t).ms()} — target median ≤ 20 ms: "
-              f"{'met' if med <= 0.020 else 'NOT met'}.", ""]
+    lines += [
+        "",
+        f"All three radii together: {Timing.of(all_t).ms()} — target median ≤ 20 ms: "
+        f"{'met' if med <= 0.020 else 'NOT met'}.",
+        "",
+    ]
 
     # OMPL between consecutive reachable viewpoints at 0.4 m.
     qs = []
@@ -57,8 +71,10 @@ def run() -> str:
             qs.append(r.q)
             q = r.q
     lines += ["### Arm motion planning (OMPL, validity in pybullet)", ""]
-    for label, cfg in (("RRTConnect after a direct-segment check (default)", MotionPlanConfig()),
-                       ("RRTConnect only (direct check off)", MotionPlanConfig(try_direct=False))):
+    for label, cfg in (
+        ("RRTConnect after a direct-segment check (default)", MotionPlanConfig()),
+        ("RRTConnect only (direct check off)", MotionPlanConfig(try_direct=False)),
+    ):
         planner = ArmMotionPlanner(stack.world, stack.kinematics, cfg)
         ts, ok, direct, lengths = [], 0, 0, []
         for a, b in zip(qs[:-1], qs[1:]):
@@ -69,9 +85,11 @@ def run() -> str:
             if plan.success:
                 lengths.append(plan.joint_path_length)
         t = Timing.of(ts)
-        lines.append(f"- {label}: {len(ts)} moves between consecutive reachable viewpoints at 0.4 m; success "
-                     f"{100 * ok / len(ts):.0f} % ({direct} straight); planning time {t.ms()}; mean joint path "
-                     f"{np.mean(lengths):.2f} rad. Target median ≤ 100 ms: {'met' if t.median <= 0.1 else 'NOT met'}.")
+        lines.append(
+            f"- {label}: {len(ts)} moves between consecutive reachable viewpoints at 0.4 m; success "
+            f"{100 * ok / len(ts):.0f} % ({direct} straight); planning time {t.ms()}; mean joint path "
+            f"{np.mean(lengths):.2f} rad. Target median ≤ 100 ms: {'met' if t.median <= 0.1 else 'NOT met'}."
+        )
     lines.append("")
 
     # Collision checks.
@@ -81,9 +99,13 @@ def run() -> str:
     for q in Q:
         stack.world.in_collision(q)
     rate = len(Q) / (time.perf_counter() - t0)
-    lines += ["### Collision checks (pybullet)", "",
-              f"{rate:.0f} configuration checks per second ({1e3 / rate:.2f} ms each; random configurations, "
-              "self + body + table, SRDF-filtered pairs).", ""]
+    lines += [
+        "### Collision checks (pybullet)",
+        "",
+        f"{rate:.0f} configuration checks per second ({1e3 / rate:.2f} ms each; random configurations, "
+        "self + body + table, SRDF-filtered pairs).",
+        "",
+    ]
 
     # Reachability sweep: one position × 42 viewpoints × 5 radii, with collision checks.
     ts = []
@@ -94,8 +116,12 @@ def run() -> str:
         ts.append(time.perf_counter() - t0)
         s2.close()
     t = Timing.of(ts)
-    lines += ["### Reachability report", "",
-              f"One position × 42 viewpoints × 5 radii (IK + collision check each): {t.s()} — target ≤ 60 s: "
-              f"{'met' if t.median <= 60 else 'NOT met'}.", ""]
+    lines += [
+        "### Reachability report",
+        "",
+        f"One position × 42 viewpoints × 5 radii (IK + collision check each): {t.s()} — target ≤ 60 s: "
+        f"{'met' if t.median <= 60 else 'NOT met'}.",
+        "",
+    ]
     stack.close()
     return "\n".join(lines)

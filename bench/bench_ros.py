@@ -133,8 +133,9 @@ def _cloud_latency(ctx, width: int, height: int, n: int) -> tuple[Timing, int]:
 
     node.create_subscription(PointCloud2, "/bench/points", on_cloud, 5)
     spinner = BackgroundSpinner(node)
-    proc = subprocess.Popen([sys.executable, "-c", PUBLISHER, str(width), str(height), str(n + 3)], env=_env(),
-                            start_new_session=True)
+    proc = subprocess.Popen(
+        [sys.executable, "-c", PUBLISHER, str(width), str(height), str(n + 3)], env=_env(), start_new_session=True
+    )
     try:
         proc.wait(timeout=120)
     finally:
@@ -162,8 +163,13 @@ def run() -> str:
     os.environ.update(ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
     ctx = Context()
     rclpy.init(context=ctx, domain_id=DOMAIN_ID, signal_handler_options=SignalHandlerOptions.NO)
-    sim = subprocess.Popen([sys.executable, "-m", "launch_scripts.ros_sim_arm", "-p", "idle_capture_period:=0.0"],
-                           env=_env(), start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    sim = subprocess.Popen(
+        [sys.executable, "-m", "launch_scripts.ros_sim_arm", "-p", "idle_capture_period:=0.0"],
+        env=_env(),
+        start_new_session=True,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
     try:
         echo = _echo_latency(ctx, 60)
     finally:
@@ -175,21 +181,23 @@ def run() -> str:
     def verdict(t: Timing, target: float) -> str:
         return "met" if 1e3 * t.median <= target else "**not met**"
 
-    return "\n".join([
-        "## ROS 2 interface (bench_ros)",
-        "",
-        "Two processes on one host, Fast DDS (rmw_fastrtps_cpp), localhost-only discovery. "
-        "Command → echo includes waiting for the simulated arm's next 50 Hz tick (0-20 ms).",
-        "",
-        "| measurement | median / p95 | target | |",
-        "| --- | --- | --- | --- |",
-        f"| command → joint-state echo (sim node) | {echo.ms()} | median ≤ {TARGET_ECHO_MS:.0f} ms | "
-        f"{verdict(echo, TARGET_ECHO_MS)} |",
-        f"| PointCloud2 publish → receive + to numpy, 160 × 120 ({n_pts} points) | {cloud.ms()} | "
-        f"median ≤ {TARGET_CLOUD_MS:.0f} ms | {verdict(cloud, TARGET_CLOUD_MS)} |",
-        f"| PointCloud2 publish → receive + to numpy, 640 × 480 ({n_big} points, reference) | {big.ms()} | – | |",
-        f"| numpy → PointCloud2, 19 200 points (in-process) | {to_msg.ms()} | – | |",
-        f"| PointCloud2 → numpy, 19 200 points (in-process) | {from_msg.ms()} | – | |",
-        "",
-        "Command: `.venv/bin/python -m bench ros`.",
-    ])
+    return "\n".join(
+        [
+            "## ROS 2 interface (bench_ros)",
+            "",
+            "Two processes on one host, Fast DDS (rmw_fastrtps_cpp), localhost-only discovery. "
+            "Command → echo includes waiting for the simulated arm's next 50 Hz tick (0-20 ms).",
+            "",
+            "| measurement | median / p95 | target | |",
+            "| --- | --- | --- | --- |",
+            f"| command → joint-state echo (sim node) | {echo.ms()} | median ≤ {TARGET_ECHO_MS:.0f} ms | "
+            f"{verdict(echo, TARGET_ECHO_MS)} |",
+            f"| PointCloud2 publish → receive + to numpy, 160 × 120 ({n_pts} points) | {cloud.ms()} | "
+            f"median ≤ {TARGET_CLOUD_MS:.0f} ms | {verdict(cloud, TARGET_CLOUD_MS)} |",
+            f"| PointCloud2 publish → receive + to numpy, 640 × 480 ({n_big} points, reference) | {big.ms()} | – | |",
+            f"| numpy → PointCloud2, 19 200 points (in-process) | {to_msg.ms()} | – | |",
+            f"| PointCloud2 → numpy, 19 200 points (in-process) | {from_msg.ms()} | – | |",
+            "",
+            "Command: `.venv/bin/python -m bench ros`.",
+        ]
+    )

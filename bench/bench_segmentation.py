@@ -33,12 +33,22 @@ def _cylinder(r, h, x, y, z0):
 
 def _scene(table: Table):
     top = o3d.geometry.TriangleMesh.create_box(*table.size_xy, table.thickness)
-    top.translate([table.center_xy[0] - table.size_xy[0] / 2, table.center_xy[1] - table.size_xy[1] / 2,
-                   table.height - table.thickness])
+    top.translate(
+        [
+            table.center_xy[0] - table.size_xy[0] / 2,
+            table.center_xy[1] - table.size_xy[1] / 2,
+            table.height - table.thickness,
+        ]
+    )
     z = table.height
-    return [top, _box((0.06, 0.06, 0.12), 0.60, -0.30, z), _box((0.06, 0.06, 0.10), 0.60, -0.20, z),
-            _cylinder(0.04, 0.15, 0.85, 0.05, z), _box((0.10, 0.05, 0.08), 0.90, -0.40, z, 0.5),
-            _cylinder(0.03, 0.10, 0.70, 0.20, z)]
+    return [
+        top,
+        _box((0.06, 0.06, 0.12), 0.60, -0.30, z),
+        _box((0.06, 0.06, 0.10), 0.60, -0.20, z),
+        _cylinder(0.04, 0.15, 0.85, 0.05, z),
+        _box((0.10, 0.05, 0.08), 0.90, -0.40, z, 0.5),
+        _cylinder(0.03, 0.10, 0.70, 0.20, z),
+    ]
 
 
 def _render(meshes, pose, w=160, h=120, fov=(58.0, 45.0), sigma=0.0, rng=None):
@@ -67,14 +77,18 @@ def _watering_can():
 
 
 def _segmentation_rows(table, meshes) -> list[str]:
-    cams = {"far (0.9 m)": look_at_transform(np.array([0.25, -0.10, 1.15]), np.array([0.75, -0.10, 0.65])),
-            "close (0.45 m)": look_at_transform(np.array([0.35, -0.30, 0.95]), np.array([0.60, -0.25, 0.70]))}
-    variants = [("kdtree, prior, voxel 8 mm (default)", SegmentationConfig()),
-                ("kdtree, prior, voxel 5 mm", SegmentationConfig(voxel_size=0.005)),
-                ("kdtree, prior, no voxel", SegmentationConfig(voxel_size=0.0)),
-                ("dbscan, prior, voxel 8 mm", SegmentationConfig(cluster_method="dbscan")),
-                ("dbscan, prior, no voxel", SegmentationConfig(cluster_method="dbscan", voxel_size=0.0)),
-                ("kdtree, ransac, voxel 8 mm", SegmentationConfig(plane_method="ransac"))]
+    cams = {
+        "far (0.9 m)": look_at_transform(np.array([0.25, -0.10, 1.15]), np.array([0.75, -0.10, 0.65])),
+        "close (0.45 m)": look_at_transform(np.array([0.35, -0.30, 0.95]), np.array([0.60, -0.25, 0.70])),
+    }
+    variants = [
+        ("kdtree, prior, voxel 8 mm (default)", SegmentationConfig()),
+        ("kdtree, prior, voxel 5 mm", SegmentationConfig(voxel_size=0.005)),
+        ("kdtree, prior, no voxel", SegmentationConfig(voxel_size=0.0)),
+        ("dbscan, prior, voxel 8 mm", SegmentationConfig(cluster_method="dbscan")),
+        ("dbscan, prior, no voxel", SegmentationConfig(cluster_method="dbscan", voxel_size=0.0)),
+        ("kdtree, ransac, voxel 8 mm", SegmentationConfig(plane_method="ransac")),
+    ]
     rows = []
     for cam_name, pose in cams.items():
         cloud = _render(meshes, pose)
@@ -87,8 +101,10 @@ def _segmentation_rows(table, meshes) -> list[str]:
 
 
 def _grid_rows(table, meshes) -> list[str]:
-    poses = [look_at_transform(np.array(e), np.array([0.72, -0.10, 0.70]))
-             for e in ([0.25, -0.35, 1.10], [0.30, 0.20, 1.05], [1.15, -0.35, 1.05], [1.10, 0.30, 1.00])]
+    poses = [
+        look_at_transform(np.array(e), np.array([0.72, -0.10, 0.70]))
+        for e in ([0.25, -0.35, 1.10], [0.30, 0.20, 1.05], [1.15, -0.35, 1.05], [1.10, 0.30, 1.00])
+    ]
     clouds = [_render(meshes, p) for p in poses]
     clusters = [segment(c, table) for c in clouds]
 
@@ -104,12 +120,14 @@ def _grid_rows(table, meshes) -> list[str]:
     t_assoc = time_calls(lambda: grid.associate(clusters[0]), repeats=40)
     t_seen = time_calls(lambda: grid.mark_seen(poses[0], 58.0, 45.0, 3.0), repeats=40)
     t_target = time_calls(grid.unexplored_target, repeats=40)
-    return [f"- 4 views of 5 objects → {len(grid.object_ids())} object IDs (5 expected), explored fraction "
-            f"{grid.explored_fraction():.2f}; {max(len(grid.object_points(i)) for i in grid.object_ids())} "
-            "accumulated points in the largest object.",
-            f"- `associate` (one view, ~5 clusters, grid already holding the objects): {t_assoc.ms()}",
-            f"- `mark_seen` (70 × 120 cells): {t_seen.ms()}; `unexplored_target`: {t_target.ms()}",
-            f"- the whole 4-view bookkeeping (associate + mark_seen per view, fresh grid): {t_ep.ms()}"]
+    return [
+        f"- 4 views of 5 objects → {len(grid.object_ids())} object IDs (5 expected), explored fraction "
+        f"{grid.explored_fraction():.2f}; {max(len(grid.object_points(i)) for i in grid.object_ids())} "
+        "accumulated points in the largest object.",
+        f"- `associate` (one view, ~5 clusters, grid already holding the objects): {t_assoc.ms()}",
+        f"- `mark_seen` (70 × 120 cells): {t_seen.ms()}; `unexplored_target`: {t_target.ms()}",
+        f"- the whole 4-view bookkeeping (associate + mark_seen per view, fresh grid): {t_ep.ms()}",
+    ]
 
 
 def _icp_rows(table) -> list[str]:
@@ -118,12 +136,24 @@ def _icp_rows(table) -> list[str]:
     R_true = rotation_from_euler(0.7, 0.1, 0.0)
     T_true = make_transform(R_true, np.array([0.60, -0.30, 0.72]))
     world = o3d.geometry.TriangleMesh(mesh).transform(T_true)
-    eyes = [[0.30, -0.30, 0.80], [0.35, -0.55, 0.85], [0.60, -0.70, 0.78], [0.90, -0.10, 0.80],
-            [0.60, 0.00, 0.80], [0.50, -0.30, 1.00]] * 2  # each eye twice, different noise and perturbation
+    eyes = [
+        [0.30, -0.30, 0.80],
+        [0.35, -0.55, 0.85],
+        [0.60, -0.70, 0.78],
+        [0.90, -0.10, 0.80],
+        [0.60, 0.00, 0.80],
+        [0.50, -0.30, 1.00],
+    ] * 2  # each eye twice, different noise and perturbation
     rows = []
     centroid_only = RefineConfig(start_elevations_deg=())
-    variants = [(10.0, True, RefineConfig()), (10.0, False, RefineConfig()), (30.0, False, RefineConfig()),
-                (45.0, False, RefineConfig()), (30.0, False, centroid_only), (45.0, False, centroid_only)]
+    variants = [
+        (10.0, True, RefineConfig()),
+        (10.0, False, RefineConfig()),
+        (30.0, False, RefineConfig()),
+        (45.0, False, RefineConfig()),
+        (30.0, False, centroid_only),
+        (45.0, False, centroid_only),
+    ]
     for deg, with_position, cfg in variants:
         rng = np.random.default_rng(int(deg))  # same trials for the same perturbation size
         errs, times = [], []
@@ -135,15 +165,26 @@ def _icp_rows(table) -> list[str]:
             t0 = T_true[:3, 3] + 0.02 * off / np.linalg.norm(off) if with_position else None
             res = refine_pose(cloud, surface, R0, t0, cfg)
             times.append(time_calls(lambda: refine_pose(cloud, surface, R0, t0, cfg), repeats=3, warmup=0).median)
-            errs.append((np.degrees(orientation_error(res.pose[:3, :3], R_true)),
-                         1e3 * np.linalg.norm(res.pose[:3, 3] - T_true[:3, 3])))
+            errs.append(
+                (
+                    np.degrees(orientation_error(res.pose[:3, :3], R_true)),
+                    1e3 * np.linalg.norm(res.pose[:3, 3] - T_true[:3, 3]),
+                )
+            )
         e = np.asarray(errs)
         ok = int(np.sum((e[:, 0] < 2.0) & (e[:, 1] < 5.0)))
-        start = ("given position (+2 cm)" if with_position else
-                 "multi-start at the cluster" if cfg.start_elevations_deg else "cluster centroid only")
-        rows.append(f"| {deg:.0f}° | {start} | {ok}/{len(eyes)} | {np.median(e[:, 0]):.2f}° / {e[:, 0].max():.2f}° "
-                    f"| {np.median(e[:, 1]):.2f} / {e[:, 1].max():.2f} mm | {1e3 * np.median(times):.1f} ms "
-                    f"(p95 {1e3 * np.percentile(times, 95):.1f} ms) |")
+        start = (
+            "given position (+2 cm)"
+            if with_position
+            else "multi-start at the cluster"
+            if cfg.start_elevations_deg
+            else "cluster centroid only"
+        )
+        rows.append(
+            f"| {deg:.0f}° | {start} | {ok}/{len(eyes)} | {np.median(e[:, 0]):.2f}° / {e[:, 0].max():.2f}° "
+            f"| {np.median(e[:, 1]):.2f} / {e[:, 1].max():.2f} mm | {1e3 * np.median(times):.1f} ms "
+            f"(p95 {1e3 * np.percentile(times, 95):.1f} ms) |"
+        )
     return rows
 
 

@@ -7,8 +7,8 @@ import platform
 import resource
 import subprocess
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 import numpy as np
 
@@ -22,7 +22,7 @@ class Timing:
     n: int
 
     @staticmethod
-    def of(samples: list[float] | np.ndarray) -> "Timing":
+    def of(samples: list[float] | np.ndarray) -> Timing:
         a = np.asarray(samples, dtype=float)
         return Timing(float(np.median(a)), float(np.percentile(a, 95)), int(a.size))
 
@@ -66,9 +66,12 @@ def machine_description() -> str:
     except (ValueError, OSError):
         mem_gb = float("nan")
     try:
-        commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
-                                check=False).stdout.strip()
+        commit = subprocess.run(
+            ["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, check=False
+        ).stdout.strip()
     except OSError:
         commit = "?"
-    return (f"{cpu}, {os.cpu_count()} cores, {mem_gb:.0f} GiB RAM, {platform.system()} {platform.release()}, "
-            f"Python {platform.python_version()}, commit {commit or '?'}")
+    return (
+        f"{cpu}, {os.cpu_count()} cores, {mem_gb:.0f} GiB RAM, {platform.system()} {platform.release()}, "
+        f"Python {platform.python_version()}, commit {commit or '?'}"
+    )

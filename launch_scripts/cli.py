@@ -12,7 +12,7 @@ import argparse
 import importlib
 import os
 import sys
-from typing import Sequence
+from collections.abc import Sequence
 
 # Subcommand modules, in the order ``nvp --help`` lists them.
 COMMAND_MODULES = [

@@ -8,56 +8,92 @@ import os
 import sys
 from pathlib import Path
 
+from nvp.defaults import WORKING_RADIUS
+
 
 def _common(p: argparse.ArgumentParser, reps: int) -> None:
     p.add_argument("--reps", type=int, default=reps, help=f"repetitions per scene (default {reps})")
     p.add_argument("--objects", type=Path, help="directory of object meshes instead of the default database")
     p.add_argument("--interest", help="the object of interest (a name in the database)")
-    p.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="parallel worker processes (default: cores)")
+    p.add_argument(
+        "--workers", type=int, default=os.cpu_count() or 1, help="parallel worker processes (default: cores)"
+    )
     p.add_argument("--backend", choices=("process", "ray"), default="process", help="sweep backend (default process)")
     p.add_argument("--ray-address", help="address of a running Ray cluster (default: a local instance)")
     p.add_argument("--seed", type=int, default=0, help="seed of scenes, start viewpoints and noise")
-    p.add_argument("--resume", action="store_true", help="continue an interrupted run in --out (nothing finished is redone)")
+    p.add_argument(
+        "--resume", action="store_true", help="continue an interrupted run in --out (nothing finished is redone)"
+    )
     p.add_argument("--out", type=Path, help="output directory (default runs/benchmark-<study>)")
     p.add_argument("--quick", action="store_true", help="small models that train in seconds (smoke tests)")
     p.add_argument("--json", action="store_true", help="print the aggregated results as JSON on stdout")
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("benchmark", help="the paper's experiments (Table I, orientation accuracy, cluttered tables)",
-                       description="Run one of the paper's experiments as a resumable parallel sweep.")
+    p = sub.add_parser(
+        "benchmark",
+        help="the paper's experiments (Table I, orientation accuracy, cluttered tables)",
+        description="Run one of the paper's experiments as a resumable parallel sweep.",
+    )
     bsub = p.add_subparsers(dest="study", metavar="STUDY")
-    s = bsub.add_parser("simulation", help="Table I: static vs random vs greedy MI vs NVP on one object",
-                        description=("The paper's simulation study: the object of interest (or a non-interest object) "
-                                     "in the middle of the table among occluders, 10 scenes per hypothesis, 50 "
-                                     "repetitions from different start viewpoints, four methods; observations are "
-                                     "rendered noisy clouds through the VP-Tree. Writes results.jsonl (one line per "
-                                     "episode), results.json, table.md and study.png."))
+    s = bsub.add_parser(
+        "simulation",
+        help="Table I: static vs random vs greedy MI vs NVP on one object",
+        description=(
+            "The paper's simulation study: the object of interest (or a non-interest object) "
+            "in the middle of the table among occluders, 10 scenes per hypothesis, 50 "
+            "repetitions from different start viewpoints, four methods; observations are "
+            "rendered noisy clouds through the VP-Tree. Writes results.jsonl (one line per "
+            "episode), results.json, table.md and study.png."
+        ),
+    )
     s.add_argument("--scenes", type=int, default=10, help="scenes per hypothesis (default 10)")
-    s.add_argument("--robot", action="store_true", help="move the simulated PR2 (IK + OMPL + adaptive radius) "
-                                                       "instead of placing the camera exactly")
+    s.add_argument(
+        "--robot",
+        action="store_true",
+        help="move the simulated PR2 (IK + OMPL + adaptive radius) instead of placing the camera exactly",
+    )
     s.add_argument("--methods", default="static,random,gmi,nvp", help="comma-separated methods (default all four)")
-    s.add_argument("--rho", type=float, default=0.5, help="viewsphere radius in metres (default 0.5)")
+    s.add_argument(
+        "--rho", type=float, default=WORKING_RADIUS, help=f"viewsphere radius in metres (default {WORKING_RADIUS})"
+    )
     _common(s, 50)
     s.set_defaults(func=run_simulation)
-    o = bsub.add_parser("orientation", help="accuracy of the orientation estimates (NVP + ICP, 25 hypotheses)",
-                        description=("The paper's orientation study: a watering can (6 yaws x 4 rolls + null = 25 "
-                                     "hypotheses), true yaw and roll over 0-360 deg in --step deg steps (pitch 0), NVP "
-                                     "then ICP; error by the quaternion metric. Default: the paper's 7.5 deg grid "
-                                     "(2304 orientations) once each. Writes results.jsonl, results.json, "
-                                     "summary.md and orientation.png (like the paper's Fig. 6)."))
+    o = bsub.add_parser(
+        "orientation",
+        help="accuracy of the orientation estimates (NVP + ICP, 25 hypotheses)",
+        description=(
+            "The paper's orientation study: a watering can (6 yaws x 4 rolls + null = 25 "
+            "hypotheses), true yaw and roll over 0-360 deg in --step deg steps (pitch 0), NVP "
+            "then ICP; error by the quaternion metric. Default: the paper's 7.5 deg grid "
+            "(2304 orientations) once each. Writes results.jsonl, results.json, "
+            "summary.md and orientation.png (like the paper's Fig. 6)."
+        ),
+    )
     o.add_argument("--step", type=float, default=7.5, help="grid step of true yaw and roll, degrees (default 7.5)")
-    o.add_argument("--rho", type=float, default=0.5, help="viewsphere radius in metres (default 0.5)")
+    o.add_argument(
+        "--rho", type=float, default=WORKING_RADIUS, help=f"viewsphere radius in metres (default {WORKING_RADIUS})"
+    )
     _common(o, 1)
     o.set_defaults(func=run_orientation)
-    t = bsub.add_parser("tabletop", help="Table II in simulation: cluttered tables, the full Algorithm 1 on the PR2",
-                        description=("12 table set-ups with 2 objects of interest and 8-10 others each; the "
-                                     "simulated PR2 explores each table and decides every object it sees (NVP). "
-                                     "Writes results.jsonl, results.json, table.md and study.png."))
+    t = bsub.add_parser(
+        "tabletop",
+        help="Table II in simulation: cluttered tables, the full Algorithm 1 on the PR2",
+        description=(
+            "12 table set-ups with 2 objects of interest and 8-10 others each; the "
+            "simulated PR2 explores each table and decides every object it sees (NVP). "
+            "Writes results.jsonl, results.json, table.md and study.png."
+        ),
+    )
     t.add_argument("--setups", type=int, default=12, help="table set-ups (default 12)")
     t.add_argument("--policy", default="nvp", help="view selection policy (default nvp)")
     t.add_argument("--free-camera", action="store_true", help="a free camera instead of the arm")
-    t.add_argument("--rho", type=float, default=0.5, help="preferred viewsphere radius in metres (default 0.5)")
+    t.add_argument(
+        "--rho",
+        type=float,
+        default=WORKING_RADIUS,
+        help=f"preferred viewsphere radius in metres (default {WORKING_RADIUS})",
+    )
     _common(t, 10)
     t.set_defaults(func=run_tabletop)
     p.set_defaults(func=lambda a: (p.print_help(), 2)[1])
@@ -77,8 +113,10 @@ def _check_resume(out: Path, config: dict, resume: bool) -> None:
     if resume and path.exists():
         old = json.loads(path.read_text())
         if old != config:
-            raise InputError(f"--resume: {out} holds a run with another configuration; use another --out "
-                             f"or drop --resume to start afresh")
+            raise InputError(
+                f"--resume: {out} holds a run with another configuration; use another --out "
+                f"or drop --resume to start afresh"
+            )
     out.mkdir(parents=True, exist_ok=True)
     atomic_write_json(path, config)
 
@@ -95,8 +133,9 @@ def _sweep(tasks, worker: str, out: Path, args) -> list[dict]:
         bar.refresh()
 
     try:
-        return run_sweep(tasks, worker, out / "results.jsonl", args.workers, args.backend, args.resume,
-                         args.ray_address, progress)
+        return run_sweep(
+            tasks, worker, out / "results.jsonl", args.workers, args.backend, args.resume, args.ray_address, progress
+        )
     finally:
         bar.close()
 
@@ -119,9 +158,9 @@ def run_simulation(args: argparse.Namespace) -> int:
     from dataclasses import asdict
 
     from nvp.errors import InputError
-    from planning.detection_stack import database_and_config, load_detection_stack
-    from planning.study_report import aggregate, markdown_table, plot_study
-    from planning.study_simulation import METHODS, StudyConfig, study_tasks
+    from planning.episode.detection_stack import database_and_config, load_detection_stack
+    from planning.studies.report import aggregate, markdown_table, plot_study
+    from planning.studies.simulation import METHODS, StudyConfig, study_tasks
 
     methods = tuple(m.strip() for m in args.methods.split(",") if m.strip())
     bad = [m for m in methods if m not in METHODS]
@@ -130,8 +169,17 @@ def run_simulation(args: argparse.Namespace) -> int:
     if args.scenes < 1 or args.reps < 1 or args.workers < 1:
         raise InputError("--scenes, --reps and --workers must be positive")
     interest = args.interest or "handlebottle"
-    cfg = StudyConfig(args.scenes, args.reps, methods, args.robot, args.rho, args.seed, args.quick,
-                      None if args.objects is None else str(args.objects.resolve()), interest)
+    cfg = StudyConfig(
+        args.scenes,
+        args.reps,
+        methods,
+        args.robot,
+        args.rho,
+        args.seed,
+        args.quick,
+        None if args.objects is None else str(args.objects.resolve()),
+        interest,
+    )
     db, dconfig = database_and_config(cfg.objects, interest, cfg.quick)
     if len(db.interest) != 1:
         raise InputError("the simulation study has exactly one object of interest (--interest NAME)")
@@ -142,12 +190,19 @@ def run_simulation(args: argparse.Namespace) -> int:
         stack.ensure_solved(progress=True)
     n_scenes = (dconfig.n_yaw + 1) * cfg.scenes_per_hypothesis
     tasks = study_tasks(cfg, n_scenes)
-    records = _sweep(tasks, "planning.study_simulation:simulation_worker", out, args)
+    records = _sweep(tasks, "planning.studies.simulation:simulation_worker", out, args)
     agg = aggregate(records, stack.hypotheses.labels, methods)
-    agg["config"] = {**asdict(cfg), "methods": list(methods), "scenes": n_scenes, "mode": "robot" if cfg.robot else
-                     "free camera (exact viewpoints)", "observations": "rendered noisy clouds through the VP-Tree"}
-    title = (f"Simulation study: {n_scenes} scenes × {cfg.reps} repetitions, "
-             f"{'simulated PR2' if cfg.robot else 'free camera'}")
+    agg["config"] = {
+        **asdict(cfg),
+        "methods": list(methods),
+        "scenes": n_scenes,
+        "mode": "robot" if cfg.robot else "free camera (exact viewpoints)",
+        "observations": "rendered noisy clouds through the VP-Tree",
+    }
+    title = (
+        f"Simulation study: {n_scenes} scenes × {cfg.reps} repetitions, "
+        f"{'simulated PR2' if cfg.robot else 'free camera'}"
+    )
     plot_study(agg, out / "study.png", "overall average total cost")
     return _finish(args, out, agg, markdown_table(agg, title), "table.md", "study.png")
 
@@ -156,30 +211,42 @@ def run_orientation(args: argparse.Namespace) -> int:
     from dataclasses import asdict, replace
 
     from nvp.errors import InputError
-    from planning.detection_stack import database_and_config, load_detection_stack
-    from planning.study_orientation import OrientationConfig, orientation_tasks, plot_orientation, summarize
+    from planning.episode.detection_stack import database_and_config, load_detection_stack
+    from planning.studies.orientation import OrientationConfig, orientation_tasks, plot_orientation, summarize
 
     if not 0 < args.step <= 180 or args.reps < 1 or args.workers < 1:
         raise InputError("--step must be in (0, 180] degrees and --reps, --workers positive")
-    cfg = OrientationConfig(step_deg=args.step, reps=args.reps, interest=args.interest or "watercan", rho=args.rho,
-                            seed=args.seed, quick=args.quick,
-                            objects=None if args.objects is None else str(args.objects.resolve()))
+    cfg = OrientationConfig(
+        step_deg=args.step,
+        reps=args.reps,
+        interest=args.interest or "watercan",
+        rho=args.rho,
+        seed=args.seed,
+        quick=args.quick,
+        objects=None if args.objects is None else str(args.objects.resolve()),
+    )
     db, dconfig = database_and_config(cfg.objects, cfg.interest, cfg.quick, cfg.n_roll)
     dconfig = replace(dconfig, n_yaw=cfg.n_yaw)
     out = _out_dir(args, "orientation")
     _check_resume(out, {"study": "orientation", **asdict(cfg)}, args.resume)
     stack = load_detection_stack(db, dconfig, progress=True)
     stack.ensure_solved(progress=True)
-    records = _sweep(orientation_tasks(cfg), "planning.study_orientation:orientation_worker", out, args)
+    records = _sweep(orientation_tasks(cfg), "planning.studies.orientation:orientation_worker", out, args)
     summary = summarize(records, cfg)
     plot_orientation(records, cfg, out / "orientation.png")
     e, h = summary["orientation_error_deg"], summary["hypothesis_error_deg"]
-    text = (f"### Orientation study ({summary['episodes']} episodes, {cfg.step_deg}° grid, {cfg.reps} rep(s))\n\n"
+    text = (
+        (
+            f"### Orientation study ({summary['episodes']} episodes, {cfg.step_deg}° grid, {cfg.reps} rep(s))\n\n"
             f"- average orientation error after ICP: {e['mean']:.1f}° ± {e['ci95']:.1f}° (paper: 39°)\n"
             f"- error of the decided hypothesis alone: {h['mean']:.1f}° ± {h['ci95']:.1f}°\n"
             f"- watering can detected (class right): {summary['detected_percent']:.1f} %\n"
             f"- average measurements {summary['mean_measurements']:.2f} (paper 2.85), movement "
-            f"{summary['mean_movement']:.2f} (paper 2.61)\n") if e["mean"] is not None else "no orientation estimates\n"
+            f"{summary['mean_movement']:.2f} (paper 2.61)\n"
+        )
+        if e["mean"] is not None
+        else "no orientation estimates\n"
+    )
     return _finish(args, out, {"summary": summary, "records": records}, text, "summary.md", "orientation.png")
 
 
@@ -187,35 +254,52 @@ def run_tabletop(args: argparse.Namespace) -> int:
     from dataclasses import asdict
 
     from nvp.errors import InputError
-    from planning.detection_stack import database_and_config, load_detection_stack
-    from planning.study_report import markdown_table, plot_study
-    from planning.study_simulation import METHODS
-    from planning.study_tabletop import TabletopConfig, aggregate_tabletop, tabletop_tasks
+    from planning.episode.detection_stack import database_and_config, load_detection_stack
+    from planning.studies.report import markdown_table, plot_study
+    from planning.studies.simulation import METHODS
+    from planning.studies.tabletop import TabletopConfig, aggregate_tabletop, tabletop_tasks
 
     if args.policy not in METHODS:
         raise InputError(f"unknown policy '{args.policy}'; choose one of {', '.join(METHODS)}")
     if args.setups < 1 or args.reps < 1 or args.workers < 1:
         raise InputError("--setups, --reps and --workers must be positive")
-    cfg = TabletopConfig(args.setups, args.reps, args.policy, args.rho, args.seed, args.quick,
-                         None if args.objects is None else str(args.objects.resolve()),
-                         args.interest or "handlebottle", args.free_camera)
+    cfg = TabletopConfig(
+        args.setups,
+        args.reps,
+        args.policy,
+        args.rho,
+        args.seed,
+        args.quick,
+        None if args.objects is None else str(args.objects.resolve()),
+        args.interest or "handlebottle",
+        args.free_camera,
+    )
     db, dconfig = database_and_config(cfg.objects, cfg.interest, cfg.quick)
     out = _out_dir(args, "tabletop")
     _check_resume(out, {"study": "tabletop", **asdict(cfg)}, args.resume)
     stack = load_detection_stack(db, dconfig, progress=True)
     if cfg.method == "nvp":
         stack.ensure_solved(progress=True)
-    records = _sweep(tabletop_tasks(cfg), "planning.study_tabletop:tabletop_worker", out, args)
+    records = _sweep(tabletop_tasks(cfg), "planning.studies.tabletop:tabletop_worker", out, args)
     agg = aggregate_tabletop(records, stack)
     agg["config"] = asdict(cfg)
-    table = markdown_table(agg, f"Cluttered tables: {cfg.setups} set-ups × {cfg.reps} repetitions, "
-                                f"{'free camera' if cfg.free_camera else 'simulated PR2'}, {cfg.method}",
-                           unit="objects")
-    table += (f"\nTrue positives (right class and yaw): {agg['true_positive_percent']:.1f} %, objects of interest "
-              f"detected (right class): {agg['class_detected_percent']:.1f} %, true negatives: "
-              f"{agg['true_negative_percent']:.1f} % (paper, real PR2: 76 %, -, 98 %); {agg['objects_evaluated']} "
-              f"objects evaluated, {agg['missed_objects']} never seen ({agg['missed_objects_of_interest']} of interest); "
-              f"table explored {100 * agg['mean_explored_fraction']:.0f} % on average; "
-              f"{agg['mean_episode_wall_s']:.0f} s per episode.\n") if agg["true_positive_percent"] is not None else ""
+    table = markdown_table(
+        agg,
+        f"Cluttered tables: {cfg.setups} set-ups × {cfg.reps} repetitions, "
+        f"{'free camera' if cfg.free_camera else 'simulated PR2'}, {cfg.method}",
+        unit="objects",
+    )
+    table += (
+        (
+            f"\nTrue positives (right class and yaw): {agg['true_positive_percent']:.1f} %, objects of interest "
+            f"detected (right class): {agg['class_detected_percent']:.1f} %, true negatives: "
+            f"{agg['true_negative_percent']:.1f} % (paper, real PR2: 76 %, -, 98 %); {agg['objects_evaluated']} "
+            f"objects evaluated, {agg['missed_objects']} never seen ({agg['missed_objects_of_interest']} of interest); "
+            f"table explored {100 * agg['mean_explored_fraction']:.0f} % on average; "
+            f"{agg['mean_episode_wall_s']:.0f} s per episode.\n"
+        )
+        if agg["true_positive_percent"] is not None
+        else ""
+    )
     plot_study(agg, out / "study.png", "overall average total cost per object")
     return _finish(args, out, agg, table, "table.md", "study.png")

@@ -7,6 +7,8 @@ import json
 import sys
 from pathlib import Path
 
+from nvp.defaults import WORKING_RADIUS
+
 POLICIES = ("static", "random", "gmi", "nvp")
 
 
@@ -18,20 +20,37 @@ def register(sub: argparse._SubParsersAction) -> None:
             "The wrist camera of the simulated PR2 explores a table, detects every object with the VP-Tree, "
             "and for each one chooses views with the selected policy until it decides whether it is an object "
             "of interest and in which orientation (ICP-refined pose). Models are trained and cached on first "
-            "use. Writes runs/<id>/episode.json and PNG figures (beliefs, viewsphere paths, the scene)."),
+            "use. Writes runs/<id>/episode.json and PNG figures (beliefs, viewsphere paths, the scene)."
+        ),
     )
     p.add_argument("--policy", default="nvp", help="view selection: static, random, gmi or nvp (default nvp)")
     p.add_argument("--seed", type=int, default=0, help="seed of the sensor noise and the policies")
-    p.add_argument("--scene", default="default",
-                   help="'default' (the embedded scene), 'tabletop:K' (the K-th tabletop set-up), "
-                        "'sim:K' (the K-th Table I scene) or a scene JSON file")
-    p.add_argument("--objects", type=Path, help="directory of object meshes (.ply/.obj/.stl/.dae) instead of the default database")
-    p.add_argument("--interest", help="objects of interest, comma-separated (default: handlebottle, or the first mesh of --objects)")
+    p.add_argument(
+        "--scene",
+        default="default",
+        help="'default' (the embedded scene), 'tabletop:K' (the K-th tabletop set-up), "
+        "'sim:K' (the K-th Table I scene) or a scene JSON file",
+    )
+    p.add_argument(
+        "--objects", type=Path, help="directory of object meshes (.ply/.obj/.stl/.dae) instead of the default database"
+    )
+    p.add_argument(
+        "--interest",
+        help="objects of interest, comma-separated (default: handlebottle, or the first mesh of --objects)",
+    )
     p.add_argument("--free-camera", action="store_true", help="move the camera exactly to viewpoints (no arm)")
-    p.add_argument("--rho", type=float, default=0.5, help="preferred viewsphere radius in metres (default 0.5)")
+    p.add_argument(
+        "--rho",
+        type=float,
+        default=WORKING_RADIUS,
+        help=f"preferred viewsphere radius in metres (default {WORKING_RADIUS})",
+    )
     p.add_argument("--gui", action="store_true", help="show the simulated arm in pybullet's GUI")
-    p.add_argument("--quick", action="store_true",
-                   help="small models that train in seconds (smoke tests; a less accurate detector, 10-s solve)")
+    p.add_argument(
+        "--quick",
+        action="store_true",
+        help="small models that train in seconds (smoke tests; a less accurate detector, 10-s solve)",
+    )
     p.add_argument("--out", type=Path, help="output directory (default runs/episode-<time>)")
     p.add_argument("--json", action="store_true", help="print the results summary as JSON on stdout")
     p.set_defaults(func=run)
@@ -40,15 +59,18 @@ def register(sub: argparse._SubParsersAction) -> None:
 def load_scene(spec: str, db):
     from nvp.errors import InputError
     from nvp.scene import Scene
-    from planning.scenes import default_scene, simulation_scenes, tabletop_scenes
+    from planning.episode.scenes import default_scene, simulation_scenes, tabletop_scenes
 
     if spec == "default":
         return default_scene(db)
-    for prefix, make in (("tabletop:", lambda: tabletop_scenes(db)), ("sim:", lambda: [s.scene for s in simulation_scenes(db)])):
+    for prefix, make in (
+        ("tabletop:", lambda: tabletop_scenes(db)),
+        ("sim:", lambda: [s.scene for s in simulation_scenes(db)]),
+    ):
         if spec.startswith(prefix):
             scenes = make()
             try:
-                k = int(spec[len(prefix):])
+                k = int(spec[len(prefix) :])
             except ValueError:
                 raise InputError(f"--scene {spec}: expected {prefix}K with an integer K") from None
             if not 0 <= k < len(scenes):
@@ -67,10 +89,10 @@ def run(args: argparse.Namespace) -> int:
 
     from nvp.errors import InputError
     from nvp.paths import runs_dir
-    from planning.camera_motion import RadiusConfig
-    from planning.detection_stack import detection_config, load_detection_stack, open_database
-    from planning.episode import EpisodeConfig
-    from planning.episode_run import SimulationSetup, new_run_dir, simulate_episode, write_run
+    from planning.episode.detection_stack import detection_config, load_detection_stack, open_database
+    from planning.episode.episode import EpisodeConfig
+    from planning.episode.run import SimulationSetup, new_run_dir, simulate_episode, write_run
+    from planning.motion.camera_motion import RadiusConfig
 
     if args.policy not in POLICIES:
         raise InputError(f"unknown policy '{args.policy}'; choose one of {', '.join(POLICIES)}")
@@ -96,24 +118,58 @@ def run(args: argparse.Namespace) -> int:
     finally:
         bar.close()
     out = args.out or new_run_dir(runs_dir())
-    meta = {"command": "nvp episode", "policy": args.policy, "seed": args.seed, "scene": args.scene,
-            "free_camera": args.free_camera, "quick": args.quick, "rho": args.rho, "database": db.source, "interest": list(db.interest),
-            "solver": stack.solve_info}
+    meta = {
+        "command": "nvp episode",
+        "policy": args.policy,
+        "seed": args.seed,
+        "scene": args.scene,
+        "free_camera": args.free_camera,
+        "quick": args.quick,
+        "rho": args.rho,
+        "database": db.source,
+        "interest": list(db.interest),
+        "solver": stack.solve_info,
+    }
     write_run(out, results, scene, stack, meta)
     if args.json:
-        print(json.dumps({"run": str(out), "summary": results["summary"], "totals": results["totals"],
-                          "objects": [{k: o[k] for k in ("id", "decision", "truth", "measurements", "movement",
-                                                         "decision_cost", "total_cost")} for o in results["objects"]]},
-                         indent=2))
+        print(
+            json.dumps(
+                {
+                    "run": str(out),
+                    "summary": results["summary"],
+                    "totals": results["totals"],
+                    "objects": [
+                        {
+                            k: o[k]
+                            for k in (
+                                "id",
+                                "decision",
+                                "truth",
+                                "measurements",
+                                "movement",
+                                "decision_cost",
+                                "total_cost",
+                            )
+                        }
+                        for o in results["objects"]
+                    ],
+                },
+                indent=2,
+            )
+        )
         return 0
     print(f"{'object':>6}  {'decision':<22} {'truth':<22} {'meas':>4} {'move':>6} {'decide':>6} {'total':>7}")
     for o in results["objects"]:
         truth = o["truth"]["hypothesis"] if o["truth"] else "-"
         dc = "-" if o["decision_cost"] is None else f"{o['decision_cost']:.0f}"
-        print(f"{o['id']:>6}  {str(o['decision']):<22} {truth:<22} {o['measurements']:>4} {o['movement']:>6.2f} "
-              f"{dc:>6} {o['total_cost']:>7.2f}")
+        print(
+            f"{o['id']:>6}  {str(o['decision']):<22} {truth:<22} {o['measurements']:>4} {o['movement']:>6.2f} "
+            f"{dc:>6} {o['total_cost']:>7.2f}"
+        )
     s, t = results["summary"], results["totals"]
-    print(f"{s['decided']} objects decided ({s['correct']} of {s['with_truth']} right), {s['missed']} not seen; "
-          f"total cost {t['total_cost']:.2f}; {s['wall_s']:.1f} s; stop: {s['stop_reason']}")
+    print(
+        f"{s['decided']} objects decided ({s['correct']} of {s['with_truth']} right), {s['missed']} not seen; "
+        f"total cost {t['total_cost']:.2f}; {s['wall_s']:.1f} s; stop: {s['stop_reason']}"
+    )
     print(f"run: {out}/episode.json, beliefs.png, viewsphere_paths.png, scene.png")
     return 0

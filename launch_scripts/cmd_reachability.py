@@ -30,14 +30,23 @@ def register(sub: argparse._SubParsersAction) -> None:
         description=(
             "For every planning viewpoint (42 in the upper hemisphere) and every radius, solve the camera IK "
             "(mink) and check the solution for collisions (pybullet). Writes reachability.json, summary.md and "
-            "viewsphere.png (and, with --grid, a table-top heat map) to the output directory."),
+            "viewsphere.png (and, with --grid, a table-top heat map) to the output directory."
+        ),
     )
-    p.add_argument("--position", metavar="X,Y[,Z]",
-                   help="object centroid in the world, metres (default: the default scene's object of interest; "
-                        "Z defaults to the table height + --height)")
+    p.add_argument(
+        "--position",
+        metavar="X,Y[,Z]",
+        help="object centroid in the world, metres (default: the default scene's object of interest; "
+        "Z defaults to the table height + --height)",
+    )
     p.add_argument("--height", type=float, default=0.07, help="centroid height above the table when Z is not given (m)")
-    p.add_argument("--grid", nargs="?", const="5,5", metavar="NX,NY",
-                   help="also sweep a grid of table positions (default 5,5) and plot a heat map")
+    p.add_argument(
+        "--grid",
+        nargs="?",
+        const="5,5",
+        metavar="NX,NY",
+        help="also sweep a grid of table positions (default 5,5) and plot a heat map",
+    )
     p.add_argument("--radii", default=DEFAULT_RADII, help=f"viewsphere radii in metres (default {DEFAULT_RADII})")
     p.add_argument("--torso", type=float, default=None, help="torso height in metres (default 0.30)")
     p.add_argument("--base", metavar="X,Y,YAW", help="robot base pose in the world (m, m, rad); default 0,0,0")
@@ -56,9 +65,9 @@ def run(args: argparse.Namespace) -> int:
     from nvp.paths import runs_dir
     from nvp.scene import DEFAULT_INTEREST_XY, Scene, Table
     from nvp.sphere import planning_directions
-    from planning.arm_stack import build_arm_stack
-    from planning.reachability import reachability_at, summarize, table_grid, validate_position
-    from planning.reachability_report import plot_heatmap, write_position_report
+    from planning.motion.arm_stack import build_arm_stack
+    from planning.motion.reachability import reachability_at, summarize, table_grid, validate_position
+    from planning.motion.reachability_report import plot_heatmap, write_position_report
     from robot.description import RobotConfig
 
     radii = _floats(args.radii, tuple(range(1, 50)), "--radii")
@@ -81,10 +90,12 @@ def run(args: argparse.Namespace) -> int:
     center = validate_position(stack, table, center, radii)
     directions = planning_directions()
     out = args.out or runs_dir() / f"reachability-{dt.datetime.now().strftime('%Y%m%d-%H%M%S')}"
-    header = (f"Robot: torso {stack.kinematics.config.torso_height:.2f} m, base at "
-              f"{stack.kinematics.config.base_xy} yaw {stack.kinematics.config.base_yaw:.2f} rad; "
-              f"collision checks {'off' if args.no_collisions else 'on'}; IK tolerances "
-              f"{1e3 * stack.ik.config.position_tolerance:.0f} mm / {stack.ik.config.orientation_tolerance_deg:.0f}°.")
+    header = (
+        f"Robot: torso {stack.kinematics.config.torso_height:.2f} m, base at "
+        f"{stack.kinematics.config.base_xy} yaw {stack.kinematics.config.base_yaw:.2f} rad; "
+        f"collision checks {'off' if args.no_collisions else 'on'}; IK tolerances "
+        f"{1e3 * stack.ik.config.position_tolerance:.0f} mm / {stack.ik.config.orientation_tolerance_deg:.0f}°."
+    )
     rng = np.random.default_rng(args.seed)
     positions = [center]
     grid = None
@@ -105,25 +116,39 @@ def run(args: argparse.Namespace) -> int:
             for p in positions[1:]:
                 sub = reachability_at(stack, p, directions, radii, not args.no_collisions, rng, bar.update)
                 s = summarize(sub, radii, len(directions))
-                cells.append({"x": float(p[0]), "y": float(p[1]), **{k: s[k] for k in
-                              ("reach_percent_by_radius", "reachable_at_some_radius_percent")}})
+                cells.append(
+                    {
+                        "x": float(p[0]),
+                        "y": float(p[1]),
+                        **{k: s[k] for k in ("reach_percent_by_radius", "reachable_at_some_radius_percent")},
+                    }
+                )
             from nvp.io import atomic_write_json
 
             summary["grid"] = cells
             atomic_write_json(out / "grid.json", {"z": float(center[2]), "cells": cells})
-            plot_heatmap(grid, np.array([c["reachable_at_some_radius_percent"] for c in cells]), table,
-                         out / "heatmap.png", "% of viewpoints reachable at some radius")
+            plot_heatmap(
+                grid,
+                np.array([c["reachable_at_some_radius_percent"] for c in cells]),
+                table,
+                out / "heatmap.png",
+                "% of viewpoints reachable at some radius",
+            )
     finally:
         bar.close()
         stack.close()
     if args.json:
         print(json.dumps(summary, indent=2))
     else:
-        print(f"reachability of {len(directions)} viewpoints around ({center[0]:.2f}, {center[1]:.2f}, {center[2]:.2f}) m:")
+        print(
+            f"reachability of {len(directions)} viewpoints around ({center[0]:.2f}, {center[1]:.2f}, {center[2]:.2f}) m:"
+        )
         for k, v in summary["reach_percent_by_radius"].items():
             m = summary["mean_manipulability_by_radius"][k]
-            print(f"  rho = {k:>4} m: {v:5.1f} % reachable and collision-free"
-                  + (f", mean manipulability {m:.3f}" if m is not None else ""))
+            print(
+                f"  rho = {k:>4} m: {v:5.1f} % reachable and collision-free"
+                + (f", mean manipulability {m:.3f}" if m is not None else "")
+            )
         print(f"  at some radius: {summary['reachable_at_some_radius_percent']:.1f} %")
         if grid is not None:
             print(f"  table grid: {len(grid)} positions, heat map in {out / 'heatmap.png'}")

@@ -14,15 +14,19 @@ from launch_scripts import ros_demo, ros_planner, ros_sim_arm
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
-        "ros2", help="ROS 2 nodes: the simulated PR2, the planner, or both (demo)",
+        "ros2",
+        help="ROS 2 nodes: the simulated PR2, the planner, or both (demo)",
         description=(
             "The ROS 2 (Jazzy) interface: 'sim' runs the simulated PR2 arm and wrist camera behind the "
             "topics a real arm uses, 'planner' runs the planner node against whatever arm is on the wire, "
             "'demo' starts both as two processes (localhost-only discovery) and stops them on Ctrl-C. "
-            "Topic, joint and frame names are node parameters (-p NAME:=VALUE); see docs/ros.md."))
+            "Topic, joint and frame names are node parameters (-p NAME:=VALUE); see docs/ros.md."
+        ),
+    )
     procs = p.add_subparsers(dest="ros2_command", metavar="PROCESS", required=True)
     for name, module in (("demo", ros_demo), ("sim", ros_sim_arm), ("planner", ros_planner)):
-        q = procs.add_parser(name, help=module.HELP, description=module.__doc__,
-                             formatter_class=argparse.RawDescriptionHelpFormatter)
+        q = procs.add_parser(
+            name, help=module.HELP, description=module.__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+        )
         module.add_arguments(q)
         q.set_defaults(func=module.run)

@@ -17,17 +17,24 @@ import sys
 import numpy as np
 
 
-def default_problem(observation_h: np.ndarray | None = None, n_yaw: int = 6, n_roll: int = 1,
-                    n_viewpoints: int = 42, synthetic_seed: int = 0, **kwargs):
-    """The default active-detection problem (see :func:`planning.problem.default_problem`).
+def default_problem(
+    observation_h: np.ndarray | None = None,
+    n_yaw: int = 6,
+    n_roll: int = 1,
+    n_viewpoints: int = 42,
+    synthetic_seed: int = 0,
+    **kwargs,
+):
+    """The default active-detection problem (see :func:`planning.model.problem.default_problem`).
 
     Without ``observation_h`` (X, M, Z) the model is the seeded synthetic one.
     """
     from dataclasses import replace
 
-    from planning.hypotheses import HypothesisConfig
-    from planning.problem import ProblemConfig, default_problem as build
-    from planning.synthetic import SyntheticModelConfig
+    from planning.model.hypotheses import HypothesisConfig
+    from planning.model.problem import ProblemConfig
+    from planning.model.problem import default_problem as build
+    from planning.model.synthetic import SyntheticModelConfig
 
     cfg = ProblemConfig(n_viewpoints=n_viewpoints, hypotheses=HypothesisConfig(n_yaw=n_yaw, n_roll=n_roll))
     cfg = replace(cfg, synthetic=SyntheticModelConfig(seed=synthetic_seed))
@@ -36,22 +43,34 @@ def default_problem(observation_h: np.ndarray | None = None, n_yaw: int = 6, n_r
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
-        "solve", help="solve a .pomdp / .pomdpx file or the default active-detection problem",
-        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+        "solve",
+        help="solve a .pomdp / .pomdpx file or the default active-detection problem",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     p.add_argument("file", nargs="?", help="a Cassandra .pomdp file or a .pomdpx file (as written by --export-pomdpx)")
     p.add_argument("--default", action="store_true", help="solve the default active-detection problem")
     p.add_argument("--time-limit", type=float, default=60.0, metavar="S", help="wall-clock limit in seconds (60)")
-    p.add_argument("--target-gap", type=float, default=0.05, metavar="G",
-                   help="stop when upper − lower bound ≤ G (0.05, the authors' SARSOP precision)")
+    p.add_argument(
+        "--target-gap",
+        type=float,
+        default=0.05,
+        metavar="G",
+        help="stop when upper − lower bound ≤ G (0.05, the authors' SARSOP precision)",
+    )
     p.add_argument("--json", action="store_true", help="print the result as JSON")
     p.add_argument("--policy-out", metavar="PATH", help="save the policy (alpha vectors) as .npz")
     p.add_argument("--export-pomdpx", metavar="PATH", help="with --default: write the problem as POMDPX and exit")
     p.add_argument("--yaws", type=int, default=6, help="default problem: yaw bins (6)")
     p.add_argument("--rolls", type=int, default=1, help="default problem: roll bins (1)")
     p.add_argument("--viewpoints", type=int, default=42, help="default problem: planning viewpoints (42)")
-    p.add_argument("--model", choices=("perception", "synthetic"), default="perception",
-                   help="default problem: the observation model — the trained detector's (trained and cached "
-                        "on first use, as for nvp episode) or the seeded synthetic one (default perception)")
+    p.add_argument(
+        "--model",
+        choices=("perception", "synthetic"),
+        default="perception",
+        help="default problem: the observation model — the trained detector's (trained and cached "
+        "on first use, as for nvp episode) or the seeded synthetic one (default perception)",
+    )
     p.add_argument("--synthetic-seed", type=int, default=0, help="default problem: seed of the synthetic model")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
@@ -67,13 +86,14 @@ def _load(args):
         if args.model == "perception":
             from dataclasses import replace
 
-            from planning.detection_stack import database_and_config, load_detection_stack
+            from planning.episode.detection_stack import database_and_config, load_detection_stack
 
             db, cfg = database_and_config(None, None, False, args.rolls)
             cfg = replace(cfg, n_yaw=args.yaws, n_viewpoints=args.viewpoints)
             h = load_detection_stack(db, cfg, progress=not args.quiet).problem.h
-        problem = default_problem(h, n_yaw=args.yaws, n_roll=args.rolls, n_viewpoints=args.viewpoints,
-                                  synthetic_seed=args.synthetic_seed)
+        problem = default_problem(
+            h, n_yaw=args.yaws, n_roll=args.rolls, n_viewpoints=args.viewpoints, synthetic_seed=args.synthetic_seed
+        )
         return problem, problem.to_momdp(), "default active-detection problem"
     if args.export_pomdpx:
         raise InputError("--export-pomdpx writes the default problem; use it with --default")
@@ -83,30 +103,40 @@ def _load(args):
     if not path.exists():
         raise InputError(f"no such file: {path}")
     if path.suffix.lower() == ".pomdpx" or path.suffix.lower() == ".xml":
-        from planning.pomdpx import read_pomdpx
+        from planning.formats.pomdpx import read_pomdpx
 
         return None, read_pomdpx(path), str(path)
-    from planning.pomdp_file import read_pomdp
+    from planning.formats.cassandra import read_pomdp
 
     return None, read_pomdp(path).to_momdp(), str(path)
 
 
 def run(args: argparse.Namespace) -> int:
     from nvp.errors import InputError
-    from planning.solver import Solver, SolverConfig
+    from planning.solver.point_based import Solver, SolverConfig
 
     if not args.time_limit > 0 or not args.target_gap >= 0:
         raise InputError("--time-limit must be > 0 and --target-gap >= 0")
     problem, model, name = _load(args)
     if args.export_pomdpx:
-        from planning.pomdpx import write_pomdpx
+        from planning.formats.pomdpx import write_pomdpx
 
         out = write_pomdpx(problem, args.export_pomdpx)
-        msg = {"pomdpx": str(out), "viewpoints": problem.n_viewpoints, "hypotheses": problem.n_hypotheses,
-               "observations": problem.n_observations, "discount": problem.discount, "source": problem.source}
-        print(json.dumps(msg) if args.json else f"wrote {out} ({problem.n_viewpoints} viewpoints + term, "
-                                                 f"{problem.n_hypotheses} hypotheses, {problem.n_observations} "
-                                                 f"observations; observation model: {problem.source})")
+        msg = {
+            "pomdpx": str(out),
+            "viewpoints": problem.n_viewpoints,
+            "hypotheses": problem.n_hypotheses,
+            "observations": problem.n_observations,
+            "discount": problem.discount,
+            "source": problem.source,
+        }
+        print(
+            json.dumps(msg)
+            if args.json
+            else f"wrote {out} ({problem.n_viewpoints} viewpoints + term, "
+            f"{problem.n_hypotheses} hypotheses, {problem.n_observations} "
+            f"observations; observation model: {problem.source})"
+        )
         return 0
     config = SolverConfig(target_gap=args.target_gap, time_limit_s=args.time_limit, trace_every_s=0.5)
     solver = Solver(model, config)
@@ -127,9 +157,17 @@ def run(args: argparse.Namespace) -> int:
     # Files are reported in their own convention; the active-detection problem as reward = −cost.
     sign = 1.0 if problem is not None else model.value_sign
     summary = res.summary(sign)
-    summary.update({"problem": name, "convention": "reward" if sign > 0 else "cost", "discount": model.discount,
-                    "observed_states": model.n_x, "hidden_states": model.n_y, "actions": model.n_a,
-                    "observations": model.n_z})
+    summary.update(
+        {
+            "problem": name,
+            "convention": "reward" if sign > 0 else "cost",
+            "discount": model.discount,
+            "observed_states": model.n_x,
+            "hidden_states": model.n_y,
+            "actions": model.n_a,
+            "observations": model.n_z,
+        }
+    )
     if problem is not None:
         summary["convention"] = "reward = -cost"
         summary["observation_model"] = problem.source
@@ -139,12 +177,16 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(summary))
         return 0
-    print(f"problem: {name} ({model.n_x} observed × {model.n_y} hidden states, {model.n_a} actions, "
-          f"{model.n_z} observations, discount {model.discount:g})")
+    print(
+        f"problem: {name} ({model.n_x} observed × {model.n_y} hidden states, {model.n_a} actions, "
+        f"{model.n_z} observations, discount {model.discount:g})"
+    )
     if problem is not None:
         synth = problem.source.startswith("synthetic")
-        print(f"observation model: {problem.source}"
-              + (" — the perception layer's model is not wired in yet" if synth else ""))
+        print(
+            f"observation model: {problem.source}"
+            + (" — the perception layer's model is not wired in yet" if synth else "")
+        )
     print(f"values as {summary['convention']}")
     print(f"lower bound   {summary['lower_bound']:.6g}")
     print(f"upper bound   {summary['upper_bound']:.6g}")

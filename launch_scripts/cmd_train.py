@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import argparse
 import json
 import sys
 import time
@@ -17,29 +16,53 @@ def register(subparsers) -> None:
             "VP-Tree, builds the nominal observation model h°(z | v, c, ψ) on the 128 fine viewpoints, "
             "and evaluates the detector on fresh renders from the fine viewpoints (none of them a "
             "template viewpoint): clean, noisy (σ = 0.5 cm) and at the viewing radii the arm can reach. "
-            "Artefacts are cached by configuration hash; a second run only evaluates."))
-    p.add_argument("--objects", metavar="DIR", help="directory of .ply/.obj/.stl/.dae meshes (metres) "
-                   "instead of the shipped database")
-    p.add_argument("--interest", metavar="NAME[,NAME]", default=None,
-                   help="objects of interest I (default: handlebottle,watercan for the shipped database; "
-                        "required with --objects)")
+            "Artefacts are cached by configuration hash; a second run only evaluates."
+        ),
+    )
+    p.add_argument(
+        "--objects",
+        metavar="DIR",
+        help="directory of .ply/.obj/.stl/.dae meshes (metres) instead of the shipped database",
+    )
+    p.add_argument(
+        "--interest",
+        metavar="NAME[,NAME]",
+        default=None,
+        help="objects of interest I (default: handlebottle,watercan for the shipped database; required with --objects)",
+    )
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
     p.add_argument("--workers", type=int, default=0, help="worker processes (default 0 = all cores)")
     p.add_argument("--seed", type=int, default=0, help="training seed (default 0)")
-    p.add_argument("--tiny", action="store_true", help="a tiny configuration (12 templates, 16 fine views, "
-                   "2 renders) for a quick check")
-    p.add_argument("--branching", type=int, default=None,
-                   help="VP-Tree branching: 0 = |D| with one initial centre per model (the paper's text), "
-                        "k ≥ 2 = k-means++ with k children (default 16, the authors' code)")
+    p.add_argument(
+        "--tiny",
+        action="store_true",
+        help="a tiny configuration (12 templates, 16 fine views, 2 renders) for a quick check",
+    )
+    p.add_argument(
+        "--branching",
+        type=int,
+        default=None,
+        help="VP-Tree branching: 0 = |D| with one initial centre per model (the paper's text), "
+        "k ≥ 2 = k-means++ with k children (default 16, the authors' code)",
+    )
     p.add_argument("--levels", type=int, default=None, help="VP-Tree levels (default 5)")
-    p.add_argument("--template-sigmas", metavar="S[,S]", default=None,
-                   help="template noise copies σ in metres (default 0,0.005,0.01)")
+    p.add_argument(
+        "--template-sigmas",
+        metavar="S[,S]",
+        default=None,
+        help="template noise copies σ in metres (default 0,0.005,0.01)",
+    )
     p.add_argument("--vptree-only", action="store_true", help="skip the observation model (detector studies)")
-    p.add_argument("--eval-views", type=int, default=128, help="fine viewpoints used by the evaluation (default all 128)")
+    p.add_argument(
+        "--eval-views", type=int, default=128, help="fine viewpoints used by the evaluation (default all 128)"
+    )
     p.add_argument("--no-eval", action="store_true", help="train only, skip the accuracy evaluation")
     p.add_argument("--force", action="store_true", help="retrain even if a cached artefact exists")
-    p.add_argument("--report", metavar="DIR", help="also write the detector report (figures and "
-                   "perception_report.json) into DIR, e.g. docs")
+    p.add_argument(
+        "--report",
+        metavar="DIR",
+        help="also write the detector report (figures and perception_report.json) into DIR, e.g. docs",
+    )
     p.set_defaults(func=run)
 
 
@@ -47,10 +70,9 @@ def run(args) -> int:
     from pathlib import Path
 
     from nvp.errors import InputError
-    from nvp.io import atomic_write_json
+    from nvp.paths import cache_dir
     from perception.objects import ObjectDatabase
     from perception.pipeline import PerceptionConfig, load_or_train, model_key, tree_key
-    from nvp.paths import cache_dir
 
     if args.objects:
         if not args.interest:
@@ -65,8 +87,14 @@ def run(args) -> int:
 
     cfg = replace(cfg, seed=args.seed)
     if args.branching is not None or args.levels is not None:
-        cfg = replace(cfg, vptree=replace(cfg.vptree, branching=cfg.vptree.branching if args.branching is None
-                                          else args.branching, levels=args.levels or cfg.vptree.levels))
+        cfg = replace(
+            cfg,
+            vptree=replace(
+                cfg.vptree,
+                branching=cfg.vptree.branching if args.branching is None else args.branching,
+                levels=args.levels or cfg.vptree.levels,
+            ),
+        )
     if args.template_sigmas:
         try:
             sig = tuple(float(s) for s in args.template_sigmas.split(","))
@@ -83,16 +111,20 @@ def run(args) -> int:
         for path in (folder / f"vptree-{tree_key(db, cfg)}.npz", folder / f"obsmodel-{model_key(db, cfg)}.npz"):
             path.unlink(missing_ok=True)
     t0 = time.perf_counter()
-    tree, model, info = load_or_train(db, cfg, progress=progress, workers=args.workers, with_info=True,
-                                      vptree_only=args.vptree_only)
+    tree, model, info = load_or_train(
+        db, cfg, progress=progress, workers=args.workers, with_info=True, vptree_only=args.vptree_only
+    )
     train_s = time.perf_counter() - t0
     out = {
         "database": {"source": db.source, "models": list(db.names), "interest": list(db.interest)},
         "templates": len(db.names) * tree.n_views,
         "template_entries": tree.n_entries,
         "template_noise_sigmas": list(cfg.templates.noise_sigmas),
-        "vptree": {"branching": cfg.vptree.branching or len(db.names), "levels": cfg.vptree.levels,
-                   "nodes": tree.n_nodes},
+        "vptree": {
+            "branching": cfg.vptree.branching or len(db.names),
+            "levels": cfg.vptree.levels,
+            "nodes": tree.n_nodes,
+        },
         "n_observations": None if model is None else model.n_observations,
         "occlusion_states": None if model is None else len(model.occlusion_states),
         "train_s": round(train_s, 2),
@@ -110,8 +142,9 @@ def run(args) -> int:
     if args.report:
         from perception.reports import write_report
 
-        out["report"] = write_report(tree, model, db, cfg, Path(args.report), out, workers=args.workers,
-                                     progress=progress)
+        out["report"] = write_report(
+            tree, model, db, cfg, Path(args.report), out, workers=args.workers, progress=progress
+        )
     if args.json:
         print(json.dumps(out, indent=2))
     else:
@@ -128,7 +161,8 @@ def _summary(out: dict) -> str:
         f"VP-Tree: branching {out['vptree']['branching']}, {out['vptree']['levels']} levels, "
         f"{out['vptree']['nodes']} nodes",
         f"observation model: |Z| = {out['n_observations']}, |Ψ| = {out['occlusion_states']}"
-        if out["n_observations"] else "observation model: skipped (--vptree-only)",
+        if out["n_observations"]
+        else "observation model: skipped (--vptree-only)",
         f"training: {out['train_s']:.1f} s (VP-Tree {out['vptree_s']:.1f} s"
         f"{', cached' if out['cached']['vptree'] else ''}; observation model {out['observation_model_s']:.1f} s"
         f"{', cached' if out['cached']['observation_model'] else ''})",

@@ -25,9 +25,13 @@ GRACE_S = 5.0
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--runner", choices=("probe", "episode"), default="episode",
-                   help="the planner's runner: episode (Algorithm 1, default) or probe (capture, one motion, "
-                        "capture, a placeholder decision)")
+    p.add_argument(
+        "--runner",
+        choices=("probe", "episode"),
+        default="episode",
+        help="the planner's runner: episode (Algorithm 1, default) or probe (capture, one motion, "
+        "capture, a placeholder decision)",
+    )
     p.add_argument("--policy", default="nvp", help="episode runner: view selection policy (default nvp)")
     p.add_argument("--quick", action="store_true", help="episode runner: small models that train in seconds")
     p.add_argument("--scene", type=Path, help="scene JSON for the simulated arm (default: one object)")
@@ -67,13 +71,25 @@ def run(args: argparse.Namespace) -> int:
     sim_cmd = [sys.executable, "-m", "launch_scripts.ros_sim_arm", "--object", args.object, *ros]
     if args.scene:
         sim_cmd += ["--scene", str(args.scene)]
-    plan_cmd = [sys.executable, "-m", "launch_scripts.ros_planner", "--runner", args.runner, "--policy", args.policy,
-                *(["--quick"] if args.quick else []), *ros]
+    plan_cmd = [
+        sys.executable,
+        "-m",
+        "launch_scripts.ros_planner",
+        "--runner",
+        args.runner,
+        "--policy",
+        args.policy,
+        *(["--quick"] if args.quick else []),
+        *ros,
+    ]
     if args.result_json:
         plan_cmd += ["--result-json", str(args.result_json)]
-    print(f"ros2 demo: ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']}, discovery "
-          f"{env.get('ROS_AUTOMATIC_DISCOVERY_RANGE', 'from the environment')}; Ctrl-C stops both processes",
-          file=sys.stderr, flush=True)
+    print(
+        f"ros2 demo: ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']}, discovery "
+        f"{env.get('ROS_AUTOMATIC_DISCOVERY_RANGE', 'from the environment')}; Ctrl-C stops both processes",
+        file=sys.stderr,
+        flush=True,
+    )
     procs: list[subprocess.Popen] = []
     previous = signal.signal(signal.SIGTERM, _interrupt)
     previous_int = signal.signal(signal.SIGINT, signal.default_int_handler)  # even if started with SIGINT ignored

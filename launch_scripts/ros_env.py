@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import argparse
 import os
-from typing import MutableMapping
+from collections.abc import MutableMapping
 
 MAX_DOMAIN_ID = 101  # the largest id whose DDS ports are valid on every platform
 
@@ -19,14 +19,26 @@ MAX_DOMAIN_ID = 101  # the largest id whose DDS ports are valid on every platfor
 def add_ros_arguments(p: argparse.ArgumentParser) -> None:
     """Adds --domain-id, --network and -p NAME:=VALUE to a parser."""
     g = p.add_argument_group("ROS 2")
-    g.add_argument("--domain-id", type=int, default=None,
-                   help=f"ROS_DOMAIN_ID, 0-{MAX_DOMAIN_ID} (default: $ROS_DOMAIN_ID, else 0)")
-    g.add_argument("--network", action="store_true",
-                   help="discover peers on the network (default: localhost only, "
-                        "ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST)")
-    g.add_argument("-p", "--param", action="append", default=[], metavar="NAME:=VALUE",
-                   help="a node parameter (YAML value, as in --ros-args -p), e.g. "
-                        "-p trajectory_topic:=/arm_controller/joint_trajectory; repeatable")
+    g.add_argument(
+        "--domain-id",
+        type=int,
+        default=None,
+        help=f"ROS_DOMAIN_ID, 0-{MAX_DOMAIN_ID} (default: $ROS_DOMAIN_ID, else 0)",
+    )
+    g.add_argument(
+        "--network",
+        action="store_true",
+        help="discover peers on the network (default: localhost only, ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST)",
+    )
+    g.add_argument(
+        "-p",
+        "--param",
+        action="append",
+        default=[],
+        metavar="NAME:=VALUE",
+        help="a node parameter (YAML value, as in --ros-args -p), e.g. "
+        "-p trajectory_topic:=/arm_controller/joint_trajectory; repeatable",
+    )
 
 
 def configure_environment(args: argparse.Namespace, env: MutableMapping[str, str] | None = None) -> dict[str, str]:

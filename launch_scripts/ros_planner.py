@@ -7,7 +7,7 @@ parameters (``-p NAME:=VALUE``); see docs/ros.md.
 
 Runners: ``probe`` (capture, one small wrist motion, capture, one placeholder decision — checks
 the whole interface) and ``episode`` (the episode loop, Algorithm 1, via
-``planning.episode_run.ros_runner(arm, reporter)``).
+``planning.episode.run.ros_runner(arm, reporter)``).
 """
 
 from __future__ import annotations
@@ -23,8 +23,12 @@ RUNNERS = ("probe", "episode")
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--runner", choices=RUNNERS, default="episode",
-                   help="what to run against the arm: episode (Algorithm 1, default) or probe (capture, move, decide)")
+    p.add_argument(
+        "--runner",
+        choices=RUNNERS,
+        default="episode",
+        help="what to run against the arm: episode (Algorithm 1, default) or probe (capture, move, decide)",
+    )
     p.add_argument("--result-json", type=Path, help="write the runner's result to this JSON file")
     p.add_argument("--policy", default="nvp", help="episode runner: view selection policy (default nvp)")
     p.add_argument("--quick", action="store_true", help="episode runner: small, fast-to-train models")
@@ -34,13 +38,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def episode_runner(args: argparse.Namespace):
-    """The episode loop's runner ``(arm, reporter) -> result`` (``planning.episode_run.ros_runner``)."""
+    """The episode loop's runner ``(arm, reporter) -> result`` (``planning.episode.run.ros_runner``)."""
     import functools
 
-    from planning.episode_run import ros_runner
+    from planning.episode.run import ros_runner
 
-    return functools.partial(ros_runner, policy=args.policy, quick=args.quick, objects=args.objects,
-                             interest=args.interest)
+    return functools.partial(
+        ros_runner, policy=args.policy, quick=args.quick, objects=args.objects, interest=args.interest
+    )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -79,8 +84,9 @@ def run(args: argparse.Namespace) -> int:
 def main(argv: list[str] | None = None) -> int:
     from nvp.errors import NvpError
 
-    parser = argparse.ArgumentParser(prog="ros_planner", description=__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        prog="ros_planner", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     add_arguments(parser)
     args = parser.parse_args(argv)
     try:

@@ -18,15 +18,22 @@ HELP = "the simulated PR2 arm + wrist depth camera behind the ROS 2 topics"
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--scene", type=Path, help="scene JSON (nvp.scene.Scene); default: one object on the table")
-    p.add_argument("--object", default="handlebottle",
-                   help="the default scene's object (a model of the object database; default handlebottle)")
-    p.add_argument("--initial-q", metavar="Q1,...,Q7",  # negative values: --initial-q=-0.9,...
-                   help="start configuration, rad, written --initial-q=-0.99,-0.48,... (default: the planner's "
-                        "ready pose planning.arm_stack.READY_Q)")
+    p.add_argument(
+        "--object",
+        default="handlebottle",
+        help="the default scene's object (a model of the object database; default handlebottle)",
+    )
+    p.add_argument(
+        "--initial-q",
+        metavar="Q1,...,Q7",  # negative values: --initial-q=-0.9,...
+        help="start configuration, rad, written --initial-q=-0.99,-0.48,... (default: the planner's "
+        "ready pose planning.motion.arm_stack.READY_Q)",
+    )
     p.add_argument("--torso", type=float, default=None, help="torso height, m (default 0.30)")
     p.add_argument("--noise", type=float, default=None, help="depth noise sigma, m (default: the camera's, 0.002)")
-    p.add_argument("--status-file", type=Path,
-                   help="write the trajectory counts as JSON to this file after every event")
+    p.add_argument(
+        "--status-file", type=Path, help="write the trajectory counts as JSON to this file after every event"
+    )
     add_ros_arguments(p)
 
 
@@ -54,7 +61,7 @@ def run(args: argparse.Namespace) -> int:
         if q0.shape != (7,) or not np.all(np.isfinite(q0)):
             raise InputError(f"--initial-q must be 7 finite numbers, got '{args.initial_q}'")
     else:
-        from planning.arm_stack import READY_Q
+        from planning.motion.arm_stack import READY_Q
 
         q0 = READY_Q
     db = ObjectDatabase.default()

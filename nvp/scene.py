@@ -83,7 +83,7 @@ class Scene:
         }
 
     @staticmethod
-    def from_json(data: dict, source: str = "scene") -> "Scene":
+    def from_json(data: dict, source: str = "scene") -> Scene:
         try:
             t = data.get("table", {})
             table = Table(
@@ -105,7 +105,7 @@ class Scene:
         return Scene(table, tuple(objects), str(data.get("name", Path(source).stem)))
 
     @staticmethod
-    def load(path: str | Path) -> "Scene":
+    def load(path: str | Path) -> Scene:
         path = Path(path)
         if not path.is_file():
             raise InputError(f"scene file {path} does not exist")
@@ -116,8 +116,9 @@ class Scene:
         return Scene.from_json(data, str(path))
 
 
-def resting_pose(vertices: np.ndarray, table: Table, x: float, y: float, yaw: float = 0.0,
-                 roll: float = 0.0, pitch: float = 0.0) -> np.ndarray:
+def resting_pose(
+    vertices: np.ndarray, table: Table, x: float, y: float, yaw: float = 0.0, roll: float = 0.0, pitch: float = 0.0
+) -> np.ndarray:
     """World pose (4, 4) that rests a model (vertices in its centroid frame) on the table top.
 
     Args:

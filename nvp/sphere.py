@@ -3,7 +3,7 @@
 These are the primitives behind every viewsphere in the stack (planning viewpoints,
 VP-Tree template viewpoints, the fine viewpoints of the nominal observation model).
 They live here, below both perception and planning, so neither has to import the other;
-``planning.viewsphere`` names the sets the paper uses.
+``planning.model.viewsphere`` names the sets the paper uses.
 """
 
 from __future__ import annotations
@@ -74,7 +74,7 @@ def nearest_direction(directions: np.ndarray, query: np.ndarray) -> int:
     return int(np.argmax(np.asarray(directions) @ q))
 
 
-# The paper's point sets (the named sets are re-exported by planning.viewsphere).
+# The paper's point sets (the named sets are re-exported by planning.model.viewsphere).
 N_PLANNING = 42
 N_TEMPLATE = 48
 N_FINE = 128

@@ -18,10 +18,11 @@ import importlib
 import multiprocessing as mp
 import os
 import sys
+from collections.abc import Callable, Sequence
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable, Sequence
+from typing import Any
 
 from nvp.errors import InputError, MissingDependencyError
 from nvp.io import append_jsonl, read_jsonl
@@ -56,9 +57,16 @@ def _done_records(out: Path, keys: set[str]) -> dict[str, dict]:
     return done
 
 
-def run_sweep(tasks: Sequence[Task], worker: str, out: str | Path, workers: int | None = None,
-              backend: str = "process", resume: bool = False, ray_address: str | None = None,
-              progress: Callable[[int, int], None] | None = None) -> list[dict]:
+def run_sweep(
+    tasks: Sequence[Task],
+    worker: str,
+    out: str | Path,
+    workers: int | None = None,
+    backend: str = "process",
+    resume: bool = False,
+    ray_address: str | None = None,
+    progress: Callable[[int, int], None] | None = None,
+) -> list[dict]:
     """Runs the tasks and returns their results in task order.
 
     Args:
@@ -131,12 +139,15 @@ def run_sweep(tasks: Sequence[Task], worker: str, out: str | Path, workers: int 
     return [done[k] for k in keys]
 
 
-def _run_ray(todo: Sequence[Task], worker: str, record: Callable[[dict], None], address: str | None,
-             workers: int) -> None:
+def _run_ray(
+    todo: Sequence[Task], worker: str, record: Callable[[dict], None], address: str | None, workers: int
+) -> None:
     try:
         import ray
     except ImportError as exc:
-        raise MissingDependencyError("the ray backend needs Ray: pip install 'nvp[ray]' (./run.sh setup installs it)") from exc
+        raise MissingDependencyError(
+            "the ray backend needs Ray: pip install 'nvp[ray]' (./run.sh setup installs it)"
+        ) from exc
     started = False
     if not ray.is_initialized():
         kwargs: dict[str, Any] = dict(include_dashboard=False, log_to_driver=False, configure_logging=False)

@@ -20,8 +20,8 @@ scene from different poses cost only the ray cast.
 from __future__ import annotations
 
 from collections import OrderedDict
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Sequence
 
 import numpy as np
 
@@ -53,7 +53,9 @@ class CameraConfig:
         if self.width < 2 or self.height < 2:
             raise ConfigError(f"camera resolution must be at least 2 x 2, got {self.width} x {self.height}")
         if not (0 < self.fov_x_deg < 180 and 0 < self.fov_y_deg < 180):
-            raise ConfigError(f"camera field of view must be in (0, 180) degrees, got {self.fov_x_deg} x {self.fov_y_deg}")
+            raise ConfigError(
+                f"camera field of view must be in (0, 180) degrees, got {self.fov_x_deg} x {self.fov_y_deg}"
+            )
         if not 0 < self.near < self.far:
             raise ConfigError(f"need 0 < near < far, got near={self.near}, far={self.far}")
         if not (np.isfinite(self.noise_sigma) and self.noise_sigma >= 0):
@@ -101,10 +103,11 @@ class Cloud:
     def __len__(self) -> int:
         return len(self.points_cam)
 
-    def select(self, mask: np.ndarray) -> "Cloud":
+    def select(self, mask: np.ndarray) -> Cloud:
         """The sub-cloud of the points where ``mask`` (N,) bool is true."""
-        return Cloud(self.points_cam[mask], self.points_world[mask], self.object_index[mask],
-                     self.pixels[mask], self.camera_pose)
+        return Cloud(
+            self.points_cam[mask], self.points_world[mask], self.object_index[mask], self.pixels[mask], self.camera_pose
+        )
 
 
 def _check_pose(camera_pose: np.ndarray) -> np.ndarray:
@@ -122,7 +125,7 @@ class MeshRenderer:
 
     def __init__(self, meshes: Sequence[tuple[np.ndarray, np.ndarray, np.ndarray, int]]):
         """Args:
-            meshes: [(vertices (V, 3), triangles (T, 3), pose (4, 4), label), ...].
+        meshes: [(vertices (V, 3), triangles (T, 3), pose (4, 4), label), ...].
         """
         import open3d as o3d
 
@@ -132,8 +135,9 @@ class MeshRenderer:
         labels = {}
         for v, t, pose, label in meshes:
             vw = np.asarray(v, float) @ np.asarray(pose)[:3, :3].T + np.asarray(pose)[:3, 3]
-            gid = self.scene.add_triangles(o3d.core.Tensor(vw.astype(np.float32)),
-                                           o3d.core.Tensor(np.asarray(t, dtype=np.uint32)))
+            gid = self.scene.add_triangles(
+                o3d.core.Tensor(vw.astype(np.float32)), o3d.core.Tensor(np.asarray(t, dtype=np.uint32))
+            )
             labels[int(gid)] = int(label)
         size = max(labels) + 2 if labels else 1
         self._label_of = np.full(size, -1, dtype=np.int64)  # last slot: INVALID_ID → -1
@@ -141,8 +145,14 @@ class MeshRenderer:
             self._label_of[gid] = label
         self._invalid = int(o3d.t.geometry.RaycastingScene.INVALID_ID)
 
-    def cast(self, config: CameraConfig, dirs_cam: np.ndarray, camera_pose: np.ndarray,
-             rng: np.random.Generator | None, noise_sigma: float) -> Cloud:
+    def cast(
+        self,
+        config: CameraConfig,
+        dirs_cam: np.ndarray,
+        camera_pose: np.ndarray,
+        rng: np.random.Generator | None,
+        noise_sigma: float,
+    ) -> Cloud:
         T = camera_pose
         R, p = T[:3, :3], T[:3, 3]
         dirs_world = dirs_cam @ R.T
@@ -189,8 +199,15 @@ class DepthCamera:
             self._cache.move_to_end(key)
         return r
 
-    def render(self, scene: Scene, db, camera_pose: np.ndarray, rng: np.random.Generator | None = None,
-               noise_sigma: float | None = None, include_table: bool = True) -> Cloud:
+    def render(
+        self,
+        scene: Scene,
+        db,
+        camera_pose: np.ndarray,
+        rng: np.random.Generator | None = None,
+        noise_sigma: float | None = None,
+        include_table: bool = True,
+    ) -> Cloud:
         """Renders a table-top scene from a camera pose.
 
         Args:
@@ -205,8 +222,13 @@ class DepthCamera:
             The :class:`Cloud`; ``object_index[i] = k`` means point i lies on ``scene.objects[k]``.
         """
         T = _check_pose(camera_pose)
-        key = ("scene", id(db), include_table, scene.table,
-               tuple((o.name, np.asarray(o.pose, float).tobytes()) for o in scene.objects))
+        key = (
+            "scene",
+            id(db),
+            include_table,
+            scene.table,
+            tuple((o.name, np.asarray(o.pose, float).tobytes()) for o in scene.objects),
+        )
 
         def build() -> MeshRenderer:
             meshes = []
@@ -214,8 +236,10 @@ class DepthCamera:
                 from perception.shapes import box
 
                 tb = scene.table
-                v, t = box((tb.size_xy[0], tb.size_xy[1], tb.thickness),
-                           (tb.center_xy[0], tb.center_xy[1], tb.height - tb.thickness / 2.0))
+                v, t = box(
+                    (tb.size_xy[0], tb.size_xy[1], tb.thickness),
+                    (tb.center_xy[0], tb.center_xy[1], tb.height - tb.thickness / 2.0),
+                )
                 meshes.append((v, t, np.eye(4), -1))
             for k, o in enumerate(scene.objects):
                 v, t = db.mesh(o.name)
@@ -227,9 +251,15 @@ class DepthCamera:
         sigma = self.config.noise_sigma if noise_sigma is None else float(noise_sigma)
         return self._renderer(key, build).cast(self.config, self._dirs, T, rng, sigma)
 
-    def render_model(self, vertices: np.ndarray, triangles: np.ndarray, camera_pose: np.ndarray,
-                     rng: np.random.Generator | None = None, noise_sigma: float | None = None,
-                     model_pose: np.ndarray | None = None) -> Cloud:
+    def render_model(
+        self,
+        vertices: np.ndarray,
+        triangles: np.ndarray,
+        camera_pose: np.ndarray,
+        rng: np.random.Generator | None = None,
+        noise_sigma: float | None = None,
+        model_pose: np.ndarray | None = None,
+    ) -> Cloud:
         """Renders one mesh alone (templates and training renders); label 0 = the model.
 
         Args:

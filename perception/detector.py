@@ -65,13 +65,21 @@ class Observation:
 class Detector:
     """The VP-Tree detector with occlusion states (see the module docstring)."""
 
-    def __init__(self, tree: VPTree, db=None, features: FeatureConfig | None = None,
-                 occlusion: OcclusionConfig | None = None, n_interest: int | None = None):
+    def __init__(
+        self,
+        tree: VPTree,
+        db=None,
+        features: FeatureConfig | None = None,
+        occlusion: OcclusionConfig | None = None,
+        n_interest: int | None = None,
+    ):
         self.tree = tree
         self.names = tuple(db.names) if db is not None else tuple(tree.model_names)
         if db is not None and tuple(db.names) != tuple(tree.model_names):
-            raise InputError("the VP-Tree was trained on another object database "
-                             f"({list(tree.model_names)}), not {list(db.names)}; retrain with `nvp train`")
+            raise InputError(
+                "the VP-Tree was trained on another object database "
+                f"({list(tree.model_names)}), not {list(db.names)}; retrain with `nvp train`"
+            )
         self.n_interest = len(db.interest) if db is not None else int(n_interest or 0)
         self.features = features or FeatureConfig()
         self.occlusion = occlusion or OcclusionConfig()
@@ -79,8 +87,9 @@ class Detector:
     def _none(self, n: int) -> Observation:
         return Observation(None, FULL, None, None, 2.0, n)
 
-    def camera_frame_points(self, points_world: np.ndarray, camera_pose: np.ndarray,
-                            centroid: np.ndarray | None = None) -> np.ndarray:
+    def camera_frame_points(
+        self, points_world: np.ndarray, camera_pose: np.ndarray, centroid: np.ndarray | None = None
+    ) -> np.ndarray:
         """(N, 3) finite points in the virtual look-at frame aimed at the centroid."""
         T = np.asarray(camera_pose, dtype=float)
         if T.shape != (4, 4) or not np.all(np.isfinite(T)):
@@ -96,8 +105,9 @@ class Detector:
             R = look_at_rotation(eye, target)
         return (p - eye) @ R
 
-    def observe(self, points_world: np.ndarray, camera_pose: np.ndarray,
-                centroid: np.ndarray | None = None) -> Observation:
+    def observe(
+        self, points_world: np.ndarray, camera_pose: np.ndarray, centroid: np.ndarray | None = None
+    ) -> Observation:
         """One measurement (z, ψ) of a segmented object.
 
         Args:

@@ -125,8 +125,9 @@ def uniform_keypoints(points: np.ndarray, radius: float) -> np.ndarray:
     return np.sort(order[first])
 
 
-def extract_features(points: np.ndarray, config: FeatureConfig | None = None,
-                     viewpoint: np.ndarray | None = None) -> Features:
+def extract_features(
+    points: np.ndarray, config: FeatureConfig | None = None, viewpoint: np.ndarray | None = None
+) -> Features:
     """FPFH features at uniformly sampled keypoints of a cloud.
 
     Steps: drop NaN/inf rows → voxel-downsample (``voxel_size``) → uniform-sampling keypoints
@@ -162,7 +163,8 @@ def extract_features(points: np.ndarray, config: FeatureConfig | None = None,
     pcd.estimate_normals(o3d.geometry.KDTreeSearchParamRadius(cfg.normal_radius))
     pcd.orient_normals_towards_camera_location(np.zeros(3) if viewpoint is None else np.asarray(viewpoint, float))
     f = o3d.pipelines.registration.compute_fpfh_feature(
-        pcd, o3d.geometry.KDTreeSearchParamRadius(cfg.fpfh_radius), kp.tolist())
+        pcd, o3d.geometry.KDTreeSearchParamRadius(cfg.fpfh_radius), kp.tolist()
+    )
     desc = np.asarray(f.data).T
     if len(desc) != len(kp):  # an Open3D without keypoint indices returns every point
         desc = desc[kp]

@@ -18,9 +18,9 @@ from __future__ import annotations
 
 import hashlib
 import json
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Iterable, Sequence
 
 import numpy as np
 
@@ -69,16 +69,17 @@ def _read_mesh(path: Path) -> tuple[np.ndarray, np.ndarray]:
     if v is None:
         raise InputError(f"cannot read mesh file {path}: {'; '.join(errors) or 'unsupported format'}")
     if len(t) == 0:
-        raise InputError(f"mesh file {path} has no triangles (a point cloud or an empty file?); "
-                         "give a triangle mesh")
+        raise InputError(f"mesh file {path} has no triangles (a point cloud or an empty file?); give a triangle mesh")
     if not np.all(np.isfinite(v)):
         raise InputError(f"mesh file {path} has NaN or infinite vertex coordinates")
     if t.min() < 0 or t.max() >= len(v):
         raise InputError(f"mesh file {path} has triangles referencing missing vertices")
     extent = float((v.max(axis=0) - v.min(axis=0)).max())
     if not MIN_EXTENT_M <= extent <= MAX_EXTENT_M:
-        raise InputError(f"mesh file {path} is {extent:.4g} units across; models must be in metres "
-                         f"and between {MIN_EXTENT_M} and {MAX_EXTENT_M} m (rescale the file)")
+        raise InputError(
+            f"mesh file {path} is {extent:.4g} units across; models must be in metres "
+            f"and between {MIN_EXTENT_M} and {MAX_EXTENT_M} m (rescale the file)"
+        )
     return v, t
 
 
@@ -102,8 +103,9 @@ class ObjectDatabase:
             raise InputError("ObjectDatabase: the objects of interest must come first in names")
 
     @staticmethod
-    def from_meshes(meshes: dict[str, tuple[np.ndarray, np.ndarray]], interest: Sequence[str],
-                    source: str = "memory") -> "ObjectDatabase":
+    def from_meshes(
+        meshes: dict[str, tuple[np.ndarray, np.ndarray]], interest: Sequence[str], source: str = "memory"
+    ) -> ObjectDatabase:
         """Builds a database from {name: (V, T)}; vertices are re-centred on the surface centroid.
 
         Raises:
@@ -116,8 +118,10 @@ class ObjectDatabase:
         if unknown:
             raise InputError(f"unknown object(s) of interest {unknown}; known models: {sorted(meshes)}")
         if len(interest) == len(meshes):
-            raise InputError("every model is an object of interest; the database needs at least one "
-                             "other model (clutter) for the null hypothesis")
+            raise InputError(
+                "every model is an object of interest; the database needs at least one "
+                "other model (clutter) for the null hypothesis"
+            )
         ordered = {}
         for name in list(interest) + [n for n in meshes if n not in interest]:
             v, t = meshes[name]
@@ -130,7 +134,7 @@ class ObjectDatabase:
         return ObjectDatabase(tuple(ordered), interest, ordered, source)
 
     @staticmethod
-    def from_directory(path: str | Path, interest: Sequence[str] | str) -> "ObjectDatabase":
+    def from_directory(path: str | Path, interest: Sequence[str] | str) -> ObjectDatabase:
         """Loads every .ply/.obj/.stl/.dae mesh of a directory (name = file stem, units metres).
 
         Args:
@@ -158,7 +162,7 @@ class ObjectDatabase:
         return ObjectDatabase.from_meshes(meshes, interest, str(path))
 
     @staticmethod
-    def default(interest: Sequence[str] | str = ("handlebottle",)) -> "ObjectDatabase":
+    def default(interest: Sequence[str] | str = ("handlebottle",)) -> ObjectDatabase:
         """The shipped household database (12 procedural models, see ``perception.shapes``)."""
         manifest = json.loads((DATA_DIR / "database.json").read_text())
         if isinstance(interest, str):
@@ -191,9 +195,9 @@ class ObjectDatabase:
     @property
     def clutter(self) -> tuple[str, ...]:
         """D ∖ I, the models that are not of interest."""
-        return self.names[len(self.interest):]
+        return self.names[len(self.interest) :]
 
-    def subset(self, names: Iterable[str], interest: Sequence[str] | None = None) -> "ObjectDatabase":
+    def subset(self, names: Iterable[str], interest: Sequence[str] | None = None) -> ObjectDatabase:
         """A smaller database (e.g. for tests) with the given models."""
         names = list(names)
         interest = tuple(n for n in (self.interest if interest is None else interest) if n in names)

@@ -35,17 +35,26 @@ Interface::
 from __future__ import annotations
 
 import json
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Sequence
 
 import numpy as np
 
+from nvp.defaults import WORKING_RADIUS
 from nvp.errors import CacheError, InputError
 from nvp.geometry import look_at_rotation, rotation_from_euler
 from nvp.io import load_npz, save_npz_atomic
-from perception.occlusion import FULL, N_STATES, NONE, STATE_NAMES, OcclusionConfig, occlude, occlusion_mask, \
-    occlusion_state
+from perception.occlusion import (
+    FULL,
+    N_STATES,
+    NONE,
+    STATE_NAMES,
+    OcclusionConfig,
+    occlude,
+    occlusion_mask,
+    occlusion_state,
+)
 
 FORMAT_VERSION = 1
 Hypothesis = tuple[str | None, np.ndarray]
@@ -78,7 +87,7 @@ class ObservationModelConfig:
         n_fine_views: |V°| (paper: 128).
         renders_per_view: Noisy renders per (v, c) (paper: 20 scores per (v, c, ψ)).
         radius: Radius of the fine viewsphere, metres. The paper used 1 m, where its camera
-            was; the PR2 arm here holds the camera at ρ = 0.5 m (``planning.camera_motion``),
+            was; the PR2 arm here holds the camera at ρ = 0.5 m (``planning.motion.camera_motion``),
             and a model built at 1 m but used at 0.5 m is over-confident (docs/results.md:
             NVP's Table I cost 17.5 → 9.3 on the same episodes when built at 0.5 m).
         noise_sigma: σ of the renders, metres.
@@ -90,7 +99,7 @@ class ObservationModelConfig:
 
     n_fine_views: int = 128
     renders_per_view: int = 20
-    radius: float = 0.5
+    radius: float = WORKING_RADIUS
     noise_sigma: float = 0.002
     smoothing: float = 0.1
     n_null_yaws: int = 12
@@ -101,13 +110,22 @@ class ObservationModelConfig:
 class ObservationModel:
     """h°(z | v, c, ψ) and the planning model h_z(x, c, r, ψ) derived from it."""
 
-    def __init__(self, nominal: np.ndarray, counts: np.ndarray, clouds: np.ndarray, fine: np.ndarray,
-                 model_names: Sequence[str], n_interest: int, n_views: int, config: ObservationModelConfig,
-                 key: str = ""):
-        self.nominal = nominal              # (V°, |D|, |Ψ|, |Z|) float64
-        self.counts = counts                # (V°, |D|, |Ψ|, |Z| + 1) int32, last = no observation
-        self.clouds = clouds                # (V°, |D|, P, 3) float32 clean cloud points (NaN padded)
-        self.fine = fine                    # (V°, 3) fine directions, model frame
+    def __init__(
+        self,
+        nominal: np.ndarray,
+        counts: np.ndarray,
+        clouds: np.ndarray,
+        fine: np.ndarray,
+        model_names: Sequence[str],
+        n_interest: int,
+        n_views: int,
+        config: ObservationModelConfig,
+        key: str = "",
+    ):
+        self.nominal = nominal  # (V°, |D|, |Ψ|, |Z|) float64
+        self.counts = counts  # (V°, |D|, |Ψ|, |Z| + 1) int32, last = no observation
+        self.clouds = clouds  # (V°, |D|, P, 3) float32 clean cloud points (NaN padded)
+        self.fine = fine  # (V°, 3) fine directions, model frame
         self.model_names = tuple(model_names)
         self.n_interest = int(n_interest)
         self.n_views = int(n_views)
@@ -124,8 +142,16 @@ class ObservationModel:
         return STATE_NAMES
 
     @staticmethod
-    def from_counts(counts: np.ndarray, clouds: np.ndarray, fine: np.ndarray, model_names: Sequence[str],
-                    n_interest: int, n_views: int, config: ObservationModelConfig, key: str = "") -> "ObservationModel":
+    def from_counts(
+        counts: np.ndarray,
+        clouds: np.ndarray,
+        fine: np.ndarray,
+        model_names: Sequence[str],
+        n_interest: int,
+        n_views: int,
+        config: ObservationModelConfig,
+        key: str = "",
+    ) -> ObservationModel:
         """Smooths the histogram counts (see the module docstring) into h°."""
         c = counts[..., :-1].astype(float)
         a = float(config.smoothing)
@@ -139,8 +165,9 @@ class ObservationModel:
         try:
             return self.model_names.index(name)
         except ValueError:
-            raise InputError(f"unknown object '{name}' in a hypothesis; known objects: {list(self.model_names)}") \
-                from None
+            raise InputError(
+                f"unknown object '{name}' in a hypothesis; known objects: {list(self.model_names)}"
+            ) from None
 
     def mapped_state(self, x: np.ndarray, m: int, R: np.ndarray, psi: int) -> tuple[int, int]:
         """Steps 1–3 of the mapping: (nearest fine viewpoint v, occlusion state ψ° in v's image).
@@ -161,8 +188,8 @@ class ObservationModel:
         R_o = R.T @ look_at_rotation(x, np.zeros(3))  # x-camera axes in the model frame
         pts = self.clouds[v, m]
         pts = pts[np.isfinite(pts[:, 0])].astype(float)
-        p_obj = rho * self.fine[v] + pts @ self._fine_rot[v].T   # v-camera → model frame
-        in_x = (p_obj - rho * w) @ R_o                           # model frame → x-camera
+        p_obj = rho * self.fine[v] + pts @ self._fine_rot[v].T  # v-camera → model frame
+        in_x = (p_obj - rho * w) @ R_o  # model frame → x-camera
         kept = pts[occlusion_mask(in_x, psi, self.config.occlusion)]
         return v, (occlusion_state(kept, self.config.occlusion) if len(kept) else FULL)
 
@@ -194,11 +221,12 @@ class ObservationModel:
             if R.shape != (3, 3):
                 raise InputError(f"hypothesis {j}: the orientation must be a (3, 3) rotation matrix")
             if psi in (NONE, FULL):  # vectorised: no occlusion lines to carry over
-                pairs = ([(m, R @ Ry) for m in clutter for Ry in yaws] if name is None
-                         else [(self._model_index(name), R)])
+                pairs = (
+                    [(m, R @ Ry) for m in clutter for Ry in yaws] if name is None else [(self._model_index(name), R)]
+                )
                 rows = np.zeros((len(X), self.n_observations))
                 for m, Rm in pairs:
-                    v = np.argmax((X @ Rm) @ self.fine.T, axis=1)   # rows: nearest v to Rᵀx
+                    v = np.argmax((X @ Rm) @ self.fine.T, axis=1)  # rows: nearest v to Rᵀx
                     rows += self.nominal[v, m, psi]
                 out[:, j] = rows / len(pairs)
             elif name is None:
@@ -210,7 +238,9 @@ class ObservationModel:
                     out[i, j] = self._row(x, m, R, psi)
         return out
 
-    def likelihood(self, direction: np.ndarray, z: int | None, psi: int, hypotheses: Sequence[Hypothesis]) -> np.ndarray:
+    def likelihood(
+        self, direction: np.ndarray, z: int | None, psi: int, hypotheses: Sequence[Hypothesis]
+    ) -> np.ndarray:
         """P(z | x, H(c, r), ψ) for every hypothesis: (M,) float64 (for the Bayes update).
 
         ``z = None`` (no observation, ψ = full) gives a constant vector: no information.
@@ -224,27 +254,43 @@ class ObservationModel:
     # ------------------------------------------------------------------ persistence
     def save(self, path: str | Path) -> None:
         """Writes the model as a versioned npz (atomic, no pickle)."""
-        save_npz_atomic(path, format_version=np.array(FORMAT_VERSION), key=np.array(self.key),
-                        config=np.array(json.dumps(asdict(self.config))), counts=self.counts,
-                        clouds=self.clouds, fine=self.fine, model_names=np.array(self.model_names),
-                        n_interest=np.array(self.n_interest), n_views=np.array(self.n_views))
+        save_npz_atomic(
+            path,
+            format_version=np.array(FORMAT_VERSION),
+            key=np.array(self.key),
+            config=np.array(json.dumps(asdict(self.config))),
+            counts=self.counts,
+            clouds=self.clouds,
+            fine=self.fine,
+            model_names=np.array(self.model_names),
+            n_interest=np.array(self.n_interest),
+            n_views=np.array(self.n_views),
+        )
 
     @staticmethod
-    def load(path: str | Path, expected_key: str | None = None) -> "ObservationModel":
+    def load(path: str | Path, expected_key: str | None = None) -> ObservationModel:
         """Reads a saved model; CacheError if it is missing, corrupt, of another version or key."""
         a = load_npz(path)
         try:
             if int(a["format_version"]) != FORMAT_VERSION:
-                raise CacheError(f"{path}: observation model format {int(a['format_version'])}, "
-                                 f"expected {FORMAT_VERSION}")
+                raise CacheError(
+                    f"{path}: observation model format {int(a['format_version'])}, expected {FORMAT_VERSION}"
+                )
             key = str(a["key"])
             if expected_key is not None and key != expected_key:
                 raise CacheError(f"{path}: observation model built for {key}, expected {expected_key}")
             raw = json.loads(str(a["config"]))
             raw["occlusion"] = OcclusionConfig(**raw["occlusion"])
-            return ObservationModel.from_counts(a["counts"], a["clouds"], a["fine"],
-                                                [str(n) for n in a["model_names"]], int(a["n_interest"]),
-                                                int(a["n_views"]), ObservationModelConfig(**raw), key)
+            return ObservationModel.from_counts(
+                a["counts"],
+                a["clouds"],
+                a["fine"],
+                [str(n) for n in a["model_names"]],
+                int(a["n_interest"]),
+                int(a["n_views"]),
+                ObservationModelConfig(**raw),
+                key,
+            )
         except CacheError:
             raise
         except Exception as exc:
@@ -274,8 +320,7 @@ def _nominal_task(task: tuple) -> tuple[np.ndarray, np.ndarray]:
         pose = view_pose(d, cfg.radius)
         clean = cam.render_model(v, t, pose, rng, noise_sigma=0.0).points_cam
         if len(clean):
-            cells = np.unique(np.floor(clean / cfg.occlusion.voxel_size).astype(np.int64), axis=0,
-                              return_index=True)[1]
+            cells = np.unique(np.floor(clean / cfg.occlusion.voxel_size).astype(np.int64), axis=0, return_index=True)[1]
             keep = clean[cells]
             if len(keep) > cfg.max_stored_points:
                 keep = keep[rng.choice(len(keep), cfg.max_stored_points, replace=False)]
@@ -288,8 +333,17 @@ def _nominal_task(task: tuple) -> tuple[np.ndarray, np.ndarray]:
     return counts, clouds
 
 
-def build_observation_model(tree, db, camera, features, config: ObservationModelConfig, seed: int = 0,
-                            workers: int = 0, progress: bool = True, key: str = "") -> ObservationModel:
+def build_observation_model(
+    tree,
+    db,
+    camera,
+    features,
+    config: ObservationModelConfig,
+    seed: int = 0,
+    workers: int = 0,
+    progress: bool = True,
+    key: str = "",
+) -> ObservationModel:
     """Renders, crops and classifies every (v, c, ψ) in worker processes and smooths the counts."""
     from nvp.sphere import fine_directions
     from perception.training import run_parallel
@@ -300,15 +354,17 @@ def build_observation_model(tree, db, camera, features, config: ObservationModel
     tasks, labels = [], []
     for m in range(len(db.names)):
         for s in range(0, len(fine), chunk):
-            tasks.append((m, fine[s:s + chunk], config, int(np.random.SeedSequence([seed, 4, m, s]).generate_state(1)[0])))
+            tasks.append(
+                (m, fine[s : s + chunk], config, int(np.random.SeedSequence([seed, 4, m, s]).generate_state(1)[0]))
+            )
             labels.append((m, s))
     extra = {"tree": tree, "n_interest": len(db.interest), "nz": nz}
     res = run_parallel(_nominal_task, tasks, db, camera, features, workers, progress, "observation model", extra)
     counts = np.zeros((len(fine), len(db.names), N_STATES, nz + 1), np.int32)
     clouds = np.full((len(fine), len(db.names), config.max_stored_points, 3), np.nan, np.float32)
     for (m, s), (c, cl) in zip(labels, res):
-        counts[s:s + len(c), m] = c
-        clouds[s:s + len(c), m] = cl
+        counts[s : s + len(c), m] = c
+        clouds[s : s + len(c), m] = cl
     return ObservationModel.from_counts(counts, clouds, fine, db.names, len(db.interest), tree.n_views, config, key)
 
 

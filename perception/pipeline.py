@@ -40,7 +40,7 @@ class PerceptionConfig:
     seed: int = 0
 
     @staticmethod
-    def tiny() -> "PerceptionConfig":
+    def tiny() -> PerceptionConfig:
         """A small configuration that trains in seconds (tests): 12 templates, 16 fine views, 2 renders."""
         return PerceptionConfig(
             templates=TemplateConfig(n_views=12, noise_sigmas=(0.0,)),
@@ -63,16 +63,24 @@ class TrainingInfo:
 
 
 def tree_key(db: ObjectDatabase, cfg: PerceptionConfig) -> str:
-    return config_hash("vptree", TREE_VERSION, db.content_hash(), cfg.camera, cfg.features, cfg.templates,
-                       cfg.vptree, cfg.seed)
+    return config_hash(
+        "vptree", TREE_VERSION, db.content_hash(), cfg.camera, cfg.features, cfg.templates, cfg.vptree, cfg.seed
+    )
 
 
 def model_key(db: ObjectDatabase, cfg: PerceptionConfig) -> str:
     return config_hash("obsmodel", OM_VERSION, tree_key(db, cfg), cfg.observation)
 
 
-def load_or_train(db: ObjectDatabase, config: PerceptionConfig | None = None, seed: int | None = None,
-                  progress: bool = True, workers: int = 0, with_info: bool = False, vptree_only: bool = False):
+def load_or_train(
+    db: ObjectDatabase,
+    config: PerceptionConfig | None = None,
+    seed: int | None = None,
+    progress: bool = True,
+    workers: int = 0,
+    with_info: bool = False,
+    vptree_only: bool = False,
+):
     """The trained VP-Tree and observation model of ``db``, cached by configuration hash.
 
     Args:
@@ -117,8 +125,9 @@ def load_or_train(db: ObjectDatabase, config: PerceptionConfig | None = None, se
         except CacheError as exc:
             warnings.warn(f"rebuilding the observation model: {exc}", stacklevel=2)
     if model is None:
-        model = build_observation_model(tree, db, cfg.camera, cfg.features, cfg.observation, cfg.seed, workers,
-                                        progress, mk)
+        model = build_observation_model(
+            tree, db, cfg.camera, cfg.features, cfg.observation, cfg.seed, workers, progress, mk
+        )
         model.save(model_path)
     model_s = time.perf_counter() - t0
     if with_info:

@@ -101,12 +101,13 @@ def _mesh_arrays(mesh) -> tuple[np.ndarray, np.ndarray]:
     elif hasattr(mesh, "mesh"):
         return _mesh_arrays(mesh.mesh)
     else:
-        raise PerceptionError(f"model surface: expected a triangle mesh or (vertices, triangles), got {type(mesh).__name__}")
+        raise PerceptionError(
+            f"model surface: expected a triangle mesh or (vertices, triangles), got {type(mesh).__name__}"
+        )
     return np.asarray(vertices, dtype=float), np.asarray(triangles, dtype=np.int64)
 
 
-def model_surface(mesh, n_points: int = RefineConfig.model_points,
-                  rng: np.random.Generator | int = 0) -> ModelSurface:
+def model_surface(mesh, n_points: int = RefineConfig.model_points, rng: np.random.Generator | int = 0) -> ModelSurface:
     """Samples a model mesh's surface uniformly by area, with the triangles' normals.
 
     Args:
@@ -144,8 +145,12 @@ def orientation_error(R1: np.ndarray, R2: np.ndarray) -> float:
 
 def _check_rotation(R) -> np.ndarray:
     R = np.asarray(R, dtype=float)
-    if R.shape != (3, 3) or not np.all(np.isfinite(R)) or not np.allclose(R.T @ R, np.eye(3), atol=1e-6) \
-            or np.linalg.det(R) < 0:
+    if (
+        R.shape != (3, 3)
+        or not np.all(np.isfinite(R))
+        or not np.allclose(R.T @ R, np.eye(3), atol=1e-6)
+        or np.linalg.det(R) < 0
+    ):
         raise PerceptionError(f"refine_pose: rotation must be a finite proper (3, 3) rotation matrix, got {R.tolist()}")
     return R
 
@@ -171,8 +176,13 @@ def _start_positions(observed: np.ndarray, model: ModelSurface, R: np.ndarray, c
     return np.asarray(starts)
 
 
-def refine_pose(observed_world: np.ndarray, model: ModelSurface, rotation: np.ndarray,
-                position: np.ndarray | None = None, config: RefineConfig = RefineConfig()) -> RefinedPose:
+def refine_pose(
+    observed_world: np.ndarray,
+    model: ModelSurface,
+    rotation: np.ndarray,
+    position: np.ndarray | None = None,
+    config: RefineConfig = RefineConfig(),
+) -> RefinedPose:
     """Aligns an object's accumulated surfaces with its model by coarse-to-fine ICP.
 
     Args:
@@ -212,8 +222,9 @@ def refine_pose(observed_world: np.ndarray, model: ModelSurface, rotation: np.nd
         if position is None and len(obs) == 0:
             raise PerceptionError("refine_pose: no finite observed points and no position: nothing to refine")
         t0 = position if position is not None else obs.mean(axis=0)
-        return RefinedPose(make_transform(R, t0), 0.0, float("inf"), False,
-                           f"only {len(obs)} finite points (need {config.min_points})")
+        return RefinedPose(
+            make_transform(R, t0), 0.0, float("inf"), False, f"only {len(obs)} finite points (need {config.min_points})"
+        )
 
     target = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(model.points))
     target.normals = o3d.utility.Vector3dVector(model.normals)

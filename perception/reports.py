@@ -7,8 +7,8 @@ which is a template viewpoint), never a stored template.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Sequence
 
 import numpy as np
 
@@ -19,8 +19,17 @@ QUERY_RADII = (0.3, 0.4, 0.5, 0.6, 0.8, 1.0)
 NOISE_SIGMAS = tuple(float(s) for s in np.logspace(np.log10(0.0005), np.log10(0.05), 9))  # 0.05–5 cm
 
 
-def evaluate(tree, db, cfg, views: int = 128, radii: Sequence[float] = QUERY_RADII, noisy_sigma: float = 0.005,
-             seed: int = 1, workers: int = 0, progress: bool = True) -> dict:
+def evaluate(
+    tree,
+    db,
+    cfg,
+    views: int = 128,
+    radii: Sequence[float] = QUERY_RADII,
+    noisy_sigma: float = 0.005,
+    seed: int = 1,
+    workers: int = 0,
+    progress: bool = True,
+) -> dict:
     """The accuracies ``nvp train`` reports.
 
     Args:
@@ -32,8 +41,9 @@ def evaluate(tree, db, cfg, views: int = 128, radii: Sequence[float] = QUERY_RAD
         "per_model_accuracy", "eval_views", "queries"}.
     """
     dirs = _subsample(fine_directions(), views)
-    run = lambda r, s, d, k: classify_renders(tree, db, cfg.camera, cfg.features, dirs, r, s, seed + k, workers,
-                                              progress, d)
+    run = lambda r, s, d, k: classify_renders(
+        tree, db, cfg.camera, cfg.features, dirs, r, s, seed + k, workers, progress, d
+    )
     clean = run(1.0, 0.0, "clean queries", 0)
     noisy = run(1.0, noisy_sigma, "noisy queries", 1)
     by_radius = {}
@@ -41,9 +51,15 @@ def evaluate(tree, db, cfg, views: int = 128, radii: Sequence[float] = QUERY_RAD
         top = clean if r == 1.0 else run(float(r), 0.0, f"queries at {r} m", 2 + k)
         by_radius[f"{r:g}"] = class_accuracy(top)
     per_model = {n: float(np.mean(clean[m, :, 0] == m)) for m, n in enumerate(db.names)}
-    return {"novel_view_accuracy": class_accuracy(clean), "novel_view_accuracy_noisy": class_accuracy(noisy),
-            "noisy_sigma": noisy_sigma, "accuracy_by_query_radius": by_radius, "per_model_accuracy": per_model,
-            "eval_views": len(dirs), "queries": int(clean.shape[0] * clean.shape[1])}
+    return {
+        "novel_view_accuracy": class_accuracy(clean),
+        "novel_view_accuracy_noisy": class_accuracy(noisy),
+        "noisy_sigma": noisy_sigma,
+        "accuracy_by_query_radius": by_radius,
+        "per_model_accuracy": per_model,
+        "eval_views": len(dirs),
+        "queries": int(clean.shape[0] * clean.shape[1]),
+    }
 
 
 def _subsample(dirs: np.ndarray, n: int) -> np.ndarray:
@@ -52,21 +68,47 @@ def _subsample(dirs: np.ndarray, n: int) -> np.ndarray:
     return dirs[np.linspace(0, len(dirs) - 1, n).round().astype(int)]
 
 
-def confusion_and_noise(tree, db, cfg, sigmas: Sequence[float] = NOISE_SIGMAS, views: int = 64, seed: int = 11,
-                        workers: int = 0, progress: bool = True) -> dict:
+def confusion_and_noise(
+    tree,
+    db,
+    cfg,
+    sigmas: Sequence[float] = NOISE_SIGMAS,
+    views: int = 64,
+    seed: int = 11,
+    workers: int = 0,
+    progress: bool = True,
+) -> dict:
     """Confusion matrix (camera-default noise; template and fine viewpoints) and accuracy vs σ."""
     dirs = np.vstack([template_directions(tree.n_views), _subsample(fine_directions(), views)])
-    top = classify_renders(tree, db, cfg.camera, cfg.features, dirs, 1.0, cfg.camera.noise_sigma, seed, workers,
-                           progress, "confusion")
+    top = classify_renders(
+        tree, db, cfg.camera, cfg.features, dirs, 1.0, cfg.camera.noise_sigma, seed, workers, progress, "confusion"
+    )
     acc = []
     fine = _subsample(fine_directions(), views)
     for k, s in enumerate(sigmas):
-        t = classify_renders(tree, db, cfg.camera, cfg.features, fine, 1.0, float(s), seed + 1 + k, workers, progress,
-                             f"σ = {100 * s:.2g} cm")
+        t = classify_renders(
+            tree,
+            db,
+            cfg.camera,
+            cfg.features,
+            fine,
+            1.0,
+            float(s),
+            seed + 1 + k,
+            workers,
+            progress,
+            f"σ = {100 * s:.2g} cm",
+        )
         acc.append(class_accuracy(t))
-    return {"confusion": confusion_matrix(top).tolist(), "confusion_accuracy": class_accuracy(top),
-            "confusion_sigma": cfg.camera.noise_sigma, "sigmas": list(sigmas), "accuracy_vs_sigma": acc,
-            "noise_views": len(fine), "names": list(db.names)}
+    return {
+        "confusion": confusion_matrix(top).tolist(),
+        "confusion_accuracy": class_accuracy(top),
+        "confusion_sigma": cfg.camera.noise_sigma,
+        "sigmas": list(sigmas),
+        "accuracy_vs_sigma": acc,
+        "noise_views": len(fine),
+        "names": list(db.names),
+    }
 
 
 # ---------------------------------------------------------------- figures
@@ -90,8 +132,15 @@ def plot_confusion(confusion: np.ndarray, names: Sequence[str], path: str | Path
     for i in range(cm.shape[0]):
         for j in range(cm.shape[1]):
             if cm[i, j] >= 0.01:
-                ax.text(j, i, f"{100 * cm[i, j]:.0f}", ha="center", va="center", fontsize=7,
-                        color="black" if cm[i, j] > 0.6 else "white")
+                ax.text(
+                    j,
+                    i,
+                    f"{100 * cm[i, j]:.0f}",
+                    ha="center",
+                    va="center",
+                    fontsize=7,
+                    color="black" if cm[i, j] > 0.6 else "white",
+                )
     ax.set_xlabel("top VP-Tree match")
     ax.set_ylabel("query model")
     ax.set_title(title or "VP-Tree class confusion (%)")
@@ -100,15 +149,21 @@ def plot_confusion(confusion: np.ndarray, names: Sequence[str], path: str | Path
     return _save(fig, path)
 
 
-def plot_accuracy_vs_noise(sigmas: Sequence[float], accuracy: Sequence[float], path: str | Path,
-                           baseline: dict | None = None) -> Path:
+def plot_accuracy_vs_noise(
+    sigmas: Sequence[float], accuracy: Sequence[float], path: str | Path, baseline: dict | None = None
+) -> Path:
     """Fig. 4-like class accuracy vs σ (log scale)."""
     plt = _plt()
     fig, ax = plt.subplots(figsize=(6.4, 3.6))
     ax.semilogx(100 * np.asarray(sigmas), 100 * np.asarray(accuracy), "o-", label="VP-Tree (this project)")
     if baseline:
-        ax.semilogx([100 * s for s in baseline], [100 * a for a in baseline.values()], "s--", color="gray",
-                    label="flat bag-of-words baseline (issue)")
+        ax.semilogx(
+            [100 * s for s in baseline],
+            [100 * a for a in baseline.values()],
+            "s--",
+            color="gray",
+            label="flat bag-of-words baseline (issue)",
+        )
     ax.set_xlabel("noise σ along the ray (cm)")
     ax.set_ylabel("class accuracy (%)")
     ax.set_ylim(0, 100)
@@ -131,8 +186,9 @@ def plot_accuracy_vs_radius(radii: Sequence[float], accuracy: Sequence[float], p
     return _save(fig, path)
 
 
-def plot_observation_model(model, directions: np.ndarray, hypotheses, labels: Sequence[str], path: str | Path,
-                           psi: int = 0) -> Path:
+def plot_observation_model(
+    model, directions: np.ndarray, hypotheses, labels: Sequence[str], path: str | Path, psi: int = 0
+) -> Path:
     """Fig. 5-like: h_z(x, c, r, ψ) for each hypothesis as a (viewpoint × observation) image."""
     plt = _plt()
     h = model.planning_model(directions, hypotheses, psi)
@@ -142,8 +198,7 @@ def plot_observation_model(model, directions: np.ndarray, hypotheses, labels: Se
     vmax = np.log10(h.max())
     vmin = np.log10(h.min())
     for j, ax in enumerate(axes):
-        im = ax.imshow(np.log10(h[:, j]), aspect="auto", cmap="magma", vmin=vmin, vmax=vmax,
-                       interpolation="nearest")
+        im = ax.imshow(np.log10(h[:, j]), aspect="auto", cmap="magma", vmin=vmin, vmax=vmax, interpolation="nearest")
         ax.set_title(labels[j], fontsize=9)
         ax.set_xlabel("observation z")
         G = model.n_views
@@ -165,8 +220,9 @@ def _save(fig, path) -> Path:
     return path
 
 
-def scene_check(tree, db, cfg, radii: Sequence[float] = (0.4, 0.6, 1.0), scenes: int = 6, views: int = 4,
-                seed: int = 21) -> dict:
+def scene_check(
+    tree, db, cfg, radii: Sequence[float] = (0.4, 0.6, 1.0), scenes: int = 6, views: int = 4, seed: int = 21
+) -> dict:
     """Class accuracy on table scenes: five objects (both objects of interest + three random
     clutter models, random yaws), the camera at ρ from random upper-hemisphere viewpoints
     (elevation > 17°) aimed at each object in turn, RANSAC/Euclidean segmentation
@@ -194,8 +250,10 @@ def scene_check(tree, db, cfg, radii: Sequence[float] = (0.4, 0.6, 1.0), scenes:
     hits: dict[float, list[bool]] = {float(r): [] for r in radii}
     for _ in range(scenes):
         names = list(db.interest[:2]) + list(rng.choice(db.clutter, 5 - len(db.interest[:2]), replace=False))
-        objs = tuple(PlacedObject(n, resting_pose(db.mesh(n)[0], table, x, y, rng.uniform(0, 2 * np.pi)))
-                     for n, (x, y) in zip(names, xy))
+        objs = tuple(
+            PlacedObject(n, resting_pose(db.mesh(n)[0], table, x, y, rng.uniform(0, 2 * np.pi)))
+            for n, (x, y) in zip(names, xy)
+        )
         scene = Scene(table, objs)
         for o in objs:
             for r in hits:
@@ -208,15 +266,19 @@ def scene_check(tree, db, cfg, radii: Sequence[float] = (0.4, 0.6, 1.0), scenes:
                         continue
                     c = min(clusters, key=lambda c: np.linalg.norm(c.centroid[:2] - target[:2]))
                     hits[r].append(det.observe(c.points_world, pose, centroid=target).model == o.name)
-    return {"scene_accuracy_by_radius": {f"{r:g}": float(np.mean(v)) for r, v in hits.items()},
-            "scene_measurements": {f"{r:g}": len(v) for r, v in hits.items()}}
+    return {
+        "scene_accuracy_by_radius": {f"{r:g}": float(np.mean(v)) for r, v in hits.items()},
+        "scene_measurements": {f"{r:g}": len(v) for r, v in hits.items()},
+    }
 
 
 # The flat bag-of-FPFH-words baseline quoted in the issue (19-object household database).
 BASELINE_NOISE = {0.0005: 0.97, 0.005: 0.65, 0.01: 0.23}
 
 
-def write_report(tree, model, db, cfg, folder: Path, summary: dict, workers: int = 0, progress: bool = True) -> list[str]:
+def write_report(
+    tree, model, db, cfg, folder: Path, summary: dict, workers: int = 0, progress: bool = True
+) -> list[str]:
     """Writes the detector report: figures under ``folder/figures`` and ``perception_report.json``.
 
     Returns:
@@ -230,10 +292,15 @@ def write_report(tree, model, db, cfg, folder: Path, summary: dict, workers: int
     fig = folder / "figures"
     extra = confusion_and_noise(tree, db, cfg, workers=workers, progress=progress)
     paths = [
-        plot_confusion(np.array(extra["confusion"]), db.names, fig / "perception_confusion.png",
-                       f"VP-Tree class confusion (%), σ = {100 * extra['confusion_sigma']:g} cm"),
-        plot_accuracy_vs_noise(extra["sigmas"], extra["accuracy_vs_sigma"], fig / "perception_noise.png",
-                               BASELINE_NOISE),
+        plot_confusion(
+            np.array(extra["confusion"]),
+            db.names,
+            fig / "perception_confusion.png",
+            f"VP-Tree class confusion (%), σ = {100 * extra['confusion_sigma']:g} cm",
+        ),
+        plot_accuracy_vs_noise(
+            extra["sigmas"], extra["accuracy_vs_sigma"], fig / "perception_noise.png", BASELINE_NOISE
+        ),
     ]
     if "accuracy_by_query_radius" in summary:
         r = summary["accuracy_by_query_radius"]

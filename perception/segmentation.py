@@ -85,11 +85,15 @@ class SegmentationConfig:
         if not (np.isfinite(self.voxel_size) and self.voxel_size >= 0):
             raise ConfigError(f"segmentation voxel_size must be >= 0, got {self.voxel_size}")
         if self.voxel_size * np.sqrt(3.0) > self.cluster_tolerance:
-            raise ConfigError(f"segmentation voxel_size {self.voxel_size} is too coarse for cluster_tolerance "
-                              f"{self.cluster_tolerance}: need voxel_size * sqrt(3) <= cluster_tolerance")
+            raise ConfigError(
+                f"segmentation voxel_size {self.voxel_size} is too coarse for cluster_tolerance "
+                f"{self.cluster_tolerance}: need voxel_size * sqrt(3) <= cluster_tolerance"
+            )
         if self.min_cluster_size < 1 or self.max_cluster_size < self.min_cluster_size:
-            raise ConfigError("segmentation needs 1 <= min_cluster_size <= max_cluster_size, got "
-                              f"{self.min_cluster_size}, {self.max_cluster_size}")
+            raise ConfigError(
+                "segmentation needs 1 <= min_cluster_size <= max_cluster_size, got "
+                f"{self.min_cluster_size}, {self.max_cluster_size}"
+            )
 
 
 @dataclass(frozen=True)
@@ -116,10 +120,11 @@ class Cluster:
         return int(self.indices.size)
 
     @staticmethod
-    def from_points(points: np.ndarray, indices: np.ndarray) -> "Cluster":
+    def from_points(points: np.ndarray, indices: np.ndarray) -> Cluster:
         points = np.ascontiguousarray(points, dtype=float)
-        return Cluster(points, points.mean(axis=0), points.min(axis=0), points.max(axis=0),
-                       np.asarray(indices, dtype=np.int64))
+        return Cluster(
+            points, points.mean(axis=0), points.min(axis=0), points.max(axis=0), np.asarray(indices, dtype=np.int64)
+        )
 
 
 def validate_cloud(points: np.ndarray, name: str = "cloud") -> np.ndarray:
@@ -180,8 +185,9 @@ def _euclidean_labels(points: np.ndarray, config: SegmentationConfig) -> np.ndar
     return labels.astype(np.int64)
 
 
-def object_points_mask(points: np.ndarray, table: Table, config: SegmentationConfig = SegmentationConfig()
-                       ) -> np.ndarray:
+def object_points_mask(
+    points: np.ndarray, table: Table, config: SegmentationConfig = SegmentationConfig()
+) -> np.ndarray:
     """(N,) bool mask of the finite points above the table top and over its footprint.
 
     Args:
@@ -219,8 +225,9 @@ def object_points_mask(points: np.ndarray, table: Table, config: SegmentationCon
     return mask
 
 
-def segment(points_world: np.ndarray, table: Table = Table(),
-            config: SegmentationConfig = SegmentationConfig()) -> list[Cluster]:
+def segment(
+    points_world: np.ndarray, table: Table = Table(), config: SegmentationConfig = SegmentationConfig()
+) -> list[Cluster]:
     """Splits a world-frame cloud into the surfaces of the objects on the table.
 
     Args:
@@ -244,8 +251,7 @@ def segment(points_world: np.ndarray, table: Table = Table(),
         return []
     obj = points[idx]
     if config.voxel_size > 0:
-        _, first, inverse = np.unique(_voxel_keys(obj, config.voxel_size), return_index=True,
-                                      return_inverse=True)
+        _, first, inverse = np.unique(_voxel_keys(obj, config.voxel_size), return_index=True, return_inverse=True)
         labels = _euclidean_labels(obj[first], config)[inverse.ravel()]
     else:
         labels = _euclidean_labels(obj, config)
@@ -254,8 +260,9 @@ def segment(points_world: np.ndarray, table: Table = Table(),
     keep = keep[np.argsort(-counts[keep], kind="stable")]
     order = np.argsort(labels, kind="stable")
     starts = np.searchsorted(labels[order], keep)
-    return [Cluster.from_points(obj[order[s:s + counts[k]]], idx[order[s:s + counts[k]]])
-            for k, s in zip(keep, starts)]
+    return [
+        Cluster.from_points(obj[order[s : s + counts[k]]], idx[order[s : s + counts[k]]]) for k, s in zip(keep, starts)
+    ]
 
 
 @dataclass(frozen=True)
@@ -349,7 +356,7 @@ class TableOccupancyGrid:
         lo, hi = np.maximum(lo, 0), np.minimum(hi, self.shape)
         if np.any(hi <= lo):
             return None
-        window = self.owner[lo[0]:hi[0], lo[1]:hi[1]]
+        window = self.owner[lo[0] : hi[0], lo[1] : hi[1]]
         ii, jj = np.nonzero(window >= 0)
         if ii.size == 0:
             return None
@@ -444,8 +451,9 @@ class TableOccupancyGrid:
         return np.stack(np.unravel_index(self._cells[oid], self.shape), axis=1).astype(np.int64)
 
     # ----- exploration -------------------------------------------------------------------
-    def mark_seen(self, camera_pose: np.ndarray, fov_x_deg: float, fov_y_deg: float, far: float,
-                  near: float = 0.0) -> int:
+    def mark_seen(
+        self, camera_pose: np.ndarray, fov_x_deg: float, fov_y_deg: float, far: float, near: float = 0.0
+    ) -> int:
         """Marks the table cells inside the camera's view frustum footprint as explored.
 
         A cell counts as seen when its centre, on the table top, lies in the frustum of a
@@ -466,7 +474,9 @@ class TableOccupancyGrid:
         if T.shape != (4, 4) or not np.all(np.isfinite(T)):
             raise PerceptionError(f"mark_seen: camera_pose must be a finite (4, 4) transform, got shape {T.shape}")
         if not (0 < fov_x_deg < 180 and 0 < fov_y_deg < 180):
-            raise PerceptionError(f"mark_seen: fields of view must be in (0, 180) degrees, got {fov_x_deg}, {fov_y_deg}")
+            raise PerceptionError(
+                f"mark_seen: fields of view must be in (0, 180) degrees, got {fov_x_deg}, {fov_y_deg}"
+            )
         if not (np.isfinite(far) and 0 <= near < far):
             raise PerceptionError(f"mark_seen: need 0 <= near < far, got near={near}, far={far}")
         xy = self.cell_centers().reshape(-1, 2)
@@ -474,9 +484,12 @@ class TableOccupancyGrid:
         pc = (p - T[:3, 3]) @ T[:3, :3]  # world → camera: R^T (p − t)
         z = pc[:, 2]
         with np.errstate(divide="ignore", invalid="ignore"):
-            inside = ((z > near) & (z <= far)
-                      & (np.abs(pc[:, 0]) <= z * np.tan(np.radians(fov_x_deg) / 2))
-                      & (np.abs(pc[:, 1]) <= z * np.tan(np.radians(fov_y_deg) / 2)))
+            inside = (
+                (z > near)
+                & (z <= far)
+                & (np.abs(pc[:, 0]) <= z * np.tan(np.radians(fov_x_deg) / 2))
+                & (np.abs(pc[:, 1]) <= z * np.tan(np.radians(fov_y_deg) / 2))
+            )
         flat = self.explored.ravel()
         new = int(np.count_nonzero(inside & ~flat))
         flat[inside] = True
@@ -505,7 +518,7 @@ class TableOccupancyGrid:
             return None
         sizes = np.bincount(labels.ravel())[1:]
         k = int(np.argmax(sizes)) + 1
-        if sizes[k - 1] * self.config.cell_size ** 2 < self.config.min_unexplored_area:
+        if sizes[k - 1] * self.config.cell_size**2 < self.config.min_unexplored_area:
             return None
         region = labels == k
         depth = ndimage.distance_transform_edt(np.pad(region, 1))[1:-1, 1:-1]

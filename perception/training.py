@@ -14,18 +14,18 @@ worker limits Open3D to one thread.
 from __future__ import annotations
 
 import contextlib
+import multiprocessing as mp
 import os
 import sys
 import time
+from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import dataclass, field
-import multiprocessing as mp
-from typing import Callable, Iterable, Sequence
+from dataclasses import dataclass
 
 import numpy as np
 
 from nvp.geometry import look_at_transform
-from nvp.sphere import fine_directions, template_directions
+from nvp.sphere import template_directions
 from perception.camera import CameraConfig, DepthCamera
 from perception.features import FeatureConfig, extract_features
 from perception.objects import ObjectDatabase
@@ -59,8 +59,12 @@ def view_pose(direction: np.ndarray, radius: float, target: np.ndarray | None = 
 _STATE: dict = {}
 
 
-def _init_worker(meshes: list[tuple[np.ndarray, np.ndarray]], camera: CameraConfig, features: FeatureConfig,
-                 extra: dict | None = None) -> None:
+def _init_worker(
+    meshes: list[tuple[np.ndarray, np.ndarray]],
+    camera: CameraConfig,
+    features: FeatureConfig,
+    extra: dict | None = None,
+) -> None:
     import open3d as o3d
 
     o3d.utility.set_max_threads(1)
@@ -91,8 +95,17 @@ def resolve_workers(workers: int) -> int:
         return max(1, os.cpu_count() or 1)
 
 
-def run_parallel(fn: Callable, tasks: Sequence, db: ObjectDatabase, camera: CameraConfig, features: FeatureConfig,
-                 workers: int = 0, progress: bool = True, desc: str = "", extra: dict | None = None) -> list:
+def run_parallel(
+    fn: Callable,
+    tasks: Sequence,
+    db: ObjectDatabase,
+    camera: CameraConfig,
+    features: FeatureConfig,
+    workers: int = 0,
+    progress: bool = True,
+    desc: str = "",
+    extra: dict | None = None,
+) -> list:
     """Maps ``fn`` over ``tasks`` in worker processes (in order), with a tqdm bar.
 
     With one worker everything runs in this process (no start-up cost; used by tests).
@@ -119,8 +132,12 @@ def run_parallel(fn: Callable, tasks: Sequence, db: ObjectDatabase, camera: Came
         bar.close()
         return results
     ctx = mp.get_context("spawn")  # not fork: Open3D's thread pool does not survive a fork
-    with _main_module_hidden(), ProcessPoolExecutor(n, mp_context=ctx, initializer=_init_worker,
-                                                    initargs=(meshes, camera, features, extra)) as pool:
+    with (
+        _main_module_hidden(),
+        ProcessPoolExecutor(
+            n, mp_context=ctx, initializer=_init_worker, initargs=(meshes, camera, features, extra)
+        ) as pool,
+    ):
         for r in pool.map(fn, tasks, chunksize=1):
             results.append(r)
             bar.update()
@@ -151,8 +168,9 @@ def _main_module_hidden():
 
 
 # ---------------------------------------------------------------- templates and the tree
-def template_tasks(db: ObjectDatabase, cfg: TemplateConfig, seed: int,
-                   chunk: int = 8) -> tuple[list[tuple], list[tuple[int, int]]]:
+def template_tasks(
+    db: ObjectDatabase, cfg: TemplateConfig, seed: int, chunk: int = 8
+) -> tuple[list[tuple], list[tuple[int, int]]]:
     """Render tasks (model, directions, radius, σ, seed) and their (model, first view) labels."""
     dirs = template_directions(cfg.n_views)
     tasks, labels = [], []
@@ -160,14 +178,22 @@ def template_tasks(db: ObjectDatabase, cfg: TemplateConfig, seed: int,
         for m in range(len(db.names)):
             for start in range(0, len(dirs), chunk):
                 task_seed = int(np.random.SeedSequence([seed, 1, si, m, start]).generate_state(1)[0])
-                tasks.append((m, dirs[start:start + chunk], cfg.radius, float(sigma), task_seed))
+                tasks.append((m, dirs[start : start + chunk], cfg.radius, float(sigma), task_seed))
                 labels.append((m, start))
     return tasks, labels
 
 
-def train_vptree(db: ObjectDatabase, templates: TemplateConfig, camera: CameraConfig, features: FeatureConfig,
-                 tree_cfg: VPTreeConfig, seed: int = 0, workers: int = 0, progress: bool = True,
-                 key: str = "") -> VPTree:
+def train_vptree(
+    db: ObjectDatabase,
+    templates: TemplateConfig,
+    camera: CameraConfig,
+    features: FeatureConfig,
+    tree_cfg: VPTreeConfig,
+    seed: int = 0,
+    workers: int = 0,
+    progress: bool = True,
+    key: str = "",
+) -> VPTree:
     """Renders the templates of every model and trains the VP-Tree on their features."""
     tasks, labels = template_tasks(db, templates, seed)
     res = run_parallel(_render_features_task, tasks, db, camera, features, workers, progress, "templates")
@@ -180,8 +206,17 @@ def train_vptree(db: ObjectDatabase, templates: TemplateConfig, camera: CameraCo
             descs.append(f)
             entry_of.append(np.full(len(f), e))
     X = np.vstack(descs)
-    return VPTree.train(X, np.concatenate(entry_of), np.array(entry_model), np.array(entry_view), tree_cfg,
-                        np.random.default_rng([seed, 2]), db.names, templates.n_views, key)
+    return VPTree.train(
+        X,
+        np.concatenate(entry_of),
+        np.array(entry_model),
+        np.array(entry_view),
+        tree_cfg,
+        np.random.default_rng([seed, 2]),
+        db.names,
+        templates.n_views,
+        key,
+    )
 
 
 # ---------------------------------------------------------------- evaluation
@@ -196,9 +231,19 @@ def _classify_task(task: tuple) -> list[tuple[int, int]]:
     return out
 
 
-def classify_renders(tree: VPTree, db: ObjectDatabase, camera: CameraConfig, features: FeatureConfig,
-                     directions: np.ndarray, radius: float, sigma: float, seed: int, workers: int = 0,
-                     progress: bool = True, desc: str = "queries") -> np.ndarray:
+def classify_renders(
+    tree: VPTree,
+    db: ObjectDatabase,
+    camera: CameraConfig,
+    features: FeatureConfig,
+    directions: np.ndarray,
+    radius: float,
+    sigma: float,
+    seed: int,
+    workers: int = 0,
+    progress: bool = True,
+    desc: str = "queries",
+) -> np.ndarray:
     """Top matches of fresh renders of every model from every direction.
 
     Returns:
@@ -209,12 +254,12 @@ def classify_renders(tree: VPTree, db: ObjectDatabase, camera: CameraConfig, fea
     for m in range(len(db.names)):
         for s in range(0, len(directions), chunk):
             task_seed = int(np.random.SeedSequence([seed, 3, m, s]).generate_state(1)[0])
-            tasks.append((m, directions[s:s + chunk], radius, float(sigma), task_seed))
+            tasks.append((m, directions[s : s + chunk], radius, float(sigma), task_seed))
             labels.append((m, s))
     res = run_parallel(_classify_task, tasks, db, camera, features, workers, progress, desc, {"tree": tree})
     out = np.full((len(db.names), len(directions), 2), -1, np.int64)
     for (m, s), r in zip(labels, res):
-        out[m, s:s + len(r)] = np.array(r, dtype=np.int64).reshape(-1, 2)
+        out[m, s : s + len(r)] = np.array(r, dtype=np.int64).reshape(-1, 2)
     return out
 
 

@@ -31,9 +31,9 @@ from __future__ import annotations
 
 import json
 import warnings
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Sequence
 
 import numpy as np
 from scipy.cluster.vq import kmeans2, vq
@@ -90,15 +90,25 @@ class Ranking:
 class VPTree:
     """A trained VP-Tree (see the module docstring)."""
 
-    def __init__(self, centers: np.ndarray, children: np.ndarray, weights: np.ndarray, desc: csc_matrix,
-                 entry_model: np.ndarray, entry_view: np.ndarray, model_names: Sequence[str], n_views: int,
-                 config: VPTreeConfig, key: str = ""):
-        self.centers = centers            # (N_nodes, 33) float32; row 0 = root (unused centre)
-        self.children = children          # (N_nodes, K) int32 child node ids, -1 = none
-        self.weights = weights            # (N_nodes,) float64 w_i
-        self.desc = desc                  # (E, N_nodes) CSC, L1-normalised d of every entry
-        self.entry_model = entry_model    # (E,) int64
-        self.entry_view = entry_view      # (E,) int64
+    def __init__(
+        self,
+        centers: np.ndarray,
+        children: np.ndarray,
+        weights: np.ndarray,
+        desc: csc_matrix,
+        entry_model: np.ndarray,
+        entry_view: np.ndarray,
+        model_names: Sequence[str],
+        n_views: int,
+        config: VPTreeConfig,
+        key: str = "",
+    ):
+        self.centers = centers  # (N_nodes, 33) float32; row 0 = root (unused centre)
+        self.children = children  # (N_nodes, K) int32 child node ids, -1 = none
+        self.weights = weights  # (N_nodes,) float64 w_i
+        self.desc = desc  # (E, N_nodes) CSC, L1-normalised d of every entry
+        self.entry_model = entry_model  # (E,) int64
+        self.entry_view = entry_view  # (E,) int64
         self.model_names = tuple(model_names)
         self.n_views = int(n_views)
         self.config = config
@@ -107,10 +117,17 @@ class VPTree:
 
     # ------------------------------------------------------------------ training
     @staticmethod
-    def train(descriptors: np.ndarray, entry_of_feature: np.ndarray, entry_model: np.ndarray,
-              entry_view: np.ndarray, config: VPTreeConfig | None = None,
-              rng: np.random.Generator | int | None = 0, model_names: Sequence[str] | None = None,
-              n_views: int | None = None, key: str = "") -> "VPTree":
+    def train(
+        descriptors: np.ndarray,
+        entry_of_feature: np.ndarray,
+        entry_model: np.ndarray,
+        entry_view: np.ndarray,
+        config: VPTreeConfig | None = None,
+        rng: np.random.Generator | int | None = 0,
+        model_names: Sequence[str] | None = None,
+        n_views: int | None = None,
+        key: str = "",
+    ) -> VPTree:
         """Builds the tree from the features of every template entry.
 
         Args:
@@ -137,13 +154,13 @@ class VPTree:
         feat_model = entry_model[fe]
         centers = [np.zeros(X.shape[1], np.float32)]
         children: list[list[int]] = [[]]
-        node_of = np.zeros(len(X), np.int64)          # current node of each feature
+        node_of = np.zeros(len(X), np.int64)  # current node of each feature
         frontier = [0]
         for _level in range(cfg.levels):
             nxt = []
             order = np.argsort(node_of, kind="stable")
             srt = node_of[order]
-            groups = {n: order[np.searchsorted(srt, n):np.searchsorted(srt, n, "right")] for n in frontier}
+            groups = {n: order[np.searchsorted(srt, n) : np.searchsorted(srt, n, "right")] for n in frontier}
             for n in frontier:
                 idx = groups[n]
                 if len(idx) < max(cfg.min_split, k):
@@ -154,8 +171,14 @@ class VPTree:
                     continue
                 with warnings.catch_warnings():  # an empty cluster keeps its centre; unused ones are dropped
                     warnings.filterwarnings("ignore", message="One of the clusters is empty")
-                    cent, _ = kmeans2(X[fit].astype(np.float64), init.astype(np.float64),
-                                      iter=cfg.kmeans_iterations, minit="matrix", missing="warn", seed=rng)
+                    cent, _ = kmeans2(
+                        X[fit].astype(np.float64),
+                        init.astype(np.float64),
+                        iter=cfg.kmeans_iterations,
+                        minit="matrix",
+                        missing="warn",
+                        seed=rng,
+                    )
                 label, _ = vq(X[idx].astype(np.float64), cent)
                 used = np.unique(label)
                 if len(used) < 2:
@@ -174,9 +197,18 @@ class VPTree:
         ch = np.full((len(centers), width), -1, np.int32)
         for n, c in enumerate(children):
             ch[n, : len(c)] = c
-        tree = VPTree(np.vstack(centers), ch, np.zeros(len(centers)), csc_matrix((len(entry_model), len(centers))),
-                      entry_model, entry_view, model_names or [str(i) for i in range(n_models)],
-                      n_views or int(entry_view.max()) + 1, cfg, key)
+        tree = VPTree(
+            np.vstack(centers),
+            ch,
+            np.zeros(len(centers)),
+            csc_matrix((len(entry_model), len(centers))),
+            entry_model,
+            entry_view,
+            model_names or [str(i) for i in range(n_models)],
+            n_views or int(entry_view.max()) + 1,
+            cfg,
+            key,
+        )
         # Template descriptors: m_i = features of the entry through node i.
         paths = tree.paths(X)
         rows = np.repeat(fe, paths.shape[1])
@@ -200,14 +232,14 @@ class VPTree:
         """(F, levels) node ids visited by each feature below the root (-1 past a leaf)."""
         X = np.asarray(descriptors, dtype=np.float32)
         if len(X) > batch:  # bounds the (F, K, 33) distance array
-            return np.vstack([self.paths(X[s:s + batch], batch) for s in range(0, len(X), batch)])
+            return np.vstack([self.paths(X[s : s + batch], batch) for s in range(0, len(X), batch)])
         out = np.full((len(X), self.config.levels), -1, np.int64)
         if self._center_sq is None:
             self._center_sq = np.einsum("ij,ij->i", self.centers, self.centers)
         a = np.arange(len(X))
         cur = np.zeros(len(X), np.int64)
         for level in range(self.config.levels):
-            ch = self.children[cur]                      # (A, K) children of each live feature
+            ch = self.children[cur]  # (A, K) children of each live feature
             live = ch[:, 0] >= 0
             if not live.all():
                 a, cur, ch = a[live], cur[live], ch[live]
@@ -295,14 +327,25 @@ class VPTree:
     def save(self, path: str | Path) -> None:
         """Writes the tree as a versioned npz (atomic, no pickle)."""
         save_npz_atomic(
-            path, format_version=np.array(FORMAT_VERSION), key=np.array(self.key),
-            config=np.array(json.dumps(asdict(self.config))), centers=self.centers, children=self.children,
-            weights=self.weights, desc_data=self.desc.data, desc_indices=self.desc.indices,
-            desc_indptr=self.desc.indptr, desc_shape=np.array(self.desc.shape), entry_model=self.entry_model,
-            entry_view=self.entry_view, model_names=np.array(self.model_names), n_views=np.array(self.n_views))
+            path,
+            format_version=np.array(FORMAT_VERSION),
+            key=np.array(self.key),
+            config=np.array(json.dumps(asdict(self.config))),
+            centers=self.centers,
+            children=self.children,
+            weights=self.weights,
+            desc_data=self.desc.data,
+            desc_indices=self.desc.indices,
+            desc_indptr=self.desc.indptr,
+            desc_shape=np.array(self.desc.shape),
+            entry_model=self.entry_model,
+            entry_view=self.entry_view,
+            model_names=np.array(self.model_names),
+            n_views=np.array(self.n_views),
+        )
 
     @staticmethod
-    def load(path: str | Path, expected_key: str | None = None) -> "VPTree":
+    def load(path: str | Path, expected_key: str | None = None) -> VPTree:
         """Reads a saved tree.
 
         Raises:
@@ -316,17 +359,27 @@ class VPTree:
             if expected_key is not None and key != expected_key:
                 raise CacheError(f"{path}: VP-Tree built for configuration {key}, expected {expected_key}")
             desc = csc_matrix((a["desc_data"], a["desc_indices"], a["desc_indptr"]), shape=tuple(a["desc_shape"]))
-            return VPTree(a["centers"], a["children"], a["weights"], desc, a["entry_model"], a["entry_view"],
-                          [str(n) for n in a["model_names"]], int(a["n_views"]),
-                          VPTreeConfig(**json.loads(str(a["config"]))), key)
+            return VPTree(
+                a["centers"],
+                a["children"],
+                a["weights"],
+                desc,
+                a["entry_model"],
+                a["entry_view"],
+                [str(n) for n in a["model_names"]],
+                int(a["n_views"]),
+                VPTreeConfig(**json.loads(str(a["config"]))),
+                key,
+            )
         except CacheError:
             raise
         except Exception as exc:
             raise CacheError(f"{path}: not a valid VP-Tree file ({exc})") from exc
 
 
-def _initial_centres(X: np.ndarray, models: np.ndarray, k: int, per_model: bool,
-                     rng: np.random.Generator) -> np.ndarray | None:
+def _initial_centres(
+    X: np.ndarray, models: np.ndarray, k: int, per_model: bool, rng: np.random.Generator
+) -> np.ndarray | None:
     """k initial centres: one random feature per model present (paper) or k-means++ (k > 0)."""
     if len(X) < k:
         return None

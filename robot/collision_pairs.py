@@ -16,10 +16,19 @@ from robot.description import example_robot_data_dir
 
 # Links rigidly attached to r_wrist_roll_link (the camera mount and the gripper at its rest pose).
 WRIST_GROUP = (
-    "r_wrist_roll_link", "r_gripper_palm_link", "wrist_camera_link", "wrist_camera_optical_frame",
-    "r_gripper_l_finger_link", "r_gripper_r_finger_link", "r_gripper_l_finger_tip_link",
-    "r_gripper_r_finger_tip_link", "r_gripper_motor_accelerometer_link", "r_gripper_led_frame",
-    "r_gripper_tool_frame", "r_gripper_l_finger_tip_frame", "r_gripper_motor_slider_link",
+    "r_wrist_roll_link",
+    "r_gripper_palm_link",
+    "wrist_camera_link",
+    "wrist_camera_optical_frame",
+    "r_gripper_l_finger_link",
+    "r_gripper_r_finger_link",
+    "r_gripper_l_finger_tip_link",
+    "r_gripper_r_finger_tip_link",
+    "r_gripper_motor_accelerometer_link",
+    "r_gripper_led_frame",
+    "r_gripper_tool_frame",
+    "r_gripper_l_finger_tip_frame",
+    "r_gripper_motor_slider_link",
     "r_gripper_motor_screw_link",
 )
 # The camera body sits just past the wrist-flex link; they are neighbours on the chain.
@@ -35,7 +44,7 @@ def disabled_pairs() -> frozenset[frozenset[str]]:
         for el in ET.parse(srdf).getroot().iter("disable_collisions"):
             pairs.add(frozenset((el.get("link1"), el.get("link2"))))
     for i, a in enumerate(WRIST_GROUP):
-        for b in WRIST_GROUP[i + 1:]:
+        for b in WRIST_GROUP[i + 1 :]:
             pairs.add(frozenset((a, b)))
     # The SRDF knows the gripper; the camera inherits the palm's exemptions.
     for pair in list(pairs):

@@ -25,8 +25,13 @@ from nvp.paths import PACKAGE_ROOT, cache_dir
 
 URDF_TEMPLATE = PACKAGE_ROOT / "urdf" / "pr2_wrist_camera.urdf"
 ARM_JOINTS = (
-    "r_shoulder_pan_joint", "r_shoulder_lift_joint", "r_upper_arm_roll_joint", "r_elbow_flex_joint",
-    "r_forearm_roll_joint", "r_wrist_flex_joint", "r_wrist_roll_joint",
+    "r_shoulder_pan_joint",
+    "r_shoulder_lift_joint",
+    "r_upper_arm_roll_joint",
+    "r_elbow_flex_joint",
+    "r_forearm_roll_joint",
+    "r_wrist_flex_joint",
+    "r_wrist_roll_joint",
 )
 CAMERA_FRAME = "wrist_camera_optical_frame"
 CAMERA_LINK = "wrist_camera_link"
@@ -53,8 +58,10 @@ class RobotConfig:
     def __post_init__(self) -> None:
         values = (self.torso_height, *self.base_xy, self.base_yaw)
         if not all(math.isfinite(v) for v in values):
-            raise ConfigError(f"robot configuration must be finite, got torso {self.torso_height}, "
-                              f"base {self.base_xy}, yaw {self.base_yaw}")
+            raise ConfigError(
+                f"robot configuration must be finite, got torso {self.torso_height}, "
+                f"base {self.base_xy}, yaw {self.base_yaw}"
+            )
         lo, hi = TORSO_RANGE
         if not lo <= self.torso_height <= hi:
             raise ConfigError(f"torso height {self.torso_height} m is outside the PR2's range [{lo}, {hi}] m")
@@ -63,8 +70,9 @@ class RobotConfig:
     def base_pose(self) -> np.ndarray:
         """(4, 4) world pose of the base footprint."""
         c, s = math.cos(self.base_yaw), math.sin(self.base_yaw)
-        return make_transform(np.array([[c, -s, 0], [s, c, 0], [0, 0, 1.0]]),
-                              np.array([self.base_xy[0], self.base_xy[1], 0.0]))
+        return make_transform(
+            np.array([[c, -s, 0], [s, c, 0], [0, 0, 1.0]]), np.array([self.base_xy[0], self.base_xy[1], 0.0])
+        )
 
 
 @lru_cache(maxsize=1)
@@ -75,7 +83,8 @@ def example_robot_data_dir() -> Path:
     except ImportError as exc:
         raise MissingDependencyError(
             "example-robot-data (and its loader package example-robot-data-loaders) is not installed: "
-            "run ./run.sh setup, or pip install example-robot-data example-robot-data-loaders") from exc
+            "run ./run.sh setup, or pip install example-robot-data example-robot-data-loaders"
+        ) from exc
     try:
         robots = Path(getModelPath("pr2_description/urdf/pr2.urdf"))
     except Exception as exc:  # the loader raises IOError when the model is missing
@@ -110,15 +119,20 @@ def resolved_urdf_text(config: RobotConfig, for_mujoco: bool = False) -> str:
     _lock_torso(root, config.torso_height)
     if for_mujoco:
         mj = ET.SubElement(root, "mujoco")
-        ET.SubElement(mj, "compiler", balanceinertia="true", discardvisual="true", fusestatic="false",
-                      strippath="false")
+        ET.SubElement(
+            mj, "compiler", balanceinertia="true", discardvisual="true", fusestatic="false", strippath="false"
+        )
     return ET.tostring(root, encoding="unicode")
 
 
 def resolved_urdf(config: RobotConfig, for_mujoco: bool = False) -> Path:
     """Path of the resolved URDF for ``config`` in the cache (written once, atomically)."""
-    key = config_hash(config.torso_height, for_mujoco, URDF_TEMPLATE.stat().st_mtime_ns if URDF_TEMPLATE.exists() else 0,
-                      str(example_robot_data_dir()))
+    key = config_hash(
+        config.torso_height,
+        for_mujoco,
+        URDF_TEMPLATE.stat().st_mtime_ns if URDF_TEMPLATE.exists() else 0,
+        str(example_robot_data_dir()),
+    )
     path = cache_dir("urdf") / f"pr2_wrist_camera_{key}{'_mujoco' if for_mujoco else ''}.urdf"
     if not path.exists():
         atomic_write_text(path, resolved_urdf_text(config, for_mujoco))

@@ -19,8 +19,8 @@ iterations, time and, on failure, the reason (``invalid target``, ``out of reach
 from __future__ import annotations
 
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Sequence
 
 import numpy as np
 
@@ -130,8 +130,12 @@ class CameraIK:
         config: :class:`IKConfig`.
     """
 
-    def __init__(self, kinematics: ArmKinematics | None = None, obstacles: Sequence[BoxObstacle] = (),
-                 config: IKConfig | None = None):
+    def __init__(
+        self,
+        kinematics: ArmKinematics | None = None,
+        obstacles: Sequence[BoxObstacle] = (),
+        config: IKConfig | None = None,
+    ):
         import mink
 
         self._mink = mink
@@ -140,18 +144,26 @@ class CameraIK:
         self.obstacles = tuple(obstacles)
         self.arm: MujocoArm = build_mujoco_arm(self.kin.config, self.obstacles)
         self.configuration = mink.Configuration(self.arm.model)
-        self.frame_task = mink.FrameTask(self.arm.camera_body, "body", position_cost=1.0,
-                                         orientation_cost=self.config.roll_cost, lm_damping=1e-3)
-        self.look_task = mink.LookAtTask(self.arm.camera_body, "body", axis=(0.0, 0.0, 1.0), cost=1.0,
-                                         lm_damping=1e-3)
+        self.frame_task = mink.FrameTask(
+            self.arm.camera_body, "body", position_cost=1.0, orientation_cost=self.config.roll_cost, lm_damping=1e-3
+        )
+        self.look_task = mink.LookAtTask(self.arm.camera_body, "body", axis=(0.0, 0.0, 1.0), cost=1.0, lm_damping=1e-3)
         model = self.arm.model
-        self.limits = [mink.ConfigurationLimit(model),
-                       mink.VelocityLimit(model, {name: float(v) for name, v in zip(self.kin.joint_names, self.kin.limits.velocity)})]
+        self.limits = [
+            mink.ConfigurationLimit(model),
+            mink.VelocityLimit(
+                model, {name: float(v) for name, v in zip(self.kin.joint_names, self.kin.limits.velocity)}
+            ),
+        ]
         if self.config.collision_avoidance and self.arm.obstacle_geoms:
-            self.limits.append(mink.CollisionAvoidanceLimit(
-                model, [(self.arm.arm_geoms, self.arm.obstacle_geoms)],
-                minimum_distance_from_collisions=self.config.min_obstacle_distance,
-                collision_detection_distance=self.config.obstacle_detection_distance))
+            self.limits.append(
+                mink.CollisionAvoidanceLimit(
+                    model,
+                    [(self.arm.arm_geoms, self.arm.obstacle_geoms)],
+                    minimum_distance_from_collisions=self.config.min_obstacle_distance,
+                    collision_detection_distance=self.config.obstacle_detection_distance,
+                )
+            )
         self._bank: list[tuple[np.ndarray, np.ndarray]] = []
         self._shoulder = self.kin.frame_pose(np.zeros(7), "r_shoulder_pan_link")[:3, 3]
 
@@ -176,8 +188,9 @@ class CameraIK:
         reason = "no convergence"
         for it in range(1, cfg.max_iterations + 1):
             try:
-                vel = mink.solve_ik(self.configuration, tasks, cfg.dt, cfg.solver, damping=cfg.damping,
-                                    limits=self.limits)
+                vel = mink.solve_ik(
+                    self.configuration, tasks, cfg.dt, cfg.solver, damping=cfg.damping, limits=self.limits
+                )
             except mink.NoSolutionFound:
                 return best_q, it, "infeasible QP"
             except mink.NotWithinConfigurationLimits:
@@ -220,8 +233,13 @@ class CameraIK:
         if len(self._bank) > self.config.seed_bank_size:
             self._bank.pop(0)
 
-    def solve(self, target: np.ndarray, look_point: np.ndarray, q_start: np.ndarray | None = None,
-              rng: np.random.Generator | None = None) -> IKResult:
+    def solve(
+        self,
+        target: np.ndarray,
+        look_point: np.ndarray,
+        q_start: np.ndarray | None = None,
+        rng: np.random.Generator | None = None,
+    ) -> IKResult:
         """Drives the camera to the pose ``target`` (4, 4) with its axis on ``look_point`` (3,).
 
         Args:
@@ -235,15 +253,37 @@ class CameraIK:
         target = np.asarray(target, dtype=float)
         look_point = np.asarray(look_point, dtype=float)
         nan = float("nan")
-        if (target.shape != (4, 4) or look_point.shape != (3,) or q0.shape != (7,)
-                or not (np.all(np.isfinite(target)) and np.all(np.isfinite(look_point)) and np.all(np.isfinite(q0)))):
-            return IKResult(False, q0.copy(), nan, nan, nan, 0, 0, time.perf_counter() - t0,
-                            "invalid target (need a finite 4x4 pose, a finite look-at point and 7 joint values)")
+        if (
+            target.shape != (4, 4)
+            or look_point.shape != (3,)
+            or q0.shape != (7,)
+            or not (np.all(np.isfinite(target)) and np.all(np.isfinite(look_point)) and np.all(np.isfinite(q0)))
+        ):
+            return IKResult(
+                False,
+                q0.copy(),
+                nan,
+                nan,
+                nan,
+                0,
+                0,
+                time.perf_counter() - t0,
+                "invalid target (need a finite 4x4 pose, a finite look-at point and 7 joint values)",
+            )
         reach = float(np.linalg.norm(target[:3, 3] - self._shoulder))
         if reach > MAX_REACH_FROM_SHOULDER:
             p, o, r = self.errors(self.kin.camera_pose(self.kin.limits.clip(q0)), target, look_point)
-            return IKResult(False, q0.copy(), p, o, r, 0, 0, time.perf_counter() - t0,
-                            f"out of reach: {reach:.2f} m from the shoulder, the arm reaches {MAX_REACH_FROM_SHOULDER:.2f} m")
+            return IKResult(
+                False,
+                q0.copy(),
+                p,
+                o,
+                r,
+                0,
+                0,
+                time.perf_counter() - t0,
+                f"out of reach: {reach:.2f} m from the shoulder, the arm reaches {MAX_REACH_FROM_SHOULDER:.2f} m",
+            )
         rng = rng or np.random.default_rng(0)
         q0 = self.kin.limits.clip(q0)
         total_it, reasons = 0, []
@@ -254,7 +294,10 @@ class CameraIK:
             q, it, reason = self._attempt(seed, target, look_point)
             total_it += it
             p, o, r = self.errors(self.kin.camera_pose(q), target, look_point)
-            if best is None or p / self.config.position_tolerance + o < best[1] / self.config.position_tolerance + best[2]:
+            if (
+                best is None
+                or p / self.config.position_tolerance + o < best[1] / self.config.position_tolerance + best[2]
+            ):
                 best = (q, p, o, r)
             if not reason:
                 self._remember(target[:3, 3], q)
@@ -262,11 +305,26 @@ class CameraIK:
             reasons.append(reason)
         q, p, o, r = best
         reason = max(set(reasons), key=reasons.count)
-        return IKResult(False, q, p, o, r, total_it, 1 + self.config.restarts, time.perf_counter() - t0,
-                        f"{reason} (best: position error {1e3 * p:.1f} mm, axis error {np.degrees(o):.1f} deg)")
+        return IKResult(
+            False,
+            q,
+            p,
+            o,
+            r,
+            total_it,
+            1 + self.config.restarts,
+            time.perf_counter() - t0,
+            f"{reason} (best: position error {1e3 * p:.1f} mm, axis error {np.degrees(o):.1f} deg)",
+        )
 
-    def solve_viewpoint(self, center: np.ndarray, direction: np.ndarray, radius: float,
-                        q_start: np.ndarray | None = None, rng: np.random.Generator | None = None) -> IKResult:
+    def solve_viewpoint(
+        self,
+        center: np.ndarray,
+        direction: np.ndarray,
+        radius: float,
+        q_start: np.ndarray | None = None,
+        rng: np.random.Generator | None = None,
+    ) -> IKResult:
         """IK for the viewpoint (c, d, ρ): see :func:`camera_pose_for`."""
         try:
             target = camera_pose_for(center, direction, radius)

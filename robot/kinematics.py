@@ -59,8 +59,9 @@ class ArmKinematics:
         if tuple(names) != ARM_JOINTS or self.model.nq != 7:
             raise RobotModelError(f"expected the 7 arm joints {ARM_JOINTS}, the model has {names}")
         self.joint_names = ARM_JOINTS
-        self.limits = JointLimits(self.model.lowerPositionLimit.copy(), self.model.upperPositionLimit.copy(),
-                                  self.model.velocityLimit.copy())
+        self.limits = JointLimits(
+            self.model.lowerPositionLimit.copy(), self.model.upperPositionLimit.copy(), self.model.velocityLimit.copy()
+        )
         self.base_pose = self.config.base_pose
         self._frame_ids: dict[str, int] = {}
         self.camera_frame = self.config.camera_frame

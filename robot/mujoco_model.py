@@ -7,8 +7,8 @@ boxes) are added as world geoms, so mink works directly in the world frame.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Sequence
 
 import numpy as np
 from scipy.spatial.transform import Rotation
@@ -19,9 +19,16 @@ from robot.obstacles import BoxObstacle
 
 # Bodies of the arm whose geoms the IK keeps away from obstacles (the shoulder stays far).
 ARM_COLLISION_BODIES = (
-    "r_upper_arm_link", "r_elbow_flex_link", "r_forearm_link", "r_wrist_flex_link", "r_gripper_palm_link",
-    "r_gripper_l_finger_link", "r_gripper_l_finger_tip_link", "r_gripper_r_finger_link",
-    "r_gripper_r_finger_tip_link", "wrist_camera_link",
+    "r_upper_arm_link",
+    "r_elbow_flex_link",
+    "r_forearm_link",
+    "r_wrist_flex_link",
+    "r_gripper_palm_link",
+    "r_gripper_l_finger_link",
+    "r_gripper_l_finger_tip_link",
+    "r_gripper_r_finger_link",
+    "r_gripper_r_finger_tip_link",
+    "wrist_camera_link",
 )
 
 

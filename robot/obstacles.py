@@ -6,8 +6,8 @@ collision-avoidance constraint (mink, in MuJoCo) uses these boxes, which contain
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Mapping
 
 import numpy as np
 

@@ -43,10 +43,10 @@ def _segment_profile(distance: float, v_max: float, a_max: float) -> tuple[float
     if distance <= 0:
         return 0.0, 0.0, 0.0
     t_acc = v_max / a_max
-    if a_max * t_acc ** 2 >= distance:  # triangular: never reaches v_max
+    if a_max * t_acc**2 >= distance:  # triangular: never reaches v_max
         t_acc = float(np.sqrt(distance / a_max))
         return 2 * t_acc, a_max * t_acc, t_acc
-    cruise = (distance - a_max * t_acc ** 2) / v_max
+    cruise = (distance - a_max * t_acc**2) / v_max
     return 2 * t_acc + cruise, v_max, t_acc
 
 
@@ -85,7 +85,7 @@ def time_parameterize(waypoints: np.ndarray, v_max: np.ndarray, a_max: np.ndarra
                 r = T - t
                 s, sd = 1.0 - 0.5 * sa * r * r, sa * r
             else:
-                s, sd = 0.5 * sa * t_acc ** 2 + s_peak * (t - t_acc), s_peak
+                s, sd = 0.5 * sa * t_acc**2 + s_peak * (t - t_acc), s_peak
             times.append(t0 + t)
             pos.append(a + s * delta)
             vel.append(sd * delta)

@@ -9,8 +9,8 @@ camera pose for a configuration. Depth rendering is the perception layer's
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Mapping
 
 import numpy as np
 from scipy.spatial.transform import Rotation
@@ -56,8 +56,13 @@ class PyBulletWorld:
         config: :class:`WorldConfig`.
     """
 
-    def __init__(self, robot: RobotConfig | None = None, scene: Scene | None = None,
-                 meshes: Mapping[str, Mesh] | None = None, config: WorldConfig | None = None):
+    def __init__(
+        self,
+        robot: RobotConfig | None = None,
+        scene: Scene | None = None,
+        meshes: Mapping[str, Mesh] | None = None,
+        config: WorldConfig | None = None,
+    ):
         self.p = p = import_pybullet()
         self.robot_config = robot or RobotConfig()
         self.config = config or WorldConfig()
@@ -68,11 +73,13 @@ class PyBulletWorld:
             self.cid = p.connect(mode)
         if self.cid < 0:
             raise MissingDependencyError("pybullet could not open its GUI (is there a display?); run without --gui")
-        p.setPhysicsEngineParameter(contactBreakingThreshold=max(0.02, self.config.collision_margin + 0.01),
-                                    physicsClientId=self.cid)
+        p.setPhysicsEngineParameter(
+            contactBreakingThreshold=max(0.02, self.config.collision_margin + 0.01), physicsClientId=self.cid
+        )
         self._names: dict[int, str] = {}
-        self.floor = self.add_box("floor", np.array([0.0, 0.0, -0.005]), np.array([5.0, 5.0, 0.005]), np.eye(3),
-                                   (0.8, 0.8, 0.8, 1))
+        self.floor = self.add_box(
+            "floor", np.array([0.0, 0.0, -0.005]), np.array([5.0, 5.0, 0.005]), np.eye(3), (0.8, 0.8, 0.8, 1)
+        )
         self.table = None
         self.objects: list[int] = []
         self._load_robot()
@@ -84,10 +91,12 @@ class PyBulletWorld:
         """Adds a static box obstacle (centre (3,), half extents (3,), rotation (3, 3)); returns its body id."""
         p = self.p
         col = p.createCollisionShape(p.GEOM_BOX, halfExtents=list(map(float, half)), physicsClientId=self.cid)
-        vis = p.createVisualShape(p.GEOM_BOX, halfExtents=list(map(float, half)), rgbaColor=color,
-                                  physicsClientId=self.cid)
-        body = p.createMultiBody(0, col, vis, list(map(float, center)), list(Rotation.from_matrix(R).as_quat()),
-                                 physicsClientId=self.cid)
+        vis = p.createVisualShape(
+            p.GEOM_BOX, halfExtents=list(map(float, half)), rgbaColor=color, physicsClientId=self.cid
+        )
+        body = p.createMultiBody(
+            0, col, vis, list(map(float, center)), list(Rotation.from_matrix(R).as_quat()), physicsClientId=self.cid
+        )
         self._names[body] = name
         return body
 
@@ -95,10 +104,14 @@ class PyBulletWorld:
         p = self.p
         base = self.robot_config.base_pose
         with quiet_c_output():
-            self.robot = p.loadURDF(str(resolved_urdf(self.robot_config)), list(base[:3, 3]),
-                                    list(Rotation.from_matrix(base[:3, :3]).as_quat()), useFixedBase=True,
-                                    flags=p.URDF_USE_SELF_COLLISION | p.URDF_USE_SELF_COLLISION_EXCLUDE_PARENT,
-                                    physicsClientId=self.cid)
+            self.robot = p.loadURDF(
+                str(resolved_urdf(self.robot_config)),
+                list(base[:3, 3]),
+                list(Rotation.from_matrix(base[:3, :3]).as_quat()),
+                useFixedBase=True,
+                flags=p.URDF_USE_SELF_COLLISION | p.URDF_USE_SELF_COLLISION_EXCLUDE_PARENT,
+                physicsClientId=self.cid,
+            )
         self._names[self.robot] = "robot"
         n = p.getNumJoints(self.robot, physicsClientId=self.cid)
         self.link_names = {-1: "base_footprint"}
@@ -128,8 +141,9 @@ class PyBulletWorld:
         # Disable collisions between link pairs that are never checked, so pybullet skips them.
         for a in range(-1, n):
             for b in range(a + 1, n):
-                if (a not in self.moving_links and b not in self.moving_links) or \
-                        frozenset((self.link_names[a], self.link_names[b])) in self._disabled:
+                if (a not in self.moving_links and b not in self.moving_links) or frozenset(
+                    (self.link_names[a], self.link_names[b])
+                ) in self._disabled:
                     p.setCollisionFilterPair(self.robot, self.robot, a, b, 0, physicsClientId=self.cid)
         self.set_configuration(np.zeros(7))
 
@@ -140,9 +154,13 @@ class PyBulletWorld:
             p.removeBody(body, physicsClientId=self.cid)
             self._names.pop(body, None)
         t = scene.table
-        self.table = self.add_box("table", np.array([t.center_xy[0], t.center_xy[1], t.height - t.thickness / 2]),
-                                   np.array([t.size_xy[0] / 2, t.size_xy[1] / 2, t.thickness / 2]), np.eye(3),
-                                   (0.6, 0.45, 0.3, 1))
+        self.table = self.add_box(
+            "table",
+            np.array([t.center_xy[0], t.center_xy[1], t.height - t.thickness / 2]),
+            np.array([t.size_xy[0] / 2, t.size_xy[1] / 2, t.thickness / 2]),
+            np.eye(3),
+            (0.6, 0.45, 0.3, 1),
+        )
         self.objects = []
         for i, obj in enumerate(scene.objects):
             if obj.name not in meshes:
@@ -150,20 +168,33 @@ class PyBulletWorld:
             self.objects.append(self.add_mesh(f"{obj.name}#{i}", *meshes[obj.name], np.asarray(obj.pose)))
         self.scene = scene
 
-    def add_mesh(self, name: str, vertices: np.ndarray, triangles: np.ndarray, pose: np.ndarray,
-                 color=(0.7, 0.7, 0.75, 1)) -> int:
+    def add_mesh(
+        self, name: str, vertices: np.ndarray, triangles: np.ndarray, pose: np.ndarray, color=(0.7, 0.7, 0.75, 1)
+    ) -> int:
         """Adds a static triangle mesh (model frame vertices) at a world pose; returns its body id."""
         p = self.p
         v = np.asarray(vertices, dtype=float)
         f = np.asarray(triangles, dtype=np.int32).reshape(-1)
         if v.ndim != 2 or v.shape[1] != 3 or len(v) < 4 or f.size < 3 or not np.all(np.isfinite(v)):
             raise ConfigError(f"mesh '{name}' needs at least 4 finite vertices and one triangle")
-        col = p.createCollisionShape(p.GEOM_MESH, vertices=v.tolist(), indices=f.tolist(),
-                                     flags=p.GEOM_FORCE_CONCAVE_TRIMESH, physicsClientId=self.cid)
-        vis = p.createVisualShape(p.GEOM_MESH, vertices=v.tolist(), indices=f.tolist(), rgbaColor=color,
-                                  physicsClientId=self.cid)
-        body = p.createMultiBody(0, col, vis, list(map(float, pose[:3, 3])),
-                                 list(Rotation.from_matrix(pose[:3, :3]).as_quat()), physicsClientId=self.cid)
+        col = p.createCollisionShape(
+            p.GEOM_MESH,
+            vertices=v.tolist(),
+            indices=f.tolist(),
+            flags=p.GEOM_FORCE_CONCAVE_TRIMESH,
+            physicsClientId=self.cid,
+        )
+        vis = p.createVisualShape(
+            p.GEOM_MESH, vertices=v.tolist(), indices=f.tolist(), rgbaColor=color, physicsClientId=self.cid
+        )
+        body = p.createMultiBody(
+            0,
+            col,
+            vis,
+            list(map(float, pose[:3, 3])),
+            list(Rotation.from_matrix(pose[:3, :3]).as_quat()),
+            physicsClientId=self.cid,
+        )
         self._names[body] = name
         return body
 
@@ -180,7 +211,7 @@ class PyBulletWorld:
                 pass
             self.cid = -1
 
-    def __enter__(self) -> "PyBulletWorld":
+    def __enter__(self) -> PyBulletWorld:
         return self
 
     def __exit__(self, *exc) -> None:
@@ -203,8 +234,7 @@ class PyBulletWorld:
         """(4, 4) world pose of the camera optical frame (at q, or at the current configuration)."""
         if q is not None:
             self.set_configuration(q)
-        s = self.p.getLinkState(self.robot, self.camera_link, computeForwardKinematics=True,
-                                physicsClientId=self.cid)
+        s = self.p.getLinkState(self.robot, self.camera_link, computeForwardKinematics=True, physicsClientId=self.cid)
         T = np.eye(4)
         T[:3, :3] = Rotation.from_quat(s[5]).as_matrix()  # URDF link frame (not the inertial frame)
         T[:3, 3] = s[4]

@@ -36,9 +36,17 @@ def cylinder_on_table(radius, height, x, y, table: Table = Table()) -> o3d.geome
     return m
 
 
-def render(meshes, camera_pose: np.ndarray, width: int = 160, height: int = 120,
-           fov_x_deg: float = 58.0, fov_y_deg: float = 45.0, far: float = 3.0,
-           sigma: float = 0.0, rng: np.random.Generator | None = None) -> np.ndarray:
+def render(
+    meshes,
+    camera_pose: np.ndarray,
+    width: int = 160,
+    height: int = 120,
+    fov_x_deg: float = 58.0,
+    fov_y_deg: float = 45.0,
+    far: float = 3.0,
+    sigma: float = 0.0,
+    rng: np.random.Generator | None = None,
+) -> np.ndarray:
     """(H·W, 3) world points seen by a pinhole camera (NaN where no return within ``far``)."""
     scene = o3d.t.geometry.RaycastingScene()
     for m in meshes:

@@ -32,8 +32,9 @@ def ros_env(domain_id: int) -> dict[str, str]:
 def start(args: list[str], env: dict[str, str], log_path) -> subprocess.Popen:
     """Starts ``python args...`` in its own process group, output to ``log_path``."""
     log = open(log_path, "w")
-    return subprocess.Popen([sys.executable, *args], env=env, stdout=log, stderr=subprocess.STDOUT,
-                            start_new_session=True)
+    return subprocess.Popen(
+        [sys.executable, *args], env=env, stdout=log, stderr=subprocess.STDOUT, start_new_session=True
+    )
 
 
 def stop(proc: subprocess.Popen, grace: float = 5.0) -> None:
@@ -97,8 +98,16 @@ def field(name: str, offset: int, datatype: int = 7, count: int = 1) -> SimpleNa
     return SimpleNamespace(name=name, offset=offset, datatype=datatype, count=count)
 
 
-def cloud(points: np.ndarray, extra: int = 0, pad: int = 0, big_endian: bool = False, frame: str = "world",
-          dense: bool = True, height: int = 1, dtype: str = "f4") -> SimpleNamespace:
+def cloud(
+    points: np.ndarray,
+    extra: int = 0,
+    pad: int = 0,
+    big_endian: bool = False,
+    frame: str = "world",
+    dense: bool = True,
+    height: int = 1,
+    dtype: str = "f4",
+) -> SimpleNamespace:
     """A PointCloud2 stand-in: x, y, z (float32 or float64), then ``extra`` bytes per point and
     ``pad`` bytes per row."""
     p = np.asarray(points, dtype=float).reshape(-1, 3)
@@ -106,14 +115,30 @@ def cloud(points: np.ndarray, extra: int = 0, pad: int = 0, big_endian: bool = F
     step = 3 * size + extra
     width = len(p) // height
     endian = ">" if big_endian else "<"
-    rec = np.zeros(len(p), dtype=np.dtype({"names": ["x", "y", "z"], "formats": [endian + dtype] * 3,
-                                            "offsets": [0, size, 2 * size], "itemsize": step}))
+    rec = np.zeros(
+        len(p),
+        dtype=np.dtype(
+            {
+                "names": ["x", "y", "z"],
+                "formats": [endian + dtype] * 3,
+                "offsets": [0, size, 2 * size],
+                "itemsize": step,
+            }
+        ),
+    )
     for k, n in enumerate("xyz"):
         rec[n] = p[:, k]
     rows = rec.tobytes()
     row = width * step + pad
-    data = b"".join(rows[r * width * step:(r + 1) * width * step] + b"\x00" * pad for r in range(height))
+    data = b"".join(rows[r * width * step : (r + 1) * width * step] + b"\x00" * pad for r in range(height))
     return SimpleNamespace(
         header=SimpleNamespace(frame_id=frame, stamp=SimpleNamespace(sec=1, nanosec=0)),
-        height=height, width=width, fields=[field(n, k * size, 7 if dtype == "f4" else 8) for k, n in enumerate("xyz")],
-        is_bigendian=big_endian, point_step=step, row_step=row, data=data, is_dense=dense)
+        height=height,
+        width=width,
+        fields=[field(n, k * size, 7 if dtype == "f4" else 8) for k, n in enumerate("xyz")],
+        is_bigendian=big_endian,
+        point_step=step,
+        row_step=row,
+        data=data,
+        is_dense=dense,
+    )

@@ -3,8 +3,8 @@ import pytest
 
 from nvp.errors import ConfigError
 from nvp.scene import Scene, Table
-from planning.arm_motion import ArmMotionPlanner, MotionPlanConfig
-from planning.arm_stack import READY_Q
+from planning.motion.arm_motion import ArmMotionPlanner, MotionPlanConfig
+from planning.motion.arm_stack import READY_Q
 from robot.kinematics import ArmKinematics
 from robot.world import PyBulletWorld
 

@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 from nvp.errors import InputError
-from planning.belief import entropy_bits, normalize, posterior, update, update_checked, update_with_model
+from planning.model.belief import entropy_bits, normalize, posterior, update, update_checked, update_with_model
 
 
 def test_bayes_rule():

@@ -21,8 +21,24 @@ def objects_dir(small_objects):
 
 
 def sim_args(objects_dir, out, *extra):
-    return ["benchmark", "simulation", "--quick", "--objects", str(objects_dir), "--interest", "handlebottle",
-            "--scenes", "1", "--reps", "2", "--workers", "1", "--out", str(out), *extra]
+    return [
+        "benchmark",
+        "simulation",
+        "--quick",
+        "--objects",
+        str(objects_dir),
+        "--interest",
+        "handlebottle",
+        "--scenes",
+        "1",
+        "--reps",
+        "2",
+        "--workers",
+        "1",
+        "--out",
+        str(out),
+        *extra,
+    ]
 
 
 @pytest.fixture(scope="module")
@@ -59,10 +75,15 @@ def test_simulation_study_outputs(full_run):
 @pytest.mark.slow
 def test_resume_after_a_killed_run_gives_the_same_json(objects_dir, full_run, tmp_path):
     out = tmp_path / "resumed"
-    cmd = [sys.executable, "-c", "import sys; from launch_scripts.cli import main; sys.exit(main(sys.argv[1:]))",
-           *sim_args(objects_dir, out)]
-    proc = subprocess.Popen(cmd, cwd=PACKAGE_ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                            start_new_session=True)
+    cmd = [
+        sys.executable,
+        "-c",
+        "import sys; from launch_scripts.cli import main; sys.exit(main(sys.argv[1:]))",
+        *sim_args(objects_dir, out),
+    ]
+    proc = subprocess.Popen(
+        cmd, cwd=PACKAGE_ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True
+    )
     deadline = time.time() + 120
     while time.time() < deadline and len(read_jsonl(out / "results.jsonl")) < 10:
         time.sleep(0.05)
@@ -88,12 +109,15 @@ def test_resume_with_another_configuration_is_refused(objects_dir, full_run, cap
     assert "another configuration" in capsys.readouterr().err
 
 
-@pytest.mark.parametrize("argv, message", [
-    (["benchmark", "simulation", "--methods", "static,oracle"], "unknown method"),
-    (["benchmark", "simulation", "--objects", "/nonexistent", "--interest", "x"], "no such directory"),
-    (["benchmark", "tabletop", "--policy", "oracle"], "unknown policy"),
-    (["benchmark", "orientation", "--step", "0"], "--step"),
-])
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["benchmark", "simulation", "--methods", "static,oracle"], "unknown method"),
+        (["benchmark", "simulation", "--objects", "/nonexistent", "--interest", "x"], "no such directory"),
+        (["benchmark", "tabletop", "--policy", "oracle"], "unknown policy"),
+        (["benchmark", "orientation", "--step", "0"], "--step"),
+    ],
+)
 def test_bad_options(argv, message, capsys):
     from launch_scripts.cli import main
 
@@ -108,8 +132,27 @@ def test_orientation_study_smoke(small_objects, tmp_path, capsys):
 
     d = small_objects("watercan", "mug", "cerealbox")
     out = tmp_path / "orientation"
-    assert main(["benchmark", "orientation", "--quick", "--objects", str(d), "--interest", "watercan",
-                 "--step", "180", "--workers", "1", "--out", str(out), "--json"]) == 0
+    assert (
+        main(
+            [
+                "benchmark",
+                "orientation",
+                "--quick",
+                "--objects",
+                str(d),
+                "--interest",
+                "watercan",
+                "--step",
+                "180",
+                "--workers",
+                "1",
+                "--out",
+                str(out),
+                "--json",
+            ]
+        )
+        == 0
+    )
     summary = json.loads(capsys.readouterr().out)
     assert summary["episodes"] == 4
     assert summary["config"]["n_yaw"] == 6 and summary["config"]["n_roll"] == 4

@@ -15,8 +15,10 @@ def db():
 
 def _scene(db):
     t = Table()
-    objs = (PlacedObject("mug", resting_pose(db.mesh("mug")[0], t, 0.6, -0.3)),
-            PlacedObject("cerealbox", resting_pose(db.mesh("cerealbox")[0], t, 0.75, 0.0, yaw=0.4)))
+    objs = (
+        PlacedObject("mug", resting_pose(db.mesh("mug")[0], t, 0.6, -0.3)),
+        PlacedObject("cerealbox", resting_pose(db.mesh("cerealbox")[0], t, 0.75, 0.0, yaw=0.4)),
+    )
     return Scene(t, objs)
 
 
@@ -75,7 +77,8 @@ def test_short_radius_is_within_the_clip_planes_and_far_is_clipped(db):
     near = cam.render_model(v, t, look_at_transform(np.array([0.25, 0.0, 0.0]), np.zeros(3)))
     assert len(near) > 1000 and near.points_cam[:, 2].min() > 0.05
     far = DepthCamera(CameraConfig(noise_sigma=0.0, far=0.5)).render_model(
-        v, t, look_at_transform(np.array([0.8, 0.0, 0.0]), np.zeros(3)))
+        v, t, look_at_transform(np.array([0.8, 0.0, 0.0]), np.zeros(3))
+    )
     assert len(far) == 0
 
 

@@ -4,8 +4,8 @@ import pytest
 from nvp.errors import ConfigError
 from nvp.geometry import make_transform
 from nvp.scene import PlacedObject, Scene, Table
-from planning.arm_stack import READY_Q, build_arm_stack
-from planning.camera_motion import RadiusConfig
+from planning.motion.arm_stack import READY_Q, build_arm_stack
+from planning.motion.camera_motion import RadiusConfig
 from robot.ik import camera_pose_for
 
 CENTER = np.array([0.55, -0.30, 0.72])
@@ -15,8 +15,22 @@ D = D / np.linalg.norm(D)
 
 def box(h):
     v = np.array([[sx * h, sy * h, sz * h] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], float)
-    f = np.array([[0, 1, 3], [0, 3, 2], [4, 6, 7], [4, 7, 5], [0, 4, 5], [0, 5, 1],
-                  [2, 3, 7], [2, 7, 6], [0, 2, 6], [0, 6, 4], [1, 5, 7], [1, 7, 3]])
+    f = np.array(
+        [
+            [0, 1, 3],
+            [0, 3, 2],
+            [4, 6, 7],
+            [4, 7, 5],
+            [0, 4, 5],
+            [0, 5, 1],
+            [2, 3, 7],
+            [2, 7, 6],
+            [0, 2, 6],
+            [0, 6, 4],
+            [1, 5, 7],
+            [1, 7, 3],
+        ]
+    )
     return v, f
 
 
@@ -65,11 +79,3 @@ def test_unreachable_viewpoint_reports_every_radius():
     assert np.isnan(move.radius) and "ρ=0.50 m" in move.reason
     np.testing.assert_allclose(move.q, READY_Q)
     stack.close()
-
-
-def test_the_observation_model_is_built_at_the_radius_the_arm_works_at():
-    # A model built at another radius than the camera's is over-confident (docs/results.md).
-    from perception.observation_model import ObservationModelConfig
-    from planning.camera_motion import RadiusConfig
-
-    assert ObservationModelConfig().radius == RadiusConfig().rho

@@ -24,7 +24,23 @@ def test_cost_files_report_costs(capsys):
 
 def test_default_export_and_solve_the_export(capsys, tmp_path):
     path = tmp_path / "default.pomdpx"
-    assert main(["solve", "--default", "--model", "synthetic", "--viewpoints", "8", "--yaws", "3", "--export-pomdpx", str(path)]) == 0
+    assert (
+        main(
+            [
+                "solve",
+                "--default",
+                "--model",
+                "synthetic",
+                "--viewpoints",
+                "8",
+                "--yaws",
+                "3",
+                "--export-pomdpx",
+                str(path),
+            ]
+        )
+        == 0
+    )
     assert "synthetic" in capsys.readouterr().out and path.exists()
     assert main(["solve", str(path), "--time-limit", "2", "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
@@ -33,8 +49,25 @@ def test_default_export_and_solve_the_export(capsys, tmp_path):
 
 def test_default_problem_says_its_model_is_synthetic(capsys, tmp_path):
     pol = tmp_path / "p.npz"
-    assert main(["solve", "--default", "--model", "synthetic", "--viewpoints", "8", "--yaws", "3", "--time-limit", "1",
-                 "--policy-out", str(pol)]) == 0
+    assert (
+        main(
+            [
+                "solve",
+                "--default",
+                "--model",
+                "synthetic",
+                "--viewpoints",
+                "8",
+                "--yaws",
+                "3",
+                "--time-limit",
+                "1",
+                "--policy-out",
+                str(pol),
+            ]
+        )
+        == 0
+    )
     text = capsys.readouterr().out
     assert "synthetic" in text and "reward = -cost" in text and pol.exists()
     lower = float(next(line.split()[-1] for line in text.splitlines() if line.startswith("lower bound")))
@@ -42,8 +75,15 @@ def test_default_problem_says_its_model_is_synthetic(capsys, tmp_path):
     assert lower <= upper < 0  # rewards are minus costs
 
 
-@pytest.mark.parametrize("argv", [["solve"], ["solve", "nope.pomdp"], ["solve", str(FIX / "bad_row_sum.pomdp")],
-                                  ["solve", str(FIX / "tiger.pomdp"), "--time-limit", "0"]])
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["solve"],
+        ["solve", "nope.pomdp"],
+        ["solve", str(FIX / "bad_row_sum.pomdp")],
+        ["solve", str(FIX / "tiger.pomdp"), "--time-limit", "0"],
+    ],
+)
 def test_bad_input_is_one_error_line(argv, capsys):
     assert main(argv) == 2
     err = capsys.readouterr().err.strip().splitlines()

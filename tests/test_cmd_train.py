@@ -15,8 +15,7 @@ def test_nvp_train_tiny_json(tmp_path, monkeypatch, capsys):
     code = main(args + ["--eval-views", "4", "--json"])
     assert code == 0
     out = json.loads(capsys.readouterr().out)
-    for key in ("templates", "novel_view_accuracy", "novel_view_accuracy_noisy", "accuracy_by_query_radius",
-                "train_s"):
+    for key in ("templates", "novel_view_accuracy", "novel_view_accuracy_noisy", "accuracy_by_query_radius", "train_s"):
         assert key in out
     assert out["templates"] == 3 * 12
     assert out["database"]["models"][0] == "handlebottle"

@@ -11,8 +11,9 @@ from robot.description import ARM_JOINTS, RobotConfig, resolved_urdf, resolved_u
 
 
 def test_committed_urdf_is_what_the_generator_produces():
-    out = subprocess.run([sys.executable, str(PACKAGE_ROOT / "urdf" / "generate.py"), "--check"],
-                         capture_output=True, text=True)
+    out = subprocess.run(
+        [sys.executable, str(PACKAGE_ROOT / "urdf" / "generate.py"), "--check"], capture_output=True, text=True
+    )
     assert out.returncode == 0, out.stdout + out.stderr
 
 
@@ -32,15 +33,18 @@ def test_resolved_urdf_has_no_package_paths_and_only_the_arm_moves():
 
 
 def test_torso_height_moves_the_arm():
-    from robot.kinematics import ArmKinematics
     import numpy as np
+
+    from robot.kinematics import ArmKinematics
 
     low = ArmKinematics(RobotConfig(torso_height=0.1)).camera_pose(np.zeros(7))
     high = ArmKinematics(RobotConfig(torso_height=0.3)).camera_pose(np.zeros(7))
     np.testing.assert_allclose(high[:3, 3] - low[:3, 3], [0, 0, 0.2], atol=1e-9)
 
 
-@pytest.mark.parametrize("kw", [{"torso_height": 0.5}, {"torso_height": float("nan")}, {"base_xy": (0.0, float("inf"))}])
+@pytest.mark.parametrize(
+    "kw", [{"torso_height": 0.5}, {"torso_height": float("nan")}, {"base_xy": (0.0, float("inf"))}]
+)
 def test_bad_robot_configuration(kw):
     with pytest.raises(ConfigError):
         RobotConfig(**kw)

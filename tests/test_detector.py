@@ -1,5 +1,6 @@
 import numpy as np
 import pytest
+from perception_fixtures import tiny_cache, tiny_trained  # noqa: F401  (fixtures)
 
 from nvp.errors import InputError
 from nvp.geometry import look_at_transform
@@ -9,7 +10,6 @@ from perception.detector import Detector, Observation
 from perception.objects import ObjectDatabase
 from perception.observation_model import decode_observation
 from perception.occlusion import FULL, LEFT, NONE, occlude
-from perception_fixtures import tiny_cache, tiny_trained  # noqa: F401  (fixtures)
 
 
 @pytest.fixture(scope="module")
@@ -21,8 +21,13 @@ def detector(tiny_trained):
 def test_bad_clouds_are_no_observation(detector):
     det, _ = detector
     pose = look_at_transform(np.array([1.0, 0.0, 1.0]), np.zeros(3))
-    for pts in (np.zeros((0, 3)), np.full((50, 3), np.nan), np.zeros((5, 3)), np.ones((3,)),
-                np.random.default_rng(0).normal(0, 0.001, (8, 3))):
+    for pts in (
+        np.zeros((0, 3)),
+        np.full((50, 3), np.nan),
+        np.zeros((5, 3)),
+        np.ones((3,)),
+        np.random.default_rng(0).normal(0, 0.001, (8, 3)),
+    ):
         obs = det.observe(pts, pose)
         assert isinstance(obs, Observation) and obs.z is None and obs.psi == FULL and obs.is_empty
     with pytest.raises(InputError):
@@ -38,10 +43,13 @@ def test_the_tree_must_match_the_database(tiny_trained):
 def test_observes_a_segmented_object_in_a_table_scene(detector):
     det, db = detector
     table = Table()
-    scene = Scene(table, (
-        PlacedObject("handlebottle", resting_pose(db.mesh("handlebottle")[0], table, 0.55, -0.3, yaw=0.5)),
-        PlacedObject("cerealbox", resting_pose(db.mesh("cerealbox")[0], table, 0.75, 0.05, yaw=1.0)),
-    ))
+    scene = Scene(
+        table,
+        (
+            PlacedObject("handlebottle", resting_pose(db.mesh("handlebottle")[0], table, 0.55, -0.3, yaw=0.5)),
+            PlacedObject("cerealbox", resting_pose(db.mesh("cerealbox")[0], table, 0.75, 0.05, yaw=1.0)),
+        ),
+    )
     cam = DepthCamera(CameraConfig(noise_sigma=0.002))
     rng = np.random.default_rng(3)
     hits = 0

@@ -17,7 +17,7 @@ def objects_dir(small_objects):
 
 @pytest.fixture(scope="module")
 def stack(objects_dir):
-    from planning.detection_stack import database_and_config, load_detection_stack
+    from planning.episode.detection_stack import database_and_config, load_detection_stack
 
     db, cfg = database_and_config(str(objects_dir), "handlebottle", quick=True)
     st = load_detection_stack(db, cfg, progress=False, workers=1)
@@ -27,8 +27,9 @@ def stack(objects_dir):
 
 def one_object_scene(db, yaw=np.radians(120)):
     table = Table()
-    return Scene(table, (PlacedObject("handlebottle", resting_pose(db.mesh("handlebottle")[0], table, 0.55, -0.30,
-                                                                    yaw)),), "one")
+    return Scene(
+        table, (PlacedObject("handlebottle", resting_pose(db.mesh("handlebottle")[0], table, 0.55, -0.30, yaw)),), "one"
+    )
 
 
 @pytest.mark.slow
@@ -38,8 +39,23 @@ def test_episode_cli_decides_and_writes_every_file(objects_dir, stack, tmp_path,
     scene_file = tmp_path / "one.json"
     scene_file.write_text(json.dumps(one_object_scene(stack.db).to_json()))
     out = tmp_path / "run"
-    code = main(["episode", "--quick", "--objects", str(objects_dir), "--interest", "handlebottle",
-                 "--scene", str(scene_file), "--out", str(out), "--json", "--seed", "3"])
+    code = main(
+        [
+            "episode",
+            "--quick",
+            "--objects",
+            str(objects_dir),
+            "--interest",
+            "handlebottle",
+            "--scene",
+            str(scene_file),
+            "--out",
+            str(out),
+            "--json",
+            "--seed",
+            "3",
+        ]
+    )
     assert code == 0
     printed = json.loads(capsys.readouterr().out)
     for name in ("episode.json", "beliefs.png", "viewsphere_paths.png", "scene.png"):
@@ -54,31 +70,37 @@ def test_episode_cli_decides_and_writes_every_file(objects_dir, stack, tmp_path,
     assert obj["measurements"] == len(obj["path"]) == len(obj["beliefs"])
     assert doc["totals"]["total_cost"] == pytest.approx(sum(o["total_cost"] for o in doc["objects"]))
     measures = [s for s in doc["steps"] if s["kind"].startswith("measure")]
-    assert measures and all(len(s["q"]) == 7 and len(s["camera_pose"]) == 4 and "psi" in s and "belief" in s
-                            for s in measures)
+    assert measures and all(
+        len(s["q"]) == 7 and len(s["camera_pose"]) == 4 and "psi" in s and "belief" in s for s in measures
+    )
     assert any(s["kind"] == "decide" for s in doc["steps"])
     for s in measures:
         np.testing.assert_allclose(sum(s["belief"]), 1.0, atol=1e-5)
 
 
 def test_same_seed_same_result(stack):
-    from planning.episode import EpisodeConfig
-    from planning.episode_run import SimulationSetup, simulate_episode
+    from planning.episode.episode import EpisodeConfig
+    from planning.episode.run import SimulationSetup, simulate_episode
 
     scene = one_object_scene(stack.db)
-    runs = [simulate_episode(scene, stack, EpisodeConfig(policy="gmi"), SimulationSetup(use_arm=False), seed=5)[0]
-            for _ in range(2)]
+    runs = [
+        simulate_episode(scene, stack, EpisodeConfig(policy="gmi"), SimulationSetup(use_arm=False), seed=5)[0]
+        for _ in range(2)
+    ]
     strip = lambda r: [(s["kind"], s.get("z"), s.get("viewpoint")) for s in r["steps"]]
     assert strip(runs[0]) == strip(runs[1])
     assert runs[0]["totals"] == runs[1]["totals"]
 
 
-@pytest.mark.parametrize("argv, message", [
-    (["episode", "--policy", "oracle"], "unknown policy 'oracle'"),
-    (["episode", "--objects", "/nonexistent/objects", "--interest", "x"], "no such directory"),
-    (["episode", "--scene", "tabletop:99"], "K must be in"),
-    (["episode", "--scene", "/nonexistent/scene.json"], "does not exist"),
-])
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["episode", "--policy", "oracle"], "unknown policy 'oracle'"),
+        (["episode", "--objects", "/nonexistent/objects", "--interest", "x"], "no such directory"),
+        (["episode", "--scene", "tabletop:99"], "K must be in"),
+        (["episode", "--scene", "/nonexistent/scene.json"], "does not exist"),
+    ],
+)
 def test_bad_options_are_one_clear_line(argv, message, capsys):
     from launch_scripts.cli import main
 

@@ -39,15 +39,21 @@ def test_matches_open3d_on_the_same_keypoints(db):
     pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(p))
     pcd.estimate_normals(o3d.geometry.KDTreeSearchParamRadius(cfg.normal_radius))
     pcd.orient_normals_towards_camera_location(np.zeros(3))
-    ref = np.asarray(o3d.pipelines.registration.compute_fpfh_feature(
-        pcd, o3d.geometry.KDTreeSearchParamRadius(cfg.fpfh_radius)).data).T[kp]
+    ref = np.asarray(
+        o3d.pipelines.registration.compute_fpfh_feature(pcd, o3d.geometry.KDTreeSearchParamRadius(cfg.fpfh_radius)).data
+    ).T[kp]
     np.testing.assert_allclose(f.descriptors, ref[ref.sum(axis=1) > 0], rtol=1e-4, atol=1e-3)
 
 
 def test_bad_clouds_give_no_features_and_never_raise():
     cfg = FeatureConfig()
-    for pts in (np.zeros((0, 3)), np.full((100, 3), np.nan), np.random.default_rng(0).normal(size=(5, 3)),
-                np.zeros((10,)), np.ones((200, 3))):
+    for pts in (
+        np.zeros((0, 3)),
+        np.full((100, 3), np.nan),
+        np.random.default_rng(0).normal(size=(5, 3)),
+        np.zeros((10,)),
+        np.ones((200, 3)),
+    ):
         f = extract_features(pts, cfg)
         assert len(f) == 0 and f.descriptors.shape == (0, FPFH_BINS)
 

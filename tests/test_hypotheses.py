@@ -2,8 +2,16 @@ import numpy as np
 import pytest
 
 from nvp.errors import ConfigError
-from planning.hypotheses import (DecisionCostConfig, Hypothesis, HypothesisConfig, HypothesisSet, best_decision,
-                                 decision_cost_matrix, orientation_set, weighted_decision_cost)
+from planning.model.hypotheses import (
+    DecisionCostConfig,
+    Hypothesis,
+    HypothesisConfig,
+    HypothesisSet,
+    best_decision,
+    decision_cost_matrix,
+    orientation_set,
+    weighted_decision_cost,
+)
 
 
 def test_default_set_is_the_papers_six_yaws_plus_null_last():
@@ -35,9 +43,7 @@ def test_cases_of_jd_and_lambda():
     hs = HypothesisSet.from_orientations(["chair", "table"], [[(0, 0, 0)], [(0, 0, 0)]])
     cfg = DecisionCostConfig(k_orientation=0.0, k_false_positive=3.0, k_false_negative=7.0, lam=2.0)
     jd = decision_cost_matrix(hs, cfg)  # rows = decision (chair, table, null), cols = truth
-    expected = np.array([[0, 7, 3],
-                         [7, 0, 3],
-                         [7, 7, 0]], dtype=float)
+    expected = np.array([[0, 7, 3], [7, 0, 3], [7, 7, 0]], dtype=float)
     np.testing.assert_allclose(jd, expected)
     np.testing.assert_allclose(weighted_decision_cost(hs, cfg), 2.0 * expected)
 

@@ -26,8 +26,16 @@ def test_camera_pose_for_looks_at_the_centre_upright():
     assert np.linalg.det(T[:3, :3]) > 0
 
 
-@pytest.mark.parametrize("args", [(CENTER, np.zeros(3), 0.5), (CENTER, TOP, 0.0), (CENTER, TOP, -1.0),
-                                  (np.array([np.nan, 0, 0]), TOP, 0.5), (CENTER, TOP, float("nan"))])
+@pytest.mark.parametrize(
+    "args",
+    [
+        (CENTER, np.zeros(3), 0.5),
+        (CENTER, TOP, 0.0),
+        (CENTER, TOP, -1.0),
+        (np.array([np.nan, 0, 0]), TOP, 0.5),
+        (CENTER, TOP, float("nan")),
+    ],
+)
 def test_camera_pose_for_rejects_bad_viewpoints(args):
     with pytest.raises(ConfigError):
         camera_pose_for(*args)
@@ -74,8 +82,8 @@ def test_ik_keeps_the_arm_off_the_table():
     ik = CameraIK(kin, [table_obstacle(Table())], IKConfig(restarts=1))
     res = ik.solve_viewpoint(CENTER, np.array([-0.9, -0.3, 0.05]), 0.35)
     if res.success:
-        from robot.world import PyBulletWorld
         from nvp.scene import Scene
+        from robot.world import PyBulletWorld
 
         with PyBulletWorld(scene=Scene(Table())) as w:
             assert not any(c.other == "table" for c in w.contacts(res.q))
@@ -83,7 +91,8 @@ def test_ik_keeps_the_arm_off_the_table():
 
 def test_ik_is_deterministic_for_a_seed(ik):
     a = ik.solve_viewpoint(CENTER, np.array([-0.45, -0.87, 0.18]), 0.4, rng=np.random.default_rng(5))
-    b = CameraIK(ik.kin, ik.obstacles).solve_viewpoint(CENTER, np.array([-0.45, -0.87, 0.18]), 0.4,
-                                                      rng=np.random.default_rng(5))
+    b = CameraIK(ik.kin, ik.obstacles).solve_viewpoint(
+        CENTER, np.array([-0.45, -0.87, 0.18]), 0.4, rng=np.random.default_rng(5)
+    )
     assert a.success == b.success
     np.testing.assert_allclose(a.q, b.q)

@@ -3,8 +3,8 @@ import pytest
 
 from nvp.errors import ConfigError
 from nvp.sphere import great_circle_distances
-from planning.motion_graph import MotionGraph, MotionGraphConfig
-from planning.viewsphere import planning_viewpoints
+from planning.model.motion_graph import MotionGraph, MotionGraphConfig
+from planning.model.viewsphere import planning_viewpoints
 
 
 def test_default_graph_costs_are_gcd_plus_g0_and_staying_costs_three():

@@ -2,14 +2,13 @@ import warnings
 
 import numpy as np
 import pytest
+from perception_fixtures import tiny_cache, tiny_trained, yaw  # noqa: F401  (fixtures)
 
 from nvp.errors import InputError
 from nvp.geometry import rotation_from_euler
 from nvp.sphere import planning_directions
-from perception.observation_model import ObservationModel, decode_observation, n_observations, \
-    observation_index
+from perception.observation_model import ObservationModel, decode_observation, n_observations, observation_index
 from perception.occlusion import BOTTOM, FULL, LEFT, NONE, TOP
-from perception_fixtures import tiny_cache, tiny_trained, yaw  # noqa: F401  (fixtures)
 
 
 def test_z_index_follows_the_paper_formula():
@@ -43,12 +42,13 @@ def test_nominal_model_prefers_the_right_model(tiny_trained):
     G = tree.n_views
     for m in range(len(db.names)):
         c = model.counts[:, m, NONE].sum(axis=0)  # (|Z| + 1,) over all fine viewpoints
-        per_model = [c[k * G:(k + 1) * G].sum() if k < 1 else c[G + k - 1] for k in range(len(db.names))]
+        per_model = [c[k * G : (k + 1) * G].sum() if k < 1 else c[G + k - 1] for k in range(len(db.names))]
         assert int(np.argmax(per_model)) == m
         # smoothing: an observation never seen keeps a small, non-zero probability
         h = model.nominal[:, m, NONE]
-        assert h.min() == pytest.approx(cfg.observation.smoothing / (cfg.observation.renders_per_view
-                                                                      + cfg.observation.smoothing * h.shape[1]))
+        assert h.min() == pytest.approx(
+            cfg.observation.smoothing / (cfg.observation.renders_per_view + cfg.observation.smoothing * h.shape[1])
+        )
 
 
 def _hyps():
@@ -147,6 +147,7 @@ def test_observation_model_figure(tiny_trained, tmp_path):
     from perception.reports import plot_observation_model
 
     model = tiny_trained[3]
-    path = plot_observation_model(model, planning_directions(), _hyps(), ["0°", "60°", "120°", "180°", "240°", "300°",
-                                                                          "c∅"], tmp_path / "h.png")
+    path = plot_observation_model(
+        model, planning_directions(), _hyps(), ["0°", "60°", "120°", "180°", "240°", "300°", "c∅"], tmp_path / "h.png"
+    )
     assert path.stat().st_size > 1000

@@ -1,8 +1,19 @@
 import numpy as np
 import pytest
 
-from perception.occlusion import BOTTOM, FULL, LEFT, NONE, N_STATES, RIGHT, STATE_NAMES, TOP, OcclusionConfig, \
-    occlude, occlusion_state
+from perception.occlusion import (
+    BOTTOM,
+    FULL,
+    LEFT,
+    N_STATES,
+    NONE,
+    RIGHT,
+    STATE_NAMES,
+    TOP,
+    OcclusionConfig,
+    occlude,
+    occlusion_state,
+)
 
 
 def _grid(half=0.15, step=0.005, z=1.0):

@@ -2,11 +2,13 @@ import numpy as np
 import pytest
 
 from nvp.errors import ConfigError, InputError
-from planning.hypotheses import HypothesisConfig
-from planning.policies import (Action, GreedyMIPolicy, NvpPolicy, RandomWalkPolicy, StaticPolicy, make_policy,
-                               mutual_information)
-from planning.problem import ProblemConfig, default_problem
-from planning.solver import SolverConfig, solve
+from planning.model.hypotheses import HypothesisConfig
+from planning.model.problem import ProblemConfig, default_problem
+from planning.policies.base import Action
+from planning.policies.baselines import GreedyMIPolicy, RandomWalkPolicy, StaticPolicy, mutual_information
+from planning.policies.factory import make_policy
+from planning.policies.nvp import NvpPolicy
+from planning.solver.point_based import SolverConfig, solve
 
 
 @pytest.fixture(scope="module")
@@ -104,7 +106,8 @@ def test_factory_and_errors(problem, nvp):
         make_policy("oracle", problem)
     with pytest.raises(InputError):
         StaticPolicy(problem).act(0, np.full(5, 0.2), set(), None) and RandomWalkPolicy(problem).act(
-            0, np.full(5, 0.2), set(), np.ones(3, bool))
+            0, np.full(5, 0.2), set(), np.ones(3, bool)
+        )
     for pol in (StaticPolicy(problem), RandomWalkPolicy(problem), GreedyMIPolicy(problem), nvp):
         with pytest.raises(InputError):
             pol.act(0, np.array([0.5, np.nan, 0.5, 0.0, 0.0]), {0}, None)
@@ -113,4 +116,3 @@ def test_factory_and_errors(problem, nvp):
     other = default_problem(config=ProblemConfig(n_viewpoints=8, hypotheses=HypothesisConfig(n_yaw=4)))
     with pytest.raises(InputError):
         NvpPolicy(other, nvp.policy)
-

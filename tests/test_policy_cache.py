@@ -1,10 +1,10 @@
 import numpy as np
 import pytest
 
-from planning.hypotheses import HypothesisConfig
-from planning.policy_cache import solve_cached
-from planning.problem import ProblemConfig, default_problem
-from planning.solver import SolverConfig
+from planning.model.hypotheses import HypothesisConfig
+from planning.model.problem import ProblemConfig, default_problem
+from planning.solver.point_based import SolverConfig
+from planning.solver.policy_cache import solve_cached
 
 
 @pytest.fixture(scope="module")

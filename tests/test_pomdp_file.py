@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from nvp.errors import ModelFileError
-from planning.pomdp_file import parse_pomdp, read_pomdp
+from planning.formats.cassandra import parse_pomdp, read_pomdp
 
 FIX = Path(__file__).parent / "fixtures" / "pomdp"
 
@@ -54,13 +54,16 @@ def test_start_include_and_exclude():
     np.testing.assert_allclose(read_pomdp(FIX / "start_exclude.pomdp").start, [0, 1 / 3, 1 / 3, 1 / 3])
 
 
-@pytest.mark.parametrize("name, line, words", [
-    ("bad_row_sum.pomdp", 8, "sums to 1.4"),
-    ("bad_unknown_state.pomdp", 8, "unknown state 's2'"),
-    ("bad_too_few.pomdp", 7, "expected 4 numbers"),
-    ("bad_number.pomdp", 8, "expected a number"),
-    ("bad_preamble.pomdp", 2, "reward or cost"),
-])
+@pytest.mark.parametrize(
+    "name, line, words",
+    [
+        ("bad_row_sum.pomdp", 8, "sums to 1.4"),
+        ("bad_unknown_state.pomdp", 8, "unknown state 's2'"),
+        ("bad_too_few.pomdp", 7, "expected 4 numbers"),
+        ("bad_number.pomdp", 8, "expected a number"),
+        ("bad_preamble.pomdp", 2, "reward or cost"),
+    ],
+)
 def test_malformed_files_name_the_line(name, line, words):
     with pytest.raises(ModelFileError) as exc:
         read_pomdp(FIX / name)

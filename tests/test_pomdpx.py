@@ -4,10 +4,10 @@ import numpy as np
 import pytest
 
 from nvp.errors import ModelFileError
-from planning.pomdpx import read_pomdpx, write_pomdpx
-from planning.problem import ProblemConfig, default_problem
-from planning.hypotheses import HypothesisConfig
-from planning.solver import SolverConfig, solve
+from planning.formats.pomdpx import read_pomdpx, write_pomdpx
+from planning.model.hypotheses import HypothesisConfig
+from planning.model.problem import ProblemConfig, default_problem
+from planning.solver.point_based import SolverConfig, solve
 
 
 @pytest.fixture(scope="module")
@@ -67,9 +67,11 @@ def test_malformed_pomdpx(tmp_path):
     bad.write_text("<pomdpx><Discount>0.9</Discount>")
     with pytest.raises(ModelFileError, match="cannot parse"):
         read_pomdpx(bad)
-    bad.write_text("<pomdpx><Discount>0.9</Discount><Variable><StateVar vnamePrev='a' vnameCurr='b'>"
-                   "<NumValues>2</NumValues></StateVar><StateVar vnamePrev='c' vnameCurr='d'><NumValues>2</NumValues>"
-                   "</StateVar><ObsVar vname='o'><NumValues>2</NumValues></ObsVar><ActionVar vname='u'>"
-                   "<NumValues>2</NumValues></ActionVar></Variable></pomdpx>")
+    bad.write_text(
+        "<pomdpx><Discount>0.9</Discount><Variable><StateVar vnamePrev='a' vnameCurr='b'>"
+        "<NumValues>2</NumValues></StateVar><StateVar vnamePrev='c' vnameCurr='d'><NumValues>2</NumValues>"
+        "</StateVar><ObsVar vname='o'><NumValues>2</NumValues></ObsVar><ActionVar vname='u'>"
+        "<NumValues>2</NumValues></ActionVar></Variable></pomdpx>"
+    )
     with pytest.raises(ModelFileError, match="one hidden"):
         read_pomdpx(bad)

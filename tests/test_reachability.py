@@ -6,9 +6,9 @@ import pytest
 from nvp.errors import InputError
 from nvp.scene import Scene, Table
 from nvp.sphere import planning_directions
-from planning.arm_stack import build_arm_stack
-from planning.reachability import reachability_at, summarize, validate_position
-from planning.reachability_report import write_position_report
+from planning.motion.arm_stack import build_arm_stack
+from planning.motion.reachability import reachability_at, summarize, validate_position
+from planning.motion.reachability_report import write_position_report
 
 
 @pytest.fixture(scope="module")
@@ -27,7 +27,9 @@ def test_summary_is_consistent_with_rows(stack, tmp_path):
     s = summarize(rows, radii, len(dirs))
     for rho in radii:
         sel = [r for r in rows if r.radius == rho]
-        assert s["reach_percent_by_radius"][f"{rho:g}"] == pytest.approx(100 * sum(r.reachable for r in sel) / len(dirs))
+        assert s["reach_percent_by_radius"][f"{rho:g}"] == pytest.approx(
+            100 * sum(r.reachable for r in sel) / len(dirs)
+        )
         assert s["ik_success_percent_by_radius"][f"{rho:g}"] >= s["reach_percent_by_radius"][f"{rho:g}"]
     for i in range(len(dirs)):
         ok = [r.radius for r in rows if r.viewpoint == i and r.reachable]
@@ -47,13 +49,16 @@ def test_summary_is_consistent_with_rows(stack, tmp_path):
     assert "| 0.3 |" in (tmp_path / "summary.md").read_text()
 
 
-@pytest.mark.parametrize("center, radii, match", [
-    ([2.0, 0.0, 0.72], [0.5], "off the table"),
-    ([0.55, -0.3, 0.5], [0.5], "below the table"),
-    ([np.nan, 0.0, 0.72], [0.5], "finite"),
-    ([0.55, -0.3, 0.72], [0.0], "positive"),
-    ([1.05, 0.45, 0.72], [0.3], "out of reach"),
-])
+@pytest.mark.parametrize(
+    "center, radii, match",
+    [
+        ([2.0, 0.0, 0.72], [0.5], "off the table"),
+        ([0.55, -0.3, 0.5], [0.5], "below the table"),
+        ([np.nan, 0.0, 0.72], [0.5], "finite"),
+        ([0.55, -0.3, 0.72], [0.0], "positive"),
+        ([1.05, 0.45, 0.72], [0.3], "out of reach"),
+    ],
+)
 def test_bad_positions(stack, center, radii, match):
     with pytest.raises(InputError, match=match):
         validate_position(stack, Table(), np.array(center), radii)

@@ -44,8 +44,10 @@ def perturbation(deg: float, metres: float, seed: int):
 
 
 def errors(result):
-    return (np.degrees(orientation_error(result.pose[:3, :3], R_TRUE)),
-            np.linalg.norm(result.pose[:3, 3] - T_TRUE[:3, 3]))
+    return (
+        np.degrees(orientation_error(result.pose[:3, :3], R_TRUE)),
+        np.linalg.norm(result.pose[:3, 3] - T_TRUE[:3, 3]),
+    )
 
 
 @pytest.mark.parametrize("eye, seed", [([0.30, -0.50, 1.00], 1), ([0.90, -0.30, 1.10], 2)])

@@ -11,6 +11,7 @@ import pytest
 pytest.importorskip("rclpy")
 
 from helpers_ros import RosContext, wait_until  # noqa: E402
+
 from robot.description import ARM_JOINTS  # noqa: E402
 from robot.trajectory import Trajectory, time_parameterize  # noqa: E402
 
@@ -83,8 +84,7 @@ def rig():
 
     ctx = RosContext()
     fake = FakeArm(ctx)
-    arm = RosArm.connect(RosArmConfig(state_timeout=1.0, capture_timeout=2.0, execute_margin=2.0),
-                         context=ctx.context)
+    arm = RosArm.connect(RosArmConfig(state_timeout=1.0, capture_timeout=2.0, execute_margin=2.0), context=ctx.context)
     assert arm.wait_for_state(10.0), "no joint state arrived from the fake arm"
     try:
         yield arm, fake, ctx
@@ -160,8 +160,9 @@ def test_stop_halts_commanding_and_holds_position(rig):
     stopper = ctx.node("stopper")
     pub = stopper.create_publisher(Empty, "/active_detection/stop", 10)
     assert wait_until(lambda: pub.get_subscription_count() > 0, 10.0)
-    long = time_parameterize(np.vstack([Q0, Q0 + np.array([0, 0, 0, 0, 1.0, 0, 0])]), np.full(7, 0.2),
-                             np.full(7, 1.0))  # about 6 s
+    long = time_parameterize(
+        np.vstack([Q0, Q0 + np.array([0, 0, 0, 0, 1.0, 0, 0])]), np.full(7, 0.2), np.full(7, 1.0)
+    )  # about 6 s
     result = {}
     worker = threading.Thread(target=lambda: result.update(ok=arm.execute(long)))
     worker.start()

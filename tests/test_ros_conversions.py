@@ -4,19 +4,24 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
+from helpers_ros import cloud
 
 from nvp.errors import InputError
 from robot.description import ARM_JOINTS
 from robot.ros import conversions as cv
 from robot.trajectory import time_parameterize
-from helpers_ros import cloud
 
 
 def test_cloud_reader_handles_extra_fields_padding_endianness_and_float64():
     rng = np.random.default_rng(0)
     pts = rng.uniform(-2, 2, size=(60, 3)).astype(np.float32).astype(float)
-    for kw in ({}, {"extra": 20}, {"extra": 4, "pad": 12, "height": 6}, {"big_endian": True, "extra": 4},
-               {"dtype": "f8", "extra": 8}):
+    for kw in (
+        {},
+        {"extra": 20},
+        {"extra": 4, "pad": 12, "height": 6},
+        {"big_endian": True, "extra": 4},
+        {"dtype": "f8", "extra": 8},
+    ):
         got = cv.cloud_msg_to_points(cloud(pts, **kw))
         np.testing.assert_array_equal(got, pts, err_msg=str(kw))
 
@@ -88,8 +93,9 @@ class TestMessages:
         np.testing.assert_array_equal(back.velocities, tr.velocities)
         # A message naming the joints in another order is read back into the arm's order.
         perm = [6, 0, 5, 1, 4, 2, 3]
-        msg2 = cv.trajectory_to_msg(type(tr)(tr.times, tr.positions[:, perm], tr.velocities[:, perm]),
-                                    [ARM_JOINTS[i] for i in perm])
+        msg2 = cv.trajectory_to_msg(
+            type(tr)(tr.times, tr.positions[:, perm], tr.velocities[:, perm]), [ARM_JOINTS[i] for i in perm]
+        )
         np.testing.assert_array_equal(cv.trajectory_from_msg(msg2, ARM_JOINTS).positions, tr.positions)
 
     def test_trajectory_from_msg_prepends_the_start_and_estimates_missing_velocities(self):

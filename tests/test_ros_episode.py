@@ -2,13 +2,15 @@
 loopback (a fresh ROS_DOMAIN_ID), a one-object scene, small models (``--quick``)."""
 
 import json
+
 import numpy as np
 import pytest
 
 pytest.importorskip("rclpy")
 
 from helpers_ros import RosContext, fresh_domain_id, ros_env, start, stop, wait_until  # noqa: E402
-from planning.arm_stack import READY_Q  # noqa: E402
+
+from planning.motion.arm_stack import READY_Q  # noqa: E402
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
@@ -29,7 +31,7 @@ def test_a_short_episode_over_ros_ends_with_a_decision(small_objects, tmp_path, 
 
     objects = small_objects("handlebottle", "mug", "cerealbox")
     # Train the small models before the clock starts (the planner process then loads them).
-    from planning.detection_stack import database_and_config, load_detection_stack
+    from planning.episode.detection_stack import database_and_config, load_detection_stack
 
     db, cfg = database_and_config(str(objects), "handlebottle", quick=True)
     load_detection_stack(db, cfg, progress=False, workers=1).ensure_solved()
@@ -40,16 +42,42 @@ def test_a_short_episode_over_ros_ends_with_a_decision(small_objects, tmp_path, 
     decisions = []
     try:
         listener = ctx.node("decision_listener")
-        listener.create_subscription(String, "/active_detection/decisions", lambda m: decisions.append(m.data),
-                                     report_qos())
+        listener.create_subscription(
+            String, "/active_detection/decisions", lambda m: decisions.append(m.data), report_qos()
+        )
         spinner = BackgroundSpinner(listener)
         status = tmp_path / "sim.json"
-        procs.append(start(["-m", "launch_scripts.ros_sim_arm", "--initial-q=" + ",".join(map(str, READY_Q)),
-                            "--status-file", str(status)], env, tmp_path / "sim.log"))
+        procs.append(
+            start(
+                [
+                    "-m",
+                    "launch_scripts.ros_sim_arm",
+                    "--initial-q=" + ",".join(map(str, READY_Q)),
+                    "--status-file",
+                    str(status),
+                ],
+                env,
+                tmp_path / "sim.log",
+            )
+        )
         result = tmp_path / "result.json"
-        planner = start(["-m", "launch_scripts.ros_planner", "--runner", "episode", "--quick", "--objects",
-                         str(objects), "--interest", "handlebottle", "--result-json", str(result)], env,
-                        tmp_path / "planner.log")
+        planner = start(
+            [
+                "-m",
+                "launch_scripts.ros_planner",
+                "--runner",
+                "episode",
+                "--quick",
+                "--objects",
+                str(objects),
+                "--interest",
+                "handlebottle",
+                "--result-json",
+                str(result),
+            ],
+            env,
+            tmp_path / "planner.log",
+        )
         procs.append(planner)
         planner.wait(timeout=300)
         logs = (tmp_path / "planner.log").read_text()[-4000:] + (tmp_path / "sim.log").read_text()[-2000:]

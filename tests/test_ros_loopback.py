@@ -13,11 +13,12 @@ import pytest
 pytest.importorskip("rclpy")
 
 from helpers_ros import RosContext, fresh_domain_id, ros_env, start, stop, wait_until  # noqa: E402
+
 from robot.description import ARM_JOINTS  # noqa: E402
 
 pytestmark = pytest.mark.ros
 
-READY_Q = np.array([-0.99, -0.48, -1.36, -1.33, -1.03, -1.74, 2.54])  # planning.arm_stack.READY_Q
+READY_Q = np.array([-0.99, -0.48, -1.36, -1.33, -1.03, -1.74, 2.54])  # planning.motion.arm_stack.READY_Q
 SIM = ["-m", "launch_scripts.ros_sim_arm", "--initial-q=" + ",".join(map(str, READY_Q))]
 
 
@@ -59,14 +60,31 @@ def test_planner_process_commands_the_sim_process_and_gets_a_decision(tmp_path, 
     # The decision topic is recorded by a third process (a listener inside the pytest process
     # missed it when many other ROS tests had run before in the same process).
     decisions = tmp_path / "decisions.txt"
-    procs.append(start([str(Path(__file__).with_name("ros_recorder.py")), "/active_detection/decisions",
-                        str(decisions)], env, tmp_path / "recorder.log"))
+    procs.append(
+        start(
+            [str(Path(__file__).with_name("ros_recorder.py")), "/active_detection/decisions", str(decisions)],
+            env,
+            tmp_path / "recorder.log",
+        )
+    )
     assert wait_until(lambda: Path(str(decisions) + ".ready").exists(), 30.0), (tmp_path / "recorder.log").read_text()
     status = tmp_path / "sim.json"
     procs.append(start([*SIM, "--status-file", str(status)], env, tmp_path / "sim.log"))
     result = tmp_path / "result.json"
-    planner = start(["-m", "launch_scripts.ros_planner", "--runner", "probe", "--result-json", str(result),
-                     "-p", "shutdown_linger_s:=5.0"], env, tmp_path / "planner.log")
+    planner = start(
+        [
+            "-m",
+            "launch_scripts.ros_planner",
+            "--runner",
+            "probe",
+            "--result-json",
+            str(result),
+            "-p",
+            "shutdown_linger_s:=5.0",
+        ],
+        env,
+        tmp_path / "planner.log",
+    )
     procs.append(planner)
     planner.wait(timeout=90)
     logs = (tmp_path / "planner.log").read_text() + (tmp_path / "sim.log").read_text()
@@ -94,8 +112,13 @@ def test_sim_rejects_unsafe_commands_and_executes_safe_ones(tmp_path, procs):
 
     domain = fresh_domain_id()
     status = tmp_path / "sim.json"
-    procs.append(start([*SIM, "--status-file", str(status), "-p", "cloud_in_camera_frame:=true"], ros_env(domain),
-                       tmp_path / "sim.log"))
+    procs.append(
+        start(
+            [*SIM, "--status-file", str(status), "-p", "cloud_in_camera_frame:=true"],
+            ros_env(domain),
+            tmp_path / "sim.log",
+        )
+    )
     ctx = RosContext(domain)
     arm = None
     try:
@@ -108,13 +131,15 @@ def test_sim_rejects_unsafe_commands_and_executes_safe_ones(tmp_path, procs):
         # Bypassing RosArm: beyond the elbow's limit, then an unknown joint, then NaN.
         beyond = Trajectory(np.array([0.0, 2.0]), np.vstack([q, q + [0, 0, 0, 1.5, 0, 0, 0]]), np.zeros((2, 7)))
         raw.publish(cv.trajectory_to_msg(beyond, ARM_JOINTS))
-        unknown = cv.trajectory_to_msg(Trajectory(np.array([0.5]), q[None], np.zeros((1, 7))),
-                                       ["r_elbow_joint", *ARM_JOINTS[1:]])
+        unknown = cv.trajectory_to_msg(
+            Trajectory(np.array([0.5]), q[None], np.zeros((1, 7))), ["r_elbow_joint", *ARM_JOINTS[1:]]
+        )
         raw.publish(unknown)
         nan = cv.trajectory_to_msg(Trajectory(np.array([0.5]), np.full((1, 7), np.nan), np.zeros((1, 7))), ARM_JOINTS)
         raw.publish(nan)
-        assert wait_until(lambda: (read_json(status) or {}).get("rejected") == 3, 15.0), \
-            (tmp_path / "sim.log").read_text()
+        assert wait_until(lambda: (read_json(status) or {}).get("rejected") == 3, 15.0), (
+            tmp_path / "sim.log"
+        ).read_text()
         time.sleep(0.2)
         np.testing.assert_allclose(arm.configuration(), q, atol=1e-9)
         # A safe one through RosArm: executed, and a post-motion cloud (in the camera frame) comes back.
@@ -124,8 +149,9 @@ def test_sim_rejects_unsafe_commands_and_executes_safe_ones(tmp_path, procs):
         np.testing.assert_allclose(arm.configuration(), goal, atol=1e-6)
         cap = arm.capture()
         assert len(cap.points_world) > 1000
-        np.testing.assert_allclose(cap.points_world, cap.points_camera @ cap.camera_pose[:3, :3].T
-                                   + cap.camera_pose[:3, 3], atol=1e-9)
+        np.testing.assert_allclose(
+            cap.points_world, cap.points_camera @ cap.camera_pose[:3, :3].T + cap.camera_pose[:3, 3], atol=1e-9
+        )
         assert np.all(cap.points_camera[:, 2] > 0)  # in front of the camera
         assert np.median(cap.points_world[:, 2]) == pytest.approx(0.65, abs=0.1)  # mostly the table top
         # The sim writes its status file just after publishing the capture.
@@ -143,8 +169,23 @@ def test_demo_shuts_both_processes_down_on_sigint(tmp_path, procs):
 
     domain = fresh_domain_id()
     result = tmp_path / "result.json"
-    demo = start(["-m", "launch_scripts.cli", "ros2", "demo", "--runner", "probe", "--domain-id", str(domain), "--keep-sim",
-                  "--result-json", str(result)], ros_env(domain), tmp_path / "demo.log")
+    demo = start(
+        [
+            "-m",
+            "launch_scripts.cli",
+            "ros2",
+            "demo",
+            "--runner",
+            "probe",
+            "--domain-id",
+            str(domain),
+            "--keep-sim",
+            "--result-json",
+            str(result),
+        ],
+        ros_env(domain),
+        tmp_path / "demo.log",
+    )
     procs.append(demo)
     assert wait_until(lambda: read_json(result) is not None, 90.0), (tmp_path / "demo.log").read_text()
     assert read_json(result)["executed"]

@@ -9,6 +9,7 @@ import pytest
 pytest.importorskip("rclpy")
 
 from helpers_ros import RosContext, wait_until  # noqa: E402
+
 from nvp.errors import InputError  # noqa: E402
 
 pytestmark = pytest.mark.ros
@@ -22,9 +23,15 @@ def test_markers_follow_fig7_colours_and_carry_the_decided_pose():
 
     pose = np.eye(4)
     pose[:3, 3] = [0.6, -0.3, 0.75]
-    msg = markers_message([{"centroid": [0.5, -0.3, 0.7], "state": "evaluating"},
-                           {"id": 7, "centroid": [0.6, -0.3, 0.75], "state": "interest", "pose": pose, "label": "mug"},
-                           {"centroid": [0.7, 0.0, 0.7], "state": "not_interest"}], "world", Time())
+    msg = markers_message(
+        [
+            {"centroid": [0.5, -0.3, 0.7], "state": "evaluating"},
+            {"id": 7, "centroid": [0.6, -0.3, 0.75], "state": "interest", "pose": pose, "label": "mug"},
+            {"centroid": [0.7, 0.0, 0.7], "state": "not_interest"},
+        ],
+        "world",
+        Time(),
+    )
     assert msg.markers[0].action == Marker.DELETEALL
     spheres = [m for m in msg.markers if m.type == Marker.SPHERE]
     assert [(m.color.r, m.color.g, m.color.b) for m in spheres] == [(1.0, 0.85, 0.0), (0.0, 0.8, 0.0), (0.9, 0.0, 0.0)]
@@ -45,10 +52,14 @@ def test_parameters_and_reporter_topics():
     ctx = RosContext()
     planner = None
     try:
-        planner = PlannerNode(context=ctx.context, parameter_overrides=[
-            Parameter("trajectory_topic", value="/arm_controller/joint_trajectory"),
-            Parameter("decisions_topic", value="/test/decisions"),
-            Parameter("max_state_age", value=2.0)])
+        planner = PlannerNode(
+            context=ctx.context,
+            parameter_overrides=[
+                Parameter("trajectory_topic", value="/arm_controller/joint_trajectory"),
+                Parameter("decisions_topic", value="/test/decisions"),
+                Parameter("max_state_age", value=2.0),
+            ],
+        )
         assert planner.arm.config.trajectory_topic == "/arm_controller/joint_trajectory"
         assert planner.arm.safety.max_state_age == 2.0
         got = []

@@ -4,12 +4,11 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
-
 from helpers_ros import cloud
+
 from nvp.errors import ConfigError
 from robot.description import ARM_JOINTS
-from robot.ros.safety import (SafetyConfig, check_cloud, check_joint_state, check_pose, check_state_age,
-                              check_trajectory)
+from robot.ros.safety import SafetyConfig, check_cloud, check_joint_state, check_pose, check_state_age, check_trajectory
 from robot.trajectory import Trajectory, time_parameterize
 
 Q0 = np.array([-0.99, -0.48, -1.36, -1.33, -1.03, -1.74, 2.54])
@@ -83,8 +82,7 @@ def test_nan_and_bad_times(config):
     v = check_trajectory(Trajectory(t, tr.positions, tr.velocities), ARM_JOINTS, Q0, config)
     assert not v and "strictly increasing" in v.reason
     assert not check_trajectory(Trajectory(tr.times - 1.0, tr.positions, tr.velocities), ARM_JOINTS, Q0, config)
-    assert not check_trajectory(Trajectory(np.zeros(0), np.zeros((0, 7)), np.zeros((0, 7))), ARM_JOINTS, Q0,
-                                config)
+    assert not check_trajectory(Trajectory(np.zeros(0), np.zeros((0, 7)), np.zeros((0, 7))), ARM_JOINTS, Q0, config)
 
 
 def test_joint_names(config):
@@ -95,8 +93,12 @@ def test_joint_names(config):
     assert not v and "twice" in v.reason
     # Another column order is fine when the limits follow the names.
     perm = list(reversed(range(7)))
-    assert check_trajectory(Trajectory(tr.times, tr.positions[:, perm], tr.velocities[:, perm]),
-                            [ARM_JOINTS[i] for i in perm], Q0[perm], config)
+    assert check_trajectory(
+        Trajectory(tr.times, tr.positions[:, perm], tr.velocities[:, perm]),
+        [ARM_JOINTS[i] for i in perm],
+        Q0[perm],
+        config,
+    )
 
 
 def test_start_far_from_the_current_state(config):
@@ -163,9 +165,13 @@ def test_clouds(config):
 
 
 def pose(q, p=(0.5, 0.0, 1.0), frame="world"):
-    return SimpleNamespace(header=SimpleNamespace(frame_id=frame),
-                           pose=SimpleNamespace(position=SimpleNamespace(x=p[0], y=p[1], z=p[2]),
-                                                orientation=SimpleNamespace(x=q[0], y=q[1], z=q[2], w=q[3])))
+    return SimpleNamespace(
+        header=SimpleNamespace(frame_id=frame),
+        pose=SimpleNamespace(
+            position=SimpleNamespace(x=p[0], y=p[1], z=p[2]),
+            orientation=SimpleNamespace(x=q[0], y=q[1], z=q[2], w=q[3]),
+        ),
+    )
 
 
 def test_poses(config):

@@ -4,16 +4,19 @@ from helpers_raycast import box_on_table, camera_looking_at, cylinder_on_table, 
 
 from nvp.errors import ConfigError, PerceptionError
 from nvp.scene import Table
-from perception.segmentation import (Cluster, OccupancyGridConfig, SegmentationConfig, TableOccupancyGrid,
-                                     segment)
+from perception.segmentation import Cluster, OccupancyGridConfig, SegmentationConfig, TableOccupancyGrid, segment
 
 TABLE = Table()
 # Two boxes whose centres are 10 cm apart (a 4 cm gap), and a cylinder further away.
 A_XY, B_XY, C_XY = (0.60, -0.30), (0.60, -0.20), (0.85, 0.10)
-MESHES = [table_mesh(TABLE), box_on_table((0.06, 0.06, 0.12), *A_XY), box_on_table((0.06, 0.06, 0.10), *B_XY),
-          cylinder_on_table(0.04, 0.15, *C_XY)]
+MESHES = [
+    table_mesh(TABLE),
+    box_on_table((0.06, 0.06, 0.12), *A_XY),
+    box_on_table((0.06, 0.06, 0.10), *B_XY),
+    cylinder_on_table(0.04, 0.15, *C_XY),
+]
 TARGET = [0.65, -0.20, 0.70]
-VIEW_1 = camera_looking_at([0.25, -0.35, 1.10], TARGET)   # from the robot's side
+VIEW_1 = camera_looking_at([0.25, -0.35, 1.10], TARGET)  # from the robot's side
 VIEW_2 = camera_looking_at([1.15, -0.35, 1.05], [0.72, -0.10, 0.70])  # from the far side
 
 
@@ -76,20 +79,24 @@ def test_new_object_gets_a_new_id_and_points_stay_bounded(clouds):
 
 def test_association_nearest_object_wins_and_overlap_fallback():
     grid = TableOccupancyGrid(TABLE, OccupancyGridConfig(association_radius=0.03))
+
     def patch(x, y, half=0.02):
         g = np.stack(np.meshgrid(np.linspace(-half, half, 9), np.linspace(-half, half, 9)), -1).reshape(-1, 2)
         pts = np.column_stack([g + [x, y], np.full(len(g), 0.7)])
         return Cluster.from_points(pts, np.arange(len(pts)))
+
     assert grid.associate([patch(0.5, -0.3), patch(0.6, -0.3)]) == [0, 1]
-    assert grid.associate([patch(0.565, -0.3, 0.005)]) == [1]      # nearer to object 1's cells
+    assert grid.associate([patch(0.565, -0.3, 0.005)]) == [1]  # nearer to object 1's cells
     assert grid.associate([patch(0.45, -0.3, 0.005)]) == [0]
-    assert grid.associate([patch(0.8, 0.2)]) == [2]                 # far from both: new
+    assert grid.associate([patch(0.8, 0.2)]) == [2]  # far from both: new
     # An open cup seen from above occupies a ring of cells: a new view's centroid is 5 cm
     # from every occupied cell, but its cells lie on the ring, so it joins the same object.
     ang = np.linspace(0, 2 * np.pi, 200, endpoint=False)
+
     def ring(phase, r=0.05):
         pts = np.column_stack([0.6 + r * np.cos(ang + phase), 0.3 + r * np.sin(ang + phase), np.full(200, 0.7)])
         return Cluster.from_points(pts, np.arange(200))
+
     assert grid.associate([ring(0.0)]) == [3]
     assert grid.associate([ring(0.01)]) == [3]
     assert grid.associate([ring(0.0, r=0.01)]) == [4]  # a small thing inside the cup is another object
@@ -119,8 +126,11 @@ def test_bad_clouds_give_no_clusters_or_a_clear_error(clouds):
 
 def test_ransac_removes_a_table_higher_than_its_nominal_height():
     real = Table(height=0.67)
-    meshes = [table_mesh(real), box_on_table((0.06, 0.06, 0.12), *A_XY, table=real),
-              box_on_table((0.06, 0.06, 0.10), *B_XY, table=real)]
+    meshes = [
+        table_mesh(real),
+        box_on_table((0.06, 0.06, 0.12), *A_XY, table=real),
+        box_on_table((0.06, 0.06, 0.10), *B_XY, table=real),
+    ]
     cloud = render(meshes, VIEW_1)
     nominal = Table()  # 2 cm too low: the prior alone leaves the table top as one big cluster
     prior = segment(cloud, nominal, SegmentationConfig(plane_method="prior"))

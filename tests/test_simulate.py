@@ -1,11 +1,11 @@
 import numpy as np
 import pytest
 
-from planning.hypotheses import HypothesisConfig
-from planning.policies import make_policy
-from planning.problem import ProblemConfig, default_problem
-from planning.simulate import LABEL, simulate_episode, sweep
-from planning.solver import SolverConfig, solve
+from planning.episode.simulate import LABEL, simulate_episode, sweep
+from planning.model.hypotheses import HypothesisConfig
+from planning.model.problem import ProblemConfig, default_problem
+from planning.policies.factory import make_policy
+from planning.solver.point_based import SolverConfig, solve
 
 
 @pytest.fixture(scope="module")

@@ -4,12 +4,12 @@ import numpy as np
 import pytest
 
 from nvp.errors import ConfigError, ModelFileError
-from planning.alpha_policy import AlphaPolicy
-from planning.hypotheses import HypothesisConfig
-from planning.pomdp import build_active_detection
-from planning.pomdp_file import read_pomdp
-from planning.problem import ProblemConfig, default_problem
-from planning.solver import Solver, SolverConfig, solve
+from planning.formats.cassandra import read_pomdp
+from planning.model.hypotheses import HypothesisConfig
+from planning.model.pomdp import build_active_detection
+from planning.model.problem import ProblemConfig, default_problem
+from planning.solver.alpha_policy import AlphaPolicy
+from planning.solver.point_based import Solver, SolverConfig, solve
 
 FIX = Path(__file__).parent / "fixtures" / "pomdp"
 
@@ -38,9 +38,13 @@ def grid_value(problem, n_grid=2001, tol=1e-10, max_iter=5000):
 
 
 def two_hypothesis_problem(start=0, prior=(0.5, 0.5)):
-    h = np.array([[[0.6, 0.3, 0.1], [0.3, 0.4, 0.3]],
-                  [[0.8, 0.1, 0.1], [0.1, 0.1, 0.8]],
-                  [[0.5, 0.5, 0.0 + 1e-3], [0.45, 0.55, 1e-3]]])
+    h = np.array(
+        [
+            [[0.6, 0.3, 0.1], [0.3, 0.4, 0.3]],
+            [[0.8, 0.1, 0.1], [0.1, 0.1, 0.8]],
+            [[0.5, 0.5, 0.0 + 1e-3], [0.45, 0.55, 1e-3]],
+        ]
+    )
     h /= h.sum(axis=2, keepdims=True)
     g = np.array([[3.0, 1.5, 1.2], [1.5, 3.0, 2.0], [1.2, 2.0, 3.0]])
     d = np.array([[0.0, 20.0], [20.0, 0.0]])
@@ -81,21 +85,25 @@ def test_bounds_are_monotone_over_time():
 def test_symmetric_sensor_stops_at_the_exact_dp_threshold():
     q, k_wrong = 0.7, 20.0
     h = np.array([[[q, 1 - q], [1 - q, q]]])
-    problem = build_active_detection(h, np.array([[1.0]]), np.array([[0.0, k_wrong], [k_wrong, 0.0]]),
-                                     np.array([0.5, 0.5]), 0.99, start=0)
+    problem = build_active_detection(
+        h, np.array([[1.0]]), np.array([[0.0, k_wrong], [k_wrong, 0.0]]), np.array([0.5, 0.5]), 0.99, start=0
+    )
     grid, v, dec, cont = grid_value(problem, n_grid=4001)
     res = solve(problem.to_momdp(), SolverConfig(target_gap=1e-5, time_limit_s=30))
     checked = 0
     for k in range(0, 9):
-        p = q ** k / (q ** k + (1 - q) ** k)  # the beliefs reachable from 1/2
+        p = q**k / (q**k + (1 - q) ** k)  # the beliefs reachable from 1/2
         margin = float(np.interp(p, grid, dec) - np.interp(p, grid, cont[0]))
         if abs(margin) < 0.02:
             continue  # too close to the threshold to call
         a = res.policy.action(0, np.array([p, 1 - p]))
         assert (a >= 1) == (margin > 0), (k, p, margin)
         checked += 1
-    thresholds = [k for k in range(9) if np.interp(q ** k / (q ** k + (1 - q) ** k), grid, dec)
-                  >= np.interp(q ** k / (q ** k + (1 - q) ** k), grid, cont[0])]
+    thresholds = [
+        k
+        for k in range(9)
+        if np.interp(q**k / (q**k + (1 - q) ** k), grid, dec) >= np.interp(q**k / (q**k + (1 - q) ** k), grid, cont[0])
+    ]
     assert checked >= 7 and 1 <= min(thresholds) <= 6  # a non-trivial threshold was tested on both sides
 
 
@@ -161,15 +169,16 @@ def flat_grid_value(model, n_grid=2001, tol=1e-9, max_iter=5000):
 
 @pytest.mark.parametrize("seed", [1, 2, 3])
 def test_random_two_state_pomdps_with_dynamics_are_bracketed(seed):
-    from planning.pomdp import Momdp
+    from planning.model.pomdp import Momdp
 
     rng = np.random.default_rng(seed)
     na, nz = 3, 3
     trans = rng.dirichlet(np.ones(2) * 2, size=(na, 2))
     obs = rng.dirichlet(np.ones(nz), size=(na, 2))
     rew = rng.uniform(-5, 5, size=(1, na, 2))
-    model = Momdp(rew, np.ones((1, na), bool), np.zeros((1, na), np.int64), obs, trans, 0.8, np.ones(1),
-                  np.array([0.3, 0.7]))
+    model = Momdp(
+        rew, np.ones((1, na), bool), np.zeros((1, na), np.int64), obs, trans, 0.8, np.ones(1), np.array([0.3, 0.7])
+    )
     grid, v = flat_grid_value(model)
     exact = float(np.interp(0.3, grid, v))
     res = solve(model, SolverConfig(target_gap=1e-3, time_limit_s=30))

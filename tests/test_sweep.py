@@ -1,5 +1,4 @@
 import json
-import os
 import signal
 import subprocess
 import sys
@@ -31,10 +30,12 @@ def test_inline_and_process_pool_agree(tmp_path):
 def test_resume_after_a_killed_run_gives_the_same_result(tmp_path):
     out = tmp_path / "r.jsonl"
     paths = [str(ROOT), str(ROOT / "tests")]
-    script = (f"import sys; sys.path[:0] = {paths!r};"
-              "from nvp.sweep import Task, run_sweep;"
-              f"run_sweep([Task(f't{{i:03d}}', {{'x': i, 'seed': 100 + i, 'sleep': 0.3}}) for i in range(8)],"
-              f" {WORKER!r}, {str(out)!r}, workers=1)")
+    script = (
+        f"import sys; sys.path[:0] = {paths!r};"
+        "from nvp.sweep import Task, run_sweep;"
+        f"run_sweep([Task(f't{{i:03d}}', {{'x': i, 'seed': 100 + i, 'sleep': 0.3}}) for i in range(8)],"
+        f" {WORKER!r}, {str(out)!r}, workers=1)"
+    )
     proc = subprocess.Popen([sys.executable, "-c", script], cwd=ROOT)
     deadline = time.time() + 60
     while time.time() < deadline and len(read_jsonl(out)) < 3:

@@ -21,8 +21,11 @@ def test_limits_are_respected_and_waypoints_hit():
     # Finite differences of a trapezoid are bounded by the limit (small slack for the kinks).
     assert np.all(np.abs(acc) <= a * 1.05 + 1e-6)
     # Positions are consistent with velocities.
-    np.testing.assert_allclose(np.diff(tr.positions, axis=0),
-                               0.5 * (tr.velocities[1:] + tr.velocities[:-1]) * np.diff(tr.times)[:, None], atol=2e-3)
+    np.testing.assert_allclose(
+        np.diff(tr.positions, axis=0),
+        0.5 * (tr.velocities[1:] + tr.velocities[:-1]) * np.diff(tr.times)[:, None],
+        atol=2e-3,
+    )
 
 
 def test_duration_of_a_single_joint_move():

@@ -3,7 +3,13 @@ import pytest
 
 from nvp.errors import ConfigError
 from nvp.sphere import great_circle_distances
-from planning.viewsphere import Viewsphere, default_viewsphere, fine_viewpoints, planning_viewpoints, template_viewpoints
+from planning.model.viewsphere import (
+    Viewsphere,
+    default_viewsphere,
+    fine_viewpoints,
+    planning_viewpoints,
+    template_viewpoints,
+)
 
 
 def test_point_set_sizes_and_unit_norm():

@@ -61,10 +61,12 @@ def test_inverted_file_scores_equal_the_dense_l1_formula(trained):
     s = tree.entry_scores(q)
     # dense reference: s(q, d) = || d/|d|_1 - q/|q|_1 ||_1 with q_i = n_i w_i, d_i = m_i w_i
     n_nodes = tree.n_nodes
+
     def vec(F):
         p = tree.paths(F).ravel()
         c = np.bincount(p[p >= 0], minlength=n_nodes) * tree.weights
         return c / c.sum()
+
     qv = vec(q)
     ref = np.array([np.abs(vec(X[fe == e]) - qv).sum() for e in range(tree.n_entries)])
     np.testing.assert_allclose(s, ref, atol=1e-9)

@@ -10,16 +10,18 @@ from __future__ import annotations
 
 from nvp.errors import MissingDependencyError, NvpError
 
-ROS_EXTRA_HINT = ("the ROS 2 Python packages are not installed: install the ros extra "
-                  "(pip install -e '.[ros]', or ./run.sh setup), which brings rclpy and the message packages "
-                  "(ros-jazzy-rclpy[fastrtps], ros-jazzy-sensor-msgs, ...)")
+ROS_EXTRA_HINT = (
+    "the ROS 2 Python packages are not installed: install the ros extra "
+    "(pip install -e '.[ros]', or ./run.sh setup), which brings rclpy and the message packages "
+    "(ros-jazzy-rclpy[fastrtps], ros-jazzy-sensor-msgs, ...)"
+)
 
 
 def require_ros() -> None:
     """Raises :class:`MissingDependencyError` (one clear line) if rclpy or a message package is missing."""
     try:
-        import rclpy  # noqa: F401
         import geometry_msgs.msg  # noqa: F401
+        import rclpy  # noqa: F401
         import sensor_msgs.msg  # noqa: F401
         import std_msgs.msg  # noqa: F401
         import trajectory_msgs.msg  # noqa: F401

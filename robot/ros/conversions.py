@@ -16,7 +16,8 @@ from __future__ import annotations
 
 import array
 import math
-from typing import Any, Sequence
+from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 
@@ -183,8 +184,9 @@ def joint_state_arrays(msg: Any, joint_names: Sequence[str]) -> tuple[np.ndarray
     return pos, vel
 
 
-def joint_state_msg(joint_names: Sequence[str], positions: np.ndarray, velocities: np.ndarray | None = None,
-                    stamp: Any | float = 0.0):
+def joint_state_msg(
+    joint_names: Sequence[str], positions: np.ndarray, velocities: np.ndarray | None = None, stamp: Any | float = 0.0
+):
     """Arrays in ``joint_names`` order → ``sensor_msgs/JointState``."""
     from sensor_msgs.msg import JointState
 
@@ -195,8 +197,9 @@ def joint_state_msg(joint_names: Sequence[str], positions: np.ndarray, velocitie
     if velocities is not None:
         msg.velocity = [float(v) for v in np.asarray(velocities, dtype=float).reshape(-1)]
     if len(msg.position) != len(msg.name) or (velocities is not None and len(msg.velocity) != len(msg.name)):
-        raise InputError(f"{len(msg.name)} joint names but {len(msg.position)} positions / "
-                         f"{len(msg.velocity)} velocities")
+        raise InputError(
+            f"{len(msg.name)} joint names but {len(msg.position)} positions / {len(msg.velocity)} velocities"
+        )
     return msg
 
 
@@ -214,8 +217,10 @@ def trajectory_to_msg(trajectory: Trajectory, joint_names: Sequence[str], stamp:
     P = np.asarray(trajectory.positions, dtype=float)
     V = np.asarray(trajectory.velocities, dtype=float)
     if P.ndim != 2 or P.shape[1] != len(joint_names) or V.shape != P.shape or len(trajectory.times) != len(P):
-        raise InputError(f"trajectory of shape {P.shape} (velocities {V.shape}, {len(trajectory.times)} times) "
-                         f"does not match {len(joint_names)} joint names")
+        raise InputError(
+            f"trajectory of shape {P.shape} (velocities {V.shape}, {len(trajectory.times)} times) "
+            f"does not match {len(joint_names)} joint names"
+        )
     msg = JointTrajectory()
     msg.header.stamp = stamp if not isinstance(stamp, (int, float)) else seconds_to_stamp(float(stamp))
     msg.joint_names = [str(n) for n in joint_names]
@@ -230,8 +235,9 @@ def trajectory_to_msg(trajectory: Trajectory, joint_names: Sequence[str], stamp:
     return msg
 
 
-def trajectory_from_msg(msg: Any, joint_names: Sequence[str] | None = None,
-                        start: np.ndarray | None = None) -> Trajectory:
+def trajectory_from_msg(
+    msg: Any, joint_names: Sequence[str] | None = None, start: np.ndarray | None = None
+) -> Trajectory:
     """``trajectory_msgs/JointTrajectory`` → :class:`Trajectory` with columns in ``joint_names`` order.
 
     Args:
@@ -253,8 +259,9 @@ def trajectory_from_msg(msg: Any, joint_names: Sequence[str] | None = None,
     unknown = [n for n in names if n not in order_names]
     missing = [n for n in order_names if n not in names]
     if unknown or missing:
-        raise InputError(f"trajectory joints {names} do not match the arm's {order_names}"
-                         f" (unknown: {unknown}, missing: {missing})")
+        raise InputError(
+            f"trajectory joints {names} do not match the arm's {order_names} (unknown: {unknown}, missing: {missing})"
+        )
     n = len(names)
     cols = [names.index(j) for j in order_names]
     K = len(msg.points)
@@ -263,8 +270,10 @@ def trajectory_from_msg(msg: Any, joint_names: Sequence[str] | None = None,
     V = np.full((K, n), np.nan)
     for k, pt in enumerate(msg.points):
         if len(pt.positions) != n or len(pt.velocities) not in (0, n):
-            raise InputError(f"trajectory point {k} has {len(pt.positions)} positions and "
-                             f"{len(pt.velocities)} velocities for {n} joints")
+            raise InputError(
+                f"trajectory point {k} has {len(pt.positions)} positions and "
+                f"{len(pt.velocities)} velocities for {n} joints"
+            )
         times[k] = stamp_to_seconds(pt.time_from_start)
         P[k] = np.asarray(pt.positions, dtype=float)[cols]
         if len(pt.velocities):
@@ -329,4 +338,3 @@ def pose_from_msg(msg: Any) -> np.ndarray:
     T[:3, :3] = Rotation.from_quat(q / norm).as_matrix()
     T[:3, 3] = p
     return T
-

@@ -18,7 +18,8 @@ minimal one (capture, one small move, capture, one decision) for tests and the d
 from __future__ import annotations
 
 import json
-from typing import Any, Callable, Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -65,8 +66,12 @@ PARAMETERS = {
 }
 
 # Fig. 7 of the paper: yellow = under evaluation, green = of interest, red = not of interest.
-MARKER_COLORS = {"evaluating": (1.0, 0.85, 0.0), "interest": (0.0, 0.8, 0.0), "not_interest": (0.9, 0.0, 0.0),
-                 "undecided": (0.6, 0.6, 0.6)}
+MARKER_COLORS = {
+    "evaluating": (1.0, 0.85, 0.0),
+    "interest": (0.0, 0.8, 0.0),
+    "not_interest": (0.9, 0.0, 0.0),
+    "undecided": (0.6, 0.6, 0.6),
+}
 
 
 def _json_msg(data: Mapping[str, Any]) -> String:
@@ -190,20 +195,32 @@ class PlannerNode:
             self.node.declare_parameter(name, default)
         p = self.params = {name: self.node.get_parameter(name).value for name in PARAMETERS}
         names = tuple(p["joint_names"])
-        safety = SafetyConfig(max_state_age=float(p["max_state_age"]), start_tolerance=float(p["start_tolerance"]),
-                              acceleration=(float(p["acceleration_limit"]),) * len(ARM_JOINTS),
-                              allow_extra_joints=bool(p["allow_extra_joints"]),
-                              max_cloud_points=int(p["max_cloud_points"]))
+        safety = SafetyConfig(
+            max_state_age=float(p["max_state_age"]),
+            start_tolerance=float(p["start_tolerance"]),
+            acceleration=(float(p["acceleration_limit"]),) * len(ARM_JOINTS),
+            allow_extra_joints=bool(p["allow_extra_joints"]),
+            max_cloud_points=int(p["max_cloud_points"]),
+        )
         config = RosArmConfig(
-            joint_states_topic=p["joint_states_topic"], trajectory_topic=p["trajectory_topic"],
-            cloud_topic=p["cloud_topic"], pose_topic=p["pose_topic"], stop_topic=p["stop_topic"],
-            joint_names=names, world_frame=p["world_frame"], camera_frame=p["camera_frame"],
-            state_timeout=float(p["state_timeout"]), goal_tolerance=float(p["goal_tolerance"]),
-            execute_margin=float(p["execute_margin"]), capture_timeout=float(p["capture_timeout"]),
-            best_effort_sensors=bool(p["best_effort_sensors"]))
+            joint_states_topic=p["joint_states_topic"],
+            trajectory_topic=p["trajectory_topic"],
+            cloud_topic=p["cloud_topic"],
+            pose_topic=p["pose_topic"],
+            stop_topic=p["stop_topic"],
+            joint_names=names,
+            world_frame=p["world_frame"],
+            camera_frame=p["camera_frame"],
+            state_timeout=float(p["state_timeout"]),
+            goal_tolerance=float(p["goal_tolerance"]),
+            execute_margin=float(p["execute_margin"]),
+            capture_timeout=float(p["capture_timeout"]),
+            best_effort_sensors=bool(p["best_effort_sensors"]),
+        )
         self.arm = RosArm(self.node, config, safety)
-        self.reporter = RosReporter(self.node, p["decisions_topic"], p["markers_topic"], p["status_topic"],
-                                    p["world_frame"])
+        self.reporter = RosReporter(
+            self.node, p["decisions_topic"], p["markers_topic"], p["status_topic"], p["world_frame"]
+        )
         self._spinner = BackgroundSpinner(self.node)
 
     def run(self, episode_runner: Callable[[ArmInterface, RosReporter], Any]) -> Any:
@@ -222,8 +239,15 @@ class PlannerNode:
         self.node.destroy_node()
 
 
-def probe_runner(arm: ArmInterface, reporter, joint: int = 5, delta: float = 0.15, min_height: float | None = None,
-                 velocity_scale: float = 0.5, acceleration: float = 2.0) -> dict:
+def probe_runner(
+    arm: ArmInterface,
+    reporter,
+    joint: int = 5,
+    delta: float = 0.15,
+    min_height: float | None = None,
+    velocity_scale: float = 0.5,
+    acceleration: float = 2.0,
+) -> dict:
     """A minimal episode: capture, move one joint by ``delta``, capture, report one decision.
 
     The decision is a placeholder (``"decision": "probe"``) carrying the centroid of the
@@ -251,8 +275,9 @@ def probe_runner(arm: ArmInterface, reporter, joint: int = 5, delta: float = 0.1
     target = q0.copy()
     lo, hi = limits.lower[joint] + 1e-3, limits.upper[joint] - 1e-3
     target[joint] = q0[joint] + delta if q0[joint] + delta <= hi else max(q0[joint] - delta, lo)
-    traj = time_parameterize(np.vstack([q0, target]), velocity_scale * np.asarray(limits.velocity),
-                             np.full(7, acceleration))
+    traj = time_parameterize(
+        np.vstack([q0, target]), velocity_scale * np.asarray(limits.velocity), np.full(7, acceleration)
+    )
     executed = arm.execute(traj)
     second = arm.capture()
     above = second.points_world[second.points_world[:, 2] > z_min] if len(second.points_world) else np.zeros((0, 3))
@@ -261,6 +286,13 @@ def probe_runner(arm: ArmInterface, reporter, joint: int = 5, delta: float = 0.1
     if centroid is not None:
         reporter.markers([{"id": 0, "centroid": centroid, "state": "evaluating", "label": "probe"}])
     reporter.decision(decision)
-    return {**decision, "executed": bool(executed), "target": target, "configuration": arm.configuration(),
-            "first_stamp": first.stamp, "second_stamp": second.stamp,
-            "first_points": int(len(first.points_world)), "second_points": int(len(second.points_world))}
+    return {
+        **decision,
+        "executed": bool(executed),
+        "target": target,
+        "configuration": arm.configuration(),
+        "first_stamp": first.stamp,
+        "second_stamp": second.stamp,
+        "first_points": int(len(first.points_world)),
+        "second_points": int(len(second.points_world)),
+    }

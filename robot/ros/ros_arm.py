@@ -36,8 +36,7 @@ from robot.arm_interface import Capture
 from robot.description import ARM_JOINTS, CAMERA_FRAME
 from robot.ros import ArmConnectionError, require_ros
 from robot.ros import conversions as cv
-from robot.ros.safety import (SafetyConfig, check_cloud, check_joint_state, check_pose, check_state_age,
-                              check_trajectory)
+from robot.ros.safety import SafetyConfig, check_cloud, check_joint_state, check_pose, check_state_age, check_trajectory
 from robot.trajectory import Trajectory
 
 require_ros()
@@ -137,12 +136,17 @@ class RosArm:
         self._latest_ns = -1
         self._motion_end_ns: int | None = None
         self._owned: tuple | None = None
-        self.counts = {k: 0 for k in ("published", "rejected", "holds", "stops", "bad_states", "bad_clouds",
-                                      "bad_poses", "captures")}
+        self.counts = {
+            k: 0
+            for k in ("published", "rejected", "holds", "stops", "bad_states", "bad_clouds", "bad_poses", "captures")
+        }
         self.last_rejection = ""
         reliable = QoSProfile(depth=10)
-        sensors = QoSProfile(depth=5, reliability=ReliabilityPolicy.BEST_EFFORT) if cfg.best_effort_sensors \
+        sensors = (
+            QoSProfile(depth=5, reliability=ReliabilityPolicy.BEST_EFFORT)
+            if cfg.best_effort_sensors
             else QoSProfile(depth=5)
+        )
         self._pub = node.create_publisher(JointTrajectory, cfg.trajectory_topic, reliable)
         self._subs = [
             node.create_subscription(JointState, cfg.joint_states_topic, self._on_state, reliable),
@@ -152,8 +156,14 @@ class RosArm:
         ]
 
     @classmethod
-    def connect(cls, config: RosArmConfig | None = None, safety: SafetyConfig | None = None, *, context=None,
-                node_name: str = "ros_arm") -> "RosArm":
+    def connect(
+        cls,
+        config: RosArmConfig | None = None,
+        safety: SafetyConfig | None = None,
+        *,
+        context=None,
+        node_name: str = "ros_arm",
+    ) -> RosArm:
         """A RosArm on its own node, spun in a background thread (release it with :meth:`close`)."""
         from rclpy.node import Node
 
@@ -257,9 +267,11 @@ class RosArm:
 
     def _no_state_message(self) -> str:
         age = None if self._q is None else time.monotonic() - self._state_received
-        return (f"no fresh joint state on {self.config.joint_states_topic} within {self.config.state_timeout:g} s "
-                f"({check_state_age(age, self.safety).reason}); is the arm (or nvp ros2 sim) running on this "
-                "ROS_DOMAIN_ID?")
+        return (
+            f"no fresh joint state on {self.config.joint_states_topic} within {self.config.state_timeout:g} s "
+            f"({check_state_age(age, self.safety).reason}); is the arm (or nvp ros2 sim) running on this "
+            "ROS_DOMAIN_ID?"
+        )
 
     # -- commands ---------------------------------------------------------------------------------
     def _refuse(self, reason: str) -> bool:
@@ -289,8 +301,9 @@ class RosArm:
             goal = np.asarray(trajectory.positions[-1], dtype=float)
 
             def arrived() -> bool:
-                return self._stopped or (self._state_received >= t_done and
-                                         float(np.max(np.abs(self._q - goal))) <= cfg.goal_tolerance)
+                return self._stopped or (
+                    self._state_received >= t_done and float(np.max(np.abs(self._q - goal))) <= cfg.goal_tolerance
+                )
 
             self._cv.wait_for(arrived, timeout=trajectory.duration + cfg.execute_margin)
             if self._stopped:
@@ -298,13 +311,17 @@ class RosArm:
                 return False
             if not arrived():
                 err = float(np.max(np.abs(self._q - goal)))
-                self.log.error(f"the arm did not reach the trajectory's end within {cfg.execute_margin:g} s of its "
-                               f"{trajectory.duration:.2f} s duration (still {err:.3f} rad away)")
+                self.log.error(
+                    f"the arm did not reach the trajectory's end within {cfg.execute_margin:g} s of its "
+                    f"{trajectory.duration:.2f} s duration (still {err:.3f} rad away)"
+                )
                 return False
             self._motion_end_ns = end = self._state_ns
             if not self._cv.wait_for(lambda: self._stopped or self._latest_ns >= end, timeout=cfg.capture_timeout):
-                self.log.warning(f"no capture on {cfg.cloud_topic} + {cfg.pose_topic} within "
-                                 f"{cfg.capture_timeout:g} s after the motion")
+                self.log.warning(
+                    f"no capture on {cfg.cloud_topic} + {cfg.pose_topic} within "
+                    f"{cfg.capture_timeout:g} s after the motion"
+                )
             return not self._stopped
 
     def capture(self) -> Capture:
@@ -312,12 +329,14 @@ class RosArm:
         first motion); waits up to ``capture_timeout`` for one."""
         with self._cv:
             after = 0 if self._motion_end_ns is None else self._motion_end_ns
-            if not self._cv.wait_for(lambda: self._latest is not None and self._latest_ns >= after,
-                                     timeout=self.config.capture_timeout):
+            if not self._cv.wait_for(
+                lambda: self._latest is not None and self._latest_ns >= after, timeout=self.config.capture_timeout
+            ):
                 raise ArmConnectionError(
                     f"no matching cloud and pose (same stamp) on {self.config.cloud_topic} and "
                     f"{self.config.pose_topic} within {self.config.capture_timeout:g} s (dropped: {self.counts['bad_clouds']} clouds, "
-                    f"{self.counts['bad_poses']} poses)")
+                    f"{self.counts['bad_poses']} poses)"
+                )
             return self._latest
 
     def stop(self) -> None:
@@ -338,8 +357,10 @@ class RosArm:
                 msg.joint_names = list(self.joint_names)
             self._pub.publish(msg)
             self.counts["holds"] += 1
-        self.log.warning("stop requested: commanding halted, holding position "
-                         f"({'at the current state' if verdict else 'empty trajectory: state stale'})")
+        self.log.warning(
+            "stop requested: commanding halted, holding position "
+            f"({'at the current state' if verdict else 'empty trajectory: state stale'})"
+        )
 
     def resume(self) -> None:
         """Allows commanding again after a stop."""

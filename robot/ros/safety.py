@@ -17,9 +17,10 @@ so tests can pass plain objects.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import lru_cache
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -29,7 +30,7 @@ from robot.ros.conversions import cloud_layout, cloud_msg_to_points, pose_positi
 from robot.trajectory import Trajectory
 
 # Twice the acceleration limit the motion planner times its trajectories with
-# (planning.arm_motion.MotionPlanConfig.acceleration_limit = 2.0 rad/s²).
+# (planning.motion.arm_motion.MotionPlanConfig.acceleration_limit = 2.0 rad/s²).
 DEFAULT_ACCELERATION_LIMIT = 4.0
 
 
@@ -106,8 +107,9 @@ class SafetyConfig:
         for name in ("lower", "upper", "velocity"):
             if getattr(self, name) is None:
                 if self.joint_names != ARM_JOINTS:
-                    raise ConfigError(f"give the {name} limits of the joints {self.joint_names} "
-                                      "(defaults exist only for the PR2 arm)")
+                    raise ConfigError(
+                        f"give the {name} limits of the joints {self.joint_names} (defaults exist only for the PR2 arm)"
+                    )
                 defaults = defaults or _model_limits()
                 object.__setattr__(self, name, defaults[("lower", "upper", "velocity").index(name)])
         if self.acceleration is None:
@@ -121,8 +123,15 @@ class SafetyConfig:
             raise ConfigError(f"lower limits {self.lower} exceed upper limits {self.upper}")
         if min(self.velocity) <= 0 or min(self.acceleration) <= 0:
             raise ConfigError("velocity and acceleration limits must be positive")
-        for name in ("position_tolerance", "limit_tolerance", "start_tolerance", "max_duration",
-                     "max_state_age", "max_coordinate", "quaternion_tolerance"):
+        for name in (
+            "position_tolerance",
+            "limit_tolerance",
+            "start_tolerance",
+            "max_duration",
+            "max_state_age",
+            "max_coordinate",
+            "quaternion_tolerance",
+        ):
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0):
                 raise ConfigError(f"safety {name} must be a finite number ≥ 0, got {v}")
@@ -132,8 +141,9 @@ class SafetyConfig:
     def limits_for(self, names: Sequence[str]) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """(lower, upper, velocity, acceleration), each (n,), in the order of ``names``."""
         idx = [self.joint_names.index(n) for n in names]
-        return tuple(np.asarray(getattr(self, a), dtype=float)[idx]
-                     for a in ("lower", "upper", "velocity", "acceleration"))
+        return tuple(
+            np.asarray(getattr(self, a), dtype=float)[idx] for a in ("lower", "upper", "velocity", "acceleration")
+        )
 
 
 def _worst(values: np.ndarray, limit: np.ndarray) -> tuple[int, int]:
@@ -143,8 +153,9 @@ def _worst(values: np.ndarray, limit: np.ndarray) -> tuple[int, int]:
     return int(k), int(j)
 
 
-def check_trajectory(trajectory: Trajectory, joint_names: Sequence[str], current: np.ndarray | None,
-                     config: SafetyConfig) -> Verdict:
+def check_trajectory(
+    trajectory: Trajectory, joint_names: Sequence[str], current: np.ndarray | None, config: SafetyConfig
+) -> Verdict:
     """Whether a joint trajectory may be sent to the arm.
 
     Args:
@@ -172,8 +183,9 @@ def check_trajectory(trajectory: Trajectory, joint_names: Sequence[str], current
     if len(t) == 0:
         return _reject("the trajectory has no points")
     if P.shape != (len(t), n) or V.shape != P.shape:
-        return _reject(f"trajectory shapes disagree: {len(t)} times, positions {P.shape}, velocities {V.shape}, "
-                       f"{n} joints")
+        return _reject(
+            f"trajectory shapes disagree: {len(t)} times, positions {P.shape}, velocities {V.shape}, {n} joints"
+        )
     for what, arr in (("time", t), ("position", P), ("velocity", V)):
         if not np.all(np.isfinite(arr)):
             k = int(np.flatnonzero(~np.all(np.isfinite(arr.reshape(len(t), -1)), axis=1))[0])
@@ -190,8 +202,7 @@ def check_trajectory(trajectory: Trajectory, joint_names: Sequence[str], current
     bad = (P < lo - tol) | (P > hi + tol)
     if bad.any():
         k, j = (int(x) for x in np.argwhere(bad)[0])
-        return _reject(f"point {k}: {names[j]} = {P[k, j]:.4f} rad is outside its limits "
-                       f"[{lo[j]:.4f}, {hi[j]:.4f}]")
+        return _reject(f"point {k}: {names[j]} = {P[k, j]:.4f} rad is outside its limits [{lo[j]:.4f}, {hi[j]:.4f}]")
     if current is None:
         return _reject("the arm's current state is unknown")
     q0 = np.asarray(current, dtype=float).reshape(-1)
@@ -200,8 +211,10 @@ def check_trajectory(trajectory: Trajectory, joint_names: Sequence[str], current
     start_err = np.abs(P[0] - q0)
     if start_err.max() > config.start_tolerance:
         j = int(np.argmax(start_err))
-        return _reject(f"the first point is {start_err[j]:.4f} rad from the current state on {names[j]} "
-                       f"(tolerance {config.start_tolerance:.4f} rad)")
+        return _reject(
+            f"the first point is {start_err[j]:.4f} rad from the current state on {names[j]} "
+            f"(tolerance {config.start_tolerance:.4f} rad)"
+        )
     if t[0] > 0:  # the controller moves from the current state to the first point
         t = np.concatenate([[0.0], t])
         P = np.vstack([q0, P])
@@ -215,19 +228,27 @@ def check_trajectory(trajectory: Trajectory, joint_names: Sequence[str], current
         U = np.diff(P, axis=0) / dt  # mean velocity of each segment
         if np.any(np.abs(U) > vmax * slack):
             k, j = _worst(U, vmax)
-            return _reject(f"segment {k}→{k + 1}: {names[j]} moves at {U[k, j]:.3f} rad/s (finite difference), "
-                           f"above its limit {vmax[j]:.3f}")
+            return _reject(
+                f"segment {k}→{k + 1}: {names[j]} moves at {U[k, j]:.3f} rad/s (finite difference), "
+                f"above its limit {vmax[j]:.3f}"
+            )
         A_sent = np.diff(V, axis=0) / dt
         # Second differences of the positions; at the ends, from the sent velocity to the
         # first (last) segment's mean velocity over half a segment. Exact for quadratic motion.
-        A_fd = np.vstack([(U[:1] - V[:1]) / (dt[:1] / 2),
-                          2.0 * np.diff(U, axis=0) / (dt[1:] + dt[:-1]),
-                          (V[-1:] - U[-1:]) / (dt[-1:] / 2)])
+        A_fd = np.vstack(
+            [
+                (U[:1] - V[:1]) / (dt[:1] / 2),
+                2.0 * np.diff(U, axis=0) / (dt[1:] + dt[:-1]),
+                (V[-1:] - U[-1:]) / (dt[-1:] / 2),
+            ]
+        )
         for label, A in (("velocities sent", A_sent), ("finite differences", A_fd)):
             if np.any(np.abs(A) > amax * slack):
                 k, j = _worst(A, amax)
-                return _reject(f"near point {k}: {names[j]} accelerates at {A[k, j]:.3f} rad/s² ({label}), "
-                               f"above its limit {amax[j]:.3f}")
+                return _reject(
+                    f"near point {k}: {names[j]} accelerates at {A[k, j]:.3f} rad/s² ({label}), "
+                    f"above its limit {amax[j]:.3f}"
+                )
     return ACCEPTED
 
 
@@ -298,8 +319,10 @@ def check_cloud(msg: Any, config: SafetyConfig, frames: Sequence[str] | None = N
     if msg.is_dense and not finite.all():
         return _reject(f"the cloud claims is_dense but {int((~finite).sum())} points are NaN/inf")
     if finite.any() and float(np.abs(pts[finite]).max()) > config.max_coordinate:
-        return _reject(f"the cloud has a coordinate of {float(np.abs(pts[finite]).max()):.3g} m "
-                       f"(beyond {config.max_coordinate:.3g} m)")
+        return _reject(
+            f"the cloud has a coordinate of {float(np.abs(pts[finite]).max()):.3g} m "
+            f"(beyond {config.max_coordinate:.3g} m)"
+        )
     return ACCEPTED
 
 

@@ -33,7 +33,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import time
-from typing import Callable
+from collections.abc import Callable
 
 import numpy as np
 
@@ -47,10 +47,10 @@ from robot.trajectory import Trajectory
 
 require_ros()
 
+from geometry_msgs.msg import PoseStamped  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from rclpy.qos import QoSProfile  # noqa: E402
 from sensor_msgs.msg import JointState, PointCloud2  # noqa: E402
-from geometry_msgs.msg import PoseStamped  # noqa: E402
 from std_msgs.msg import String  # noqa: E402
 from trajectory_msgs.msg import JointTrajectory  # noqa: E402
 
@@ -104,10 +104,20 @@ class SimArmNode(Node):
         context, parameter_overrides, node_name: Passed to ``rclpy.node.Node``.
     """
 
-    def __init__(self, scene: Scene | None = None, db=None, robot: RobotConfig | None = None, camera=None,
-                 initial_q: np.ndarray | None = None, safety: SafetyConfig | None = None,
-                 status_callback: Callable[[dict], None] | None = None, *, context=None,
-                 parameter_overrides=None, node_name: str = "sim_arm"):
+    def __init__(
+        self,
+        scene: Scene | None = None,
+        db=None,
+        robot: RobotConfig | None = None,
+        camera=None,
+        initial_q: np.ndarray | None = None,
+        safety: SafetyConfig | None = None,
+        status_callback: Callable[[dict], None] | None = None,
+        *,
+        context=None,
+        parameter_overrides=None,
+        node_name: str = "sim_arm",
+    ):
         super().__init__(node_name, context=context, parameter_overrides=parameter_overrides or [])
         from perception.camera import CameraConfig, DepthCamera
         from perception.objects import ObjectDatabase
@@ -139,8 +149,10 @@ class SimArmNode(Node):
         self._start_ns = 0
         self._collided = False
         self._last_capture = time.monotonic()  # the start-up capture comes first
-        self.counts = {k: 0 for k in ("received", "accepted", "executed", "rejected", "preempted", "stopped",
-                                      "captures", "collisions")}
+        self.counts = {
+            k: 0
+            for k in ("received", "accepted", "executed", "rejected", "preempted", "stopped", "captures", "collisions")
+        }
         self.last_rejection = ""
         self._status_callback = status_callback
 
@@ -156,7 +168,8 @@ class SimArmNode(Node):
             f"simulated PR2 up: {len(self.scene.objects)} object(s) {[o.name for o in self.scene.objects]}; "
             f"joint states on {self.p['joint_states_topic']} at {rate:g} Hz, commands on "
             f"{self.p['trajectory_topic']}, clouds on {self.p['cloud_topic']} (frame "
-            f"{self._cloud_frame()}), poses on {self.p['pose_topic']}")
+            f"{self._cloud_frame()}), poses on {self.p['pose_topic']}"
+        )
 
     # -- helpers ----------------------------------------------------------------------------
     def _cloud_frame(self) -> str:
@@ -172,15 +185,22 @@ class SimArmNode(Node):
 
     def _event(self, what: str, level: str = "info") -> None:
         c = self.counts
-        text = (f"{what} | received {c['received']}, executed {c['executed']}, rejected {c['rejected']}, "
-                f"captures {c['captures']}")
+        text = (
+            f"{what} | received {c['received']}, executed {c['executed']}, rejected {c['rejected']}, "
+            f"captures {c['captures']}"
+        )
         # One call site per severity: rclpy refuses a severity change at the same call site.
         if level == "warning":
             self.get_logger().warning(text)
         else:
             self.get_logger().info(text)
-        status = {**self.counts, "event": what, "moving": self._active is not None,
-                  "configuration": self.q.tolist(), "last_rejection": self.last_rejection}
+        status = {
+            **self.counts,
+            "event": what,
+            "moving": self._active is not None,
+            "configuration": self.q.tolist(),
+            "last_rejection": self.last_rejection,
+        }
         msg = String()
         msg.data = json.dumps(status)
         self.status_pub.publish(msg)
@@ -246,15 +266,20 @@ class SimArmNode(Node):
             if not self._collided and self.world.in_collision():
                 self._collided = True
                 self.counts["collisions"] += 1
-                self._event(f"the arm is in collision at {np.round(self.q, 3).tolist()} (kinematic sim: it "
-                            "carries on)", "warning")
+                self._event(
+                    f"the arm is in collision at {np.round(self.q, 3).tolist()} (kinematic sim: it carries on)",
+                    "warning",
+                )
         self.joint_pub.publish(cv.joint_state_msg(self.joint_names, self.q, self.qd, self._stamp(now)))
         if finished:
             self.counts["executed"] += 1
             self.capture()
             self._event("trajectory executed; capture published")
-        elif self._active is None and self.p["idle_capture_period"] > 0 and \
-                time.monotonic() - self._last_capture >= float(self.p["idle_capture_period"]):
+        elif (
+            self._active is None
+            and self.p["idle_capture_period"] > 0
+            and time.monotonic() - self._last_capture >= float(self.p["idle_capture_period"])
+        ):
             self.capture()
 
     def _startup_capture(self) -> None:

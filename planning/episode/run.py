@@ -1,0 +1,163 @@
+"""Running whole episodes: on the simulated PR2 or a free camera, and writing ``runs/<id>/``."""
+
+from __future__ import annotations
+
+import datetime as dt
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from nvp.defaults import WORKING_RADIUS
+from nvp.io import atomic_write_json, to_jsonable
+from nvp.scene import Scene
+from perception.camera import DepthCamera
+from planning.episode.detection_stack import DetectionStack
+from planning.episode.episode import EpisodeConfig, Reporter, run_episode
+from planning.episode.report import episode_results, plot_beliefs, plot_paths, render_scene_picture
+from planning.motion.arm_stack import READY_Q, build_arm_stack
+from planning.motion.camera_motion import RadiusConfig
+from planning.motion.rig import ArmRig, FreeCameraRig
+from planning.motion.sim_arm import SimulatedArm
+
+
+@dataclass(frozen=True)
+class SimulationSetup:
+    """How an episode is simulated.
+
+    Attributes:
+        use_arm: move the simulated PR2 (IK + OMPL + adaptive radius); False: a free camera.
+        gui: show the pybullet GUI of the simulated arm.
+        start_q: the arm's start configuration (default: the ready pose).
+        radii: the viewsphere radius and its adaptation range (arm only).
+
+    The free camera starts at the camera pose of the arm's start configuration.
+    """
+
+    use_arm: bool = True
+    gui: bool = False
+    start_q: tuple[float, ...] = tuple(READY_Q)
+    radii: RadiusConfig = field(default_factory=RadiusConfig)
+
+
+def make_rig(scene: Scene, stack: DetectionStack, setup: SimulationSetup, rng: np.random.Generator):
+    """The rig and (for the arm) the simulated arm holding the truth."""
+    camera = DepthCamera(stack.config.perception.camera)
+    if not setup.use_arm:
+        from robot.kinematics import ArmKinematics
+
+        pose = ArmKinematics().camera_pose(np.asarray(setup.start_q))
+        return FreeCameraRig(scene, stack.db, camera, rng, pose), None
+    arm = SimulatedArm(scene, stack.db, camera, rng, np.asarray(setup.start_q), gui=setup.gui)
+    planner_stack = build_arm_stack(Scene(scene.table, (), scene.name), radii=setup.radii)
+    return ArmRig(arm, planner_stack, rng), arm
+
+
+def simulate_episode(
+    scene: Scene,
+    stack: DetectionStack,
+    config: EpisodeConfig,
+    setup: SimulationSetup,
+    seed: int,
+    reporter: Reporter | None = None,
+    on_step=None,
+) -> tuple[dict, object]:
+    """Runs one episode on a simulated scene; returns (results JSON, the episode log)."""
+    rng = np.random.default_rng(seed)
+    rig, arm = make_rig(scene, stack, setup, rng)
+    try:
+        log = run_episode(rig, stack, scene.table, config, rng, reporter, on_step)
+        results = episode_results(log, stack, scene)
+        if arm is not None:
+            results["summary"]["execution_collisions"] = arm.collisions
+            results["summary"]["trajectories_executed"] = arm.executed
+            results["final_q"] = np.round(arm.configuration(), 6).tolist()
+        results["steps"] = log.steps
+        return results, log
+    finally:
+        if arm is not None:
+            arm.close()
+            rig.stack.close()
+
+
+def write_run(out: Path, results: dict, scene: Scene, stack: DetectionStack, meta: dict) -> None:
+    """``episode.json`` and the PNG figures of one run."""
+    out.mkdir(parents=True, exist_ok=True)
+    doc = {
+        "meta": meta,
+        "scene": scene.to_json(),
+        "hypotheses": stack.hypotheses.labels,
+        "viewpoints": stack.directions.round(6).tolist(),
+        **results,
+    }
+    atomic_write_json(out / "episode.json", to_jsonable(doc))
+    plot_beliefs(results, stack.hypotheses.labels, out / "beliefs.png")
+    plot_paths(results, stack.directions, out / "viewsphere_paths.png")
+    render_scene_picture(
+        results, scene, stack.db, out / "scene.png", np.asarray(results["final_q"]) if "final_q" in results else None
+    )
+
+
+def new_run_dir(root: Path, prefix: str = "episode") -> Path:
+    stamp = dt.datetime.now().strftime("%Y%m%d-%H%M%S")
+    out = root / f"{prefix}-{stamp}"
+    k = 1
+    while out.exists():
+        out = root / f"{prefix}-{stamp}-{k}"
+        k += 1
+    return out
+
+
+def ros_runner(
+    arm,
+    reporter,
+    policy: str = "nvp",
+    quick: bool = False,
+    objects: str | None = None,
+    interest: str | None = None,
+    seed: int = 0,
+    rho: float = WORKING_RADIUS,
+) -> dict:
+    """Algorithm 1 against an arm on the ROS 2 wire (``robot.ros.ros_arm.RosArm``).
+
+    The planner knows the default table (its collision model plans around it and around the
+    objects it perceives); the truth is unknown, so the result has decisions but no costs of
+    decisions. Returns a JSON-ready dict (``executed``: every commanded motion completed).
+    """
+    from nvp.scene import Table
+    from planning.episode.detection_stack import database_and_config, load_detection_stack
+
+    db, config = database_and_config(objects, interest, quick)
+    stack = load_detection_stack(db, config, progress=False)
+    if policy == "nvp":
+        stack.ensure_solved()
+    table = Table()
+    planner = build_arm_stack(Scene(table), radii=RadiusConfig(rho=rho))
+    rng = np.random.default_rng(seed)
+    try:
+        rig = ArmRig(arm, planner, rng)
+        log = run_episode(rig, stack, table, EpisodeConfig(policy=policy, rho=rho), rng, reporter)
+        results = episode_results(log, stack, None)
+    finally:
+        planner.close()
+    failed = [
+        s
+        for s in log.steps
+        if s["kind"] in ("unreachable", "turn_failed") and "did not complete" in s.get("reason", "")
+    ]
+    return {
+        "executed": not failed,
+        "summary": results["summary"],
+        "totals": results["totals"],
+        "decisions": [
+            {
+                "id": o["id"],
+                "decision": o["decision"],
+                "centroid": o["centroid"],
+                "pose": o["pose"],
+                "measurements": o["measurements"],
+                "movement": o["movement"],
+            }
+            for o in results["objects"]
+        ],
+    }

@@ -1,0 +1,470 @@
+"""Reader for Cassandra's ``.pomdp`` file format, into a flat POMDP (→ :class:`Momdp`).
+
+Supported (the forms of the standard problems): ``discount:``, ``values: reward|cost``,
+``states:`` / ``actions:`` / ``observations:`` as a count or a list of names, ``start:``
+as a distribution, ``uniform``, a state (name or number), ``start include:`` /
+``start exclude:``; ``T``, ``O`` and ``R`` entries in single-entry, row and full-matrix
+form, with ``*`` wildcards, ``identity`` and ``uniform``; ``#`` comments. Later entries
+overwrite earlier ones, as in Cassandra's parser. A malformed file raises
+:class:`~nvp.errors.ModelFileError` naming the file and the line.
+
+Rewards: a file with ``values: cost`` is read into rewards = −costs; :attr:`FlatPomdp.value_sign`
+(−1) lets callers report values back in costs.
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from nvp.errors import ModelFileError
+from planning.model.pomdp import Momdp
+
+KEYWORDS = {"discount", "values", "states", "actions", "observations", "start", "T", "O", "R"}
+_FULL_R_LIMIT = 20_000_000
+_SUM_TOL = 1e-4
+
+
+@dataclass(frozen=True)
+class FlatPomdp:
+    """A flat POMDP (reward convention).
+
+    Attributes:
+        states, actions, observations: Names.
+        transition: (A, S, S) T(s' | s, a). observation: (A, S, Z) O(z | s', a).
+        reward: (A, S) expected immediate reward R(s, a).
+        discount: γ. start: (S,) b₀. value_sign: +1 for reward files, −1 for cost files.
+    """
+
+    states: tuple[str, ...]
+    actions: tuple[str, ...]
+    observations: tuple[str, ...]
+    transition: np.ndarray
+    observation: np.ndarray
+    reward: np.ndarray
+    discount: float
+    start: np.ndarray
+    value_sign: float = 1.0
+
+    def to_momdp(self) -> Momdp:
+        """The same problem as a Momdp with one observed state."""
+        na = len(self.actions)
+        return Momdp(
+            self.reward[None, :, :],
+            np.ones((1, na), bool),
+            np.zeros((1, na), np.int64),
+            self.observation,
+            self.transition,
+            self.discount,
+            np.ones(1),
+            self.start,
+            ("s",),
+            self.states,
+            self.actions,
+            self.observations,
+            self.value_sign,
+        )
+
+
+class _Tokens:
+    def __init__(self, text: str, path: str | None):
+        self.path = path
+        self.toks: list[tuple[str, int]] = []
+        for lineno, line in enumerate(text.splitlines(), start=1):
+            line = line.split("#", 1)[0]
+            for tok in re.findall(r":|[^\s:]+", line):
+                self.toks.append((tok, lineno))
+        self.i = 0
+
+    def error(self, msg: str, line: int | None = None) -> ModelFileError:
+        if line is None:
+            line = self.toks[min(self.i, len(self.toks) - 1)][1] if self.toks else 1
+        return ModelFileError(msg, self.path, line)
+
+    def peek(self, k: int = 0) -> str | None:
+        j = self.i + k
+        return self.toks[j][0] if j < len(self.toks) else None
+
+    def line(self) -> int:
+        return self.toks[min(self.i, len(self.toks) - 1)][1] if self.toks else 1
+
+    def next(self, what: str = "a value") -> str:
+        if self.i >= len(self.toks):
+            raise self.error(f"unexpected end of file, expected {what}")
+        tok = self.toks[self.i][0]
+        self.i += 1
+        return tok
+
+    def expect_colon(self) -> None:
+        tok = self.next("':'")
+        if tok != ":":
+            self.i -= 1
+            raise self.error(f"expected ':' but found {tok!r}")
+
+    def at_entry_start(self) -> bool:
+        tok = self.peek()
+        return tok is None or (
+            tok in KEYWORDS and (self.peek(1) == ":" or (tok == "start" and self.peek(1) in ("include", "exclude")))
+        )
+
+    def number(self) -> float:
+        tok = self.next("a number")
+        try:
+            v = float(tok)
+        except ValueError:
+            self.i -= 1
+            raise self.error(f"expected a number but found {tok!r}") from None
+        if not np.isfinite(v):
+            self.i -= 1
+            raise self.error(f"number {tok!r} is not finite")
+        return v
+
+    def numbers(self, n: int, what: str, line: int | None = None) -> np.ndarray:
+        """n numbers; too few before the next entry is an error at the entry's line."""
+        out = np.empty(n)
+        for k in range(n):
+            if self.at_entry_start():
+                raise self.error(f"{what}: expected {n} numbers, found only {k}", line)
+            out[k] = self.number()
+        return out
+
+
+def _names(tok: _Tokens, what: str) -> list[str]:
+    tok.expect_colon()
+    first = tok.peek()
+    if first is None or tok.at_entry_start():
+        raise tok.error(f"'{what}:' needs a count or a list of names")
+    if re.fullmatch(r"\d+", first):
+        tok.next()
+        if tok.at_entry_start():
+            n = int(first)
+            if n < 1:
+                raise tok.error(f"'{what}:' count must be >= 1")
+            return [str(i) for i in range(n)]
+        tok.i -= 1
+    names = []
+    while not tok.at_entry_start():
+        names.append(tok.next())
+    if len(set(names)) != len(names):
+        raise tok.error(f"duplicate names in '{what}:'")
+    return names
+
+
+def _spec(tok: _Tokens, names: list[str], what: str) -> list[int]:
+    t = tok.next(f"a {what}")
+    if t == "*":
+        return list(range(len(names)))
+    if t in names:
+        return [names.index(t)]
+    if re.fullmatch(r"\d+", t) and int(t) < len(names):
+        return [int(t)]
+    tok.i -= 1
+    raise tok.error(f"unknown {what} {t!r}; known: {' '.join(names[:20])}{' …' if len(names) > 20 else ''}")
+
+
+def _matrix_keyword(tok: _Tokens) -> str | None:
+    if tok.peek() in ("identity", "uniform") and not tok.at_entry_start():
+        return tok.next()
+    return None
+
+
+class _Parser:
+    def __init__(self, text: str, path: str | None):
+        self.tok = _Tokens(text, path)
+        self.discount: float | None = None
+        self.sign = 1.0
+        self.S: list[str] = []
+        self.A: list[str] = []
+        self.Z: list[str] = []
+        self.start_spec: tuple | None = None
+
+    def parse(self) -> FlatPomdp:
+        tok = self.tok
+        while tok.peek() is not None and tok.peek() not in ("T", "O", "R"):
+            self._preamble()
+        if self.discount is None:
+            raise tok.error("missing 'discount:' in the preamble")
+        for what, names in (("states", self.S), ("actions", self.A), ("observations", self.Z)):
+            if not names:
+                raise tok.error(f"missing '{what}:' in the preamble")
+        nS, nA, nZ = len(self.S), len(self.A), len(self.Z)
+        self.T = np.zeros((nA, nS, nS))
+        self.O = np.zeros((nA, nS, nZ))
+        self.T_line = np.zeros((nA, nS), dtype=np.int64)
+        self.O_line = np.zeros((nA, nS), dtype=np.int64)
+        self.R_sa = np.zeros((nA, nS))
+        self.R_full: np.ndarray | None = None
+        self.R_entries: list[tuple] = []
+        while tok.peek() is not None:
+            kind = tok.next()
+            if kind not in ("T", "O", "R") or tok.peek() != ":":
+                tok.i -= 1
+                raise tok.error(f"expected a T:, O: or R: entry but found {kind!r}")
+            tok.expect_colon()
+            {"T": self._t, "O": self._o, "R": self._r}[kind]()
+        self._check(self.T, self.T_line, "T", "start state")
+        self._check(self.O, self.O_line, "O", "end state")
+        reward = self._expected_reward()
+        return FlatPomdp(
+            tuple(self.S),
+            tuple(self.A),
+            tuple(self.Z),
+            self.T,
+            self.O,
+            self.sign * reward,
+            self.discount,
+            self._start(),
+            self.sign,
+        )
+
+    # -- preamble -------------------------------------------------------------------------
+    def _preamble(self) -> None:
+        tok = self.tok
+        line = tok.line()
+        kw = tok.next()
+        if kw == "discount":
+            tok.expect_colon()
+            self.discount = tok.number()
+            if not 0.0 < self.discount < 1.0:
+                raise tok.error(f"discount must be in (0, 1) for this solver, got {self.discount}", line)
+        elif kw == "values":
+            tok.expect_colon()
+            v = tok.next("reward or cost")
+            if v not in ("reward", "cost"):
+                raise tok.error(f"'values:' must be reward or cost, got {v!r}", line)
+            self.sign = 1.0 if v == "reward" else -1.0
+        elif kw in ("states", "actions", "observations"):
+            names = _names(tok, kw)
+            setattr(self, {"states": "S", "actions": "A", "observations": "Z"}[kw], names)
+        elif kw == "start":
+            mode = "dist"
+            if tok.peek() in ("include", "exclude"):
+                mode = tok.next()
+            tok.expect_colon()
+            vals = []
+            while not tok.at_entry_start():
+                vals.append((tok.next(), tok.line()))
+            if not vals:
+                raise tok.error("'start:' needs a distribution, 'uniform' or a state", line)
+            self.start_spec = (mode, vals, line)
+        else:
+            tok.i -= 1
+            raise tok.error(
+                f"unknown preamble item {kw!r} (expected discount, values, states, actions, observations or start)"
+            )
+
+    def _start(self) -> np.ndarray:
+        nS = len(self.S)
+        if self.start_spec is None:
+            return np.full(nS, 1.0 / nS)
+        mode, vals, line = self.start_spec
+        words = [v for v, _ in vals]
+
+        def index(w: str) -> int:
+            if w in self.S:
+                return self.S.index(w)
+            if re.fullmatch(r"\d+", w) and int(w) < nS:
+                return int(w)
+            raise ModelFileError(f"'start': unknown state {w!r}", self.tok.path, line)
+
+        if mode in ("include", "exclude"):
+            sel = np.zeros(nS, bool)
+            for w in words:
+                sel[index(w)] = True
+            if mode == "exclude":
+                sel = ~sel
+            if not sel.any():
+                raise ModelFileError("'start exclude:' leaves no state", self.tok.path, line)
+            return sel / sel.sum()
+        if words == ["uniform"]:
+            return np.full(nS, 1.0 / nS)
+        if len(words) == 1 and nS > 1:
+            p = np.zeros(nS)
+            p[index(words[0])] = 1.0
+            return p
+        if len(words) != nS:
+            raise ModelFileError(f"'start:' has {len(words)} values for {nS} states", self.tok.path, line)
+        try:
+            p = np.array([float(w) for w in words])
+        except ValueError:
+            raise ModelFileError("'start:' distribution holds a non-number", self.tok.path, line) from None
+        if np.any(p < 0) or abs(p.sum() - 1.0) > _SUM_TOL:
+            raise ModelFileError(
+                f"'start:' distribution must be >= 0 and sum to 1 (sums to {p.sum():.6g})", self.tok.path, line
+            )
+        return p / p.sum()
+
+    # -- entries --------------------------------------------------------------------------
+    def _t(self) -> None:
+        tok, nS = self.tok, len(self.S)
+        line = tok.line()
+        acts = _spec(tok, self.A, "action")
+        if tok.peek() == ":":
+            tok.expect_colon()
+            ss = _spec(tok, self.S, "state")
+            if tok.peek() == ":":
+                tok.expect_colon()
+                ee = _spec(tok, self.S, "state")
+                v = tok.number()
+                for a in acts:
+                    self.T[np.ix_([a], ss, ee)] = v
+                    self.T_line[a, ss] = line
+                return
+            kw = _matrix_keyword(tok)
+            if kw == "identity":
+                raise tok.error("'identity' is a matrix form; a T row needs numbers or 'uniform'", line)
+            row = np.full(nS, 1.0 / nS) if kw == "uniform" else tok.numbers(nS, "T row", line)
+            for a in acts:
+                self.T[a, ss] = row
+                self.T_line[a, ss] = line
+            return
+        kw = _matrix_keyword(tok)
+        mat = (
+            np.eye(nS)
+            if kw == "identity"
+            else np.full((nS, nS), 1.0 / nS)
+            if kw == "uniform"
+            else tok.numbers(nS * nS, "T matrix", line).reshape(nS, nS)
+        )
+        for a in acts:
+            self.T[a] = mat
+            self.T_line[a] = line
+
+    def _o(self) -> None:
+        tok, nS, nZ = self.tok, len(self.S), len(self.Z)
+        line = tok.line()
+        acts = _spec(tok, self.A, "action")
+        if tok.peek() == ":":
+            tok.expect_colon()
+            ee = _spec(tok, self.S, "state")
+            if tok.peek() == ":":
+                tok.expect_colon()
+                zz = _spec(tok, self.Z, "observation")
+                v = tok.number()
+                for a in acts:
+                    self.O[np.ix_([a], ee, zz)] = v
+                    self.O_line[a, ee] = line
+                return
+            kw = _matrix_keyword(tok)
+            if kw == "identity":
+                raise tok.error("'identity' is a matrix form; an O row needs numbers or 'uniform'", line)
+            row = np.full(nZ, 1.0 / nZ) if kw == "uniform" else tok.numbers(nZ, "O row", line)
+            for a in acts:
+                self.O[a, ee] = row
+                self.O_line[a, ee] = line
+            return
+        kw = _matrix_keyword(tok)
+        if kw == "identity" and nS != nZ:
+            raise tok.error("O 'identity' needs as many observations as states", line)
+        mat = (
+            np.eye(nS)
+            if kw == "identity"
+            else np.full((nS, nZ), 1.0 / nZ)
+            if kw == "uniform"
+            else tok.numbers(nS * nZ, "O matrix", line).reshape(nS, nZ)
+        )
+        for a in acts:
+            self.O[a] = mat
+            self.O_line[a] = line
+
+    def _r(self) -> None:
+        tok, nS, nZ = self.tok, len(self.S), len(self.Z)
+        line = tok.line()
+        acts = _spec(tok, self.A, "action")
+        tok.expect_colon()
+        ss = _spec(tok, self.S, "state")
+        if tok.peek() != ":":  # R: a : s  → matrix over (s', z)
+            vals = tok.numbers(nS * nZ, "R matrix", line).reshape(nS, nZ)
+            self._r_store(acts, ss, None, None, vals, line)
+            return
+        tok.expect_colon()
+        ee = _spec(tok, self.S, "state")
+        if tok.peek() != ":":  # R: a : s : s'  → row over z
+            vals = tok.numbers(nZ, "R row", line)
+            self._r_store(acts, ss, ee, None, vals[None, :], line)
+            return
+        tok.expect_colon()
+        zz = _spec(tok, self.Z, "observation")
+        v = tok.number()
+        self._r_store(acts, ss, ee, zz, np.array([[v]]), line)
+
+    def _r_store(self, acts, ss, ee, zz, vals, line) -> None:
+        nS, nZ = len(self.S), len(self.Z)
+        whole = (ee is None or len(ee) == nS) and (zz is None or len(zz) == nZ)
+        constant = np.all(vals == vals.flat[0])
+        if self.R_full is None and whole and constant:
+            for a in acts:
+                self.R_sa[a, ss] = vals.flat[0]
+            self.R_entries.append((acts, ss, ee, zz, vals))
+            return
+        if self.R_full is None:
+            if len(self.A) * nS * nS * nZ > _FULL_R_LIMIT:
+                raise ModelFileError(
+                    "R entries that depend on the end state or observation need a full "
+                    f"R(a, s, s', z) table, too large here ({len(self.A)}×{nS}×{nS}×{nZ})",
+                    self.tok.path,
+                    line,
+                )
+            self.R_full = np.zeros((len(self.A), nS, nS, nZ))
+            for entry in self.R_entries:
+                self._r_full(*entry)
+        self._r_full(acts, ss, ee, zz, vals)
+
+    def _r_full(self, acts, ss, ee, zz, vals) -> None:
+        nS, nZ = len(self.S), len(self.Z)
+        ee = list(range(nS)) if ee is None else ee
+        zz = list(range(nZ)) if zz is None else zz
+        block = np.broadcast_to(vals, (len(ee), len(zz))) if vals.shape != (len(ee), len(zz)) else vals
+        for a in acts:
+            for s in ss:
+                self.R_full[a, s][np.ix_(ee, zz)] = block
+
+    def _expected_reward(self) -> np.ndarray:
+        if self.R_full is None:
+            return self.R_sa.copy()
+        # R(s, a) = Σ_{s'} T(s'|s,a) Σ_z O(z|s',a) R(s,a,s',z)
+        return np.einsum("ase,aez,asez->as", self.T, self.O, self.R_full)
+
+    def _check(self, mat: np.ndarray, lines: np.ndarray, name: str, what: str) -> None:
+        sums = mat.sum(axis=2)
+        for a, s in zip(*np.nonzero(np.abs(sums - 1.0) > _SUM_TOL)):
+            a, s = int(a), int(s)
+            if lines[a, s] == 0:
+                raise ModelFileError(
+                    f"{name} for action {self.A[a]!r}, {what} {self.S[s]!r} is never given",
+                    self.tok.path,
+                    self.tok.toks[-1][1] if self.tok.toks else 1,
+                )
+            raise ModelFileError(
+                f"{name} for action {self.A[a]!r}, {what} {self.S[s]!r} sums to {sums[a, s]:.6g}, not 1",
+                self.tok.path,
+                int(lines[a, s]),
+            )
+        if np.any(mat < 0):
+            a, s, _ = (int(i[0]) for i in np.nonzero(mat < 0))
+            raise ModelFileError(
+                f"{name} has a negative probability (action {self.A[a]!r})", self.tok.path, int(lines[a, s])
+            )
+        mat /= mat.sum(axis=2, keepdims=True)
+
+
+def parse_pomdp(text: str, path: str | None = None) -> FlatPomdp:
+    """Parses the text of a ``.pomdp`` file. Raises ModelFileError with the line of the problem."""
+    return _Parser(text, path).parse()
+
+
+def read_pomdp(path: str | Path) -> FlatPomdp:
+    """Reads a ``.pomdp`` file.
+
+    Raises:
+        ModelFileError: The file is missing, unreadable or malformed (with the line number).
+    """
+    p = Path(path)
+    try:
+        text = p.read_text(encoding="utf-8", errors="replace")
+    except OSError as exc:
+        raise ModelFileError(f"cannot read the file: {exc.strerror or exc}", str(p)) from exc
+    return parse_pomdp(text, str(p))

@@ -1,0 +1,70 @@
+"""The simulated arm assembled for a scene: kinematics, pybullet world, IK, OMPL, adaptive radius."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from nvp.scene import Scene
+from planning.motion.arm_motion import ArmMotionPlanner, MotionPlanConfig
+from planning.motion.camera_motion import CameraMover, RadiusConfig
+from robot.description import RobotConfig
+from robot.ik import CameraIK, IKConfig
+from robot.kinematics import ArmKinematics
+from robot.obstacles import BoxObstacle, Mesh, scene_obstacles
+from robot.world import PyBulletWorld, WorldConfig
+
+# A collision-free arm configuration with the camera 0.5 m above the default object of
+# interest's position (0.55, -0.30, 0.72), looking down at the table (found with CameraIK
+# for the topmost planning viewpoint; the episodes' start pose).
+READY_Q = np.array([-0.99, -0.48, -1.36, -1.33, -1.03, -1.74, 2.54])
+
+
+@dataclass
+class ArmStack:
+    """Everything needed to move the wrist camera in a scene."""
+
+    kinematics: ArmKinematics
+    world: PyBulletWorld
+    ik: CameraIK
+    planner: ArmMotionPlanner
+    mover: CameraMover
+
+    perceived_bodies: list[int] = field(default_factory=list)
+
+    def set_perceived_obstacles(self, boxes: Sequence[BoxObstacle]) -> None:
+        """Replaces the obstacles the arm plans around by ``boxes`` (besides the table and the
+        scene objects given at construction), in both the pybullet world and the IK."""
+        for body in self.perceived_bodies:
+            self.world.remove_body(body)
+        self.perceived_bodies = [self.world.add_box(b.name, b.center, b.half_extents, b.rotation) for b in boxes]
+        base = [o for o in self.ik.obstacles if not o.name.startswith("perceived")]
+        bank = self.ik._bank
+        self.ik = CameraIK(self.kinematics, base + list(boxes), self.ik.config)
+        self.ik._bank = bank
+        self.mover.ik = self.ik
+
+    def close(self) -> None:
+        self.world.close()
+
+
+def build_arm_stack(
+    scene: Scene,
+    meshes: Mapping[str, Mesh] | None = None,
+    robot: RobotConfig | None = None,
+    ik: IKConfig | None = None,
+    motion: MotionPlanConfig | None = None,
+    radii: RadiusConfig | None = None,
+    world: WorldConfig | None = None,
+) -> ArmStack:
+    """Builds the arm stack; objects of the scene without a mesh in ``meshes`` are left out."""
+    robot = robot or RobotConfig()
+    meshes = dict(meshes or {})
+    kin = ArmKinematics(robot)
+    present = Scene(scene.table, tuple(o for o in scene.objects if o.name in meshes), scene.name)
+    w = PyBulletWorld(robot, present, meshes, world)
+    solver = CameraIK(kin, scene_obstacles(present, meshes), ik)
+    planner = ArmMotionPlanner(w, kin, motion)
+    return ArmStack(kin, w, solver, planner, CameraMover(solver, planner, radii))

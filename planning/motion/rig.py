@@ -1,0 +1,152 @@
+"""Camera rigs: how the episode loop moves the sensor and takes a capture.
+
+* :class:`FreeCameraRig` moves the camera exactly to a viewpoint, as the paper's simulation
+  did (no arm; every viewpoint reachable at the requested radius).
+* :class:`ArmRig` moves the wrist camera with an arm behind the
+  :class:`robot.arm_interface.ArmInterface` protocol (the simulated PR2 or a real arm on ROS 2):
+  IK + OMPL + adaptive radius through the planner's own model of the robot
+  (:class:`planning.motion.arm_stack.ArmStack`), the motion executed by the arm.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from nvp.geometry import look_at_transform
+from nvp.scene import Scene
+from planning.motion.arm_stack import ArmStack
+from robot.arm_interface import ArmInterface, Capture
+from robot.ik import camera_pose_for
+
+
+@dataclass(frozen=True)
+class RigMove:
+    """Outcome of a sensor motion.
+
+    Attributes:
+        success: the sensor is at the requested pose (or viewpoint, at ``radius``).
+        camera_pose: (4, 4) the sensor pose after the call.
+        radius: the viewsphere radius reached (NaN for look-at turns and failures).
+        joint_path_length: Σ‖Δq‖ of the executed arm motion, rad (0 without an arm).
+        reason: empty on success.
+    """
+
+    success: bool
+    camera_pose: np.ndarray
+    radius: float = float("nan")
+    joint_path_length: float = 0.0
+    reason: str = ""
+    radii_tried: tuple[float, ...] = field(default_factory=tuple)
+
+
+class FreeCameraRig:
+    """A free-flying depth camera rendering the true scene (the paper's simulation)."""
+
+    def __init__(self, scene: Scene, db, camera, rng: np.random.Generator, pose: np.ndarray):
+        self.scene, self.db, self.camera, self.rng = scene, db, camera, rng
+        self.pose = np.asarray(pose, dtype=float)
+        self._clock = 0.0
+
+    @property
+    def camera_pose(self) -> np.ndarray:
+        return self.pose.copy()
+
+    def move_to_viewpoint(self, center: np.ndarray, direction: np.ndarray, rho: float) -> RigMove:
+        self.pose = camera_pose_for(center, direction, rho)
+        return RigMove(True, self.pose.copy(), float(rho), radii_tried=(float(rho),))
+
+    def look_at(self, point: np.ndarray) -> RigMove:
+        self.pose = look_at_transform(self.pose[:3, 3], np.asarray(point, dtype=float))
+        return RigMove(True, self.pose.copy())
+
+    def perceive(self, grid) -> None:
+        """A free camera needs no obstacle model."""
+
+    def capture(self) -> Capture:
+        self._clock += 1.0
+        cloud = self.camera.render(self.scene, self.db, self.pose, self.rng)
+        return Capture(cloud.points_world, self.pose.copy(), self._clock, cloud.points_cam)
+
+
+class ArmRig:
+    """The wrist camera on an arm: plans with ``stack``, executes on ``arm``."""
+
+    def __init__(self, arm: ArmInterface, stack: ArmStack, rng: np.random.Generator | None = None):
+        self.arm, self.stack = arm, stack
+        self.rng = rng or np.random.default_rng(0)
+        self.stack.world.set_configuration(arm.configuration())
+
+    @property
+    def camera_pose(self) -> np.ndarray:
+        return self.stack.kinematics.camera_pose(self.arm.configuration())
+
+    def _execute(self, plan) -> tuple[bool, str]:
+        ok = self.arm.execute(plan.trajectory)
+        self.stack.world.set_configuration(self.arm.configuration())
+        return ok, "" if ok else "the arm did not complete the trajectory"
+
+    def move_to_viewpoint(self, center: np.ndarray, direction: np.ndarray, rho: float) -> RigMove:
+        q = self.arm.configuration()
+        move = self.stack.mover.move_camera_to(center, direction, q, rho=rho, execute=False, rng=self.rng)
+        tried = tuple(a.radius for a in move.attempts)
+        if not move.success:
+            return RigMove(False, self.camera_pose, reason=move.reason, radii_tried=tried)
+        ok, why = self._execute(move.plan)
+        return RigMove(
+            ok, self.camera_pose, move.radius if ok else float("nan"), move.plan.joint_path_length, why, tried
+        )
+
+    def look_at(self, point: np.ndarray) -> RigMove:
+        """Turns the camera in place (same position) to face ``point``."""
+        q = self.arm.configuration()
+        T = self.camera_pose
+        target = look_at_transform(T[:3, 3], np.asarray(point, dtype=float))
+        ik = self.stack.ik.solve(target, np.asarray(point, dtype=float), q_start=q, rng=self.rng)
+        if not ik.success:
+            return RigMove(False, T, reason=f"IK: {ik.reason}")
+        if self.stack.world.in_collision(ik.q):
+            self.stack.world.set_configuration(q)
+            return RigMove(False, T, reason="the turned pose is in collision")
+        plan = self.stack.planner.plan(q, ik.q)
+        if not plan.success:
+            return RigMove(False, T, reason=f"planning: {plan.reason}")
+        ok, why = self._execute(plan)
+        return RigMove(ok, self.camera_pose, joint_path_length=plan.joint_path_length, reason=why)
+
+    def capture(self) -> Capture:
+        return self.arm.capture()
+
+    def perceive(self, grid) -> None:
+        """Plans around the objects perceived so far (boxes around their accumulated points);
+        the IK's MuJoCo model is rebuilt only when an object appears or grows by > 2 cm."""
+        boxes = perceived_boxes(grid)
+        sig = [(b.name, b.center, b.half_extents) for b in boxes]
+        old = getattr(self, "_sig", None)
+        if (
+            old is not None
+            and len(old) == len(sig)
+            and all(
+                a[0] == b[0] and np.all(np.abs(a[1] - b[1]) < 0.02) and np.all(np.abs(a[2] - b[2]) < 0.02)
+                for a, b in zip(old, sig)
+            )
+        ):
+            return
+        self._sig = sig
+        self.stack.set_perceived_obstacles(boxes)
+
+
+def perceived_boxes(grid, inflate: float = 0.02, min_points: int = 30) -> list:
+    """Axis-aligned boxes (inflated) around every object the occupancy grid holds."""
+    from robot.obstacles import BoxObstacle
+
+    boxes = []
+    for oid in grid.object_ids():
+        pts = grid.object_points(oid)
+        if len(pts) < min_points:
+            continue
+        lo, hi = pts.min(axis=0) - inflate, pts.max(axis=0) + inflate
+        lo[2] = max(lo[2], grid.table.height + 0.005)  # the table slab is an obstacle of its own
+        boxes.append(BoxObstacle(f"perceived_{oid}", (lo + hi) / 2, (hi - lo) / 2, np.eye(3)))
+    return boxes

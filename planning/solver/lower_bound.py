@@ -1,0 +1,240 @@
+"""The lower bound of the point-based solver: continuation alpha vectors (reward convention).
+
+The bounds exploit the factoring of a :class:`~planning.model.pomdp.Momdp` by *continuation
+keys*: a key k = (a, x') is an action together with the observed state it leads to. The
+value of "take a in x, then act well" is R[x, a]·b + C_k(b), where the continuation
+
+    C_k(b) = γ Σ_z P(z | b, a) V(x', τ(b, a, z))
+
+does not depend on x. In the active-detection problem every viewpoint shares the same 42
+keys (a move's key is its destination), so one backup improves the bounds at *every*
+viewpoint at once.
+
+V_L(x, b) = max over actions of R[x, a]·b + max_{c ∈ Γ_k} c·b, each c the value of a
+conditional plan that starts with action a; terminal actions (decisions) contribute
+R[x, a]·b exactly, so the "decide now" vectors are the starting lower bound. Pruning keeps,
+per key, the vectors that are best at some sampled belief.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from planning.model.pomdp import Momdp
+
+_CHUNK = 4_000_000  # elements per temporary block
+
+
+class LowerBound:
+    """Continuation alpha vectors per key; V_L(x, b) = max_a R[x,a]·b + max_{c ∈ Γ_k(x,a)} c·b."""
+
+    def __init__(self, model: Momdp):
+        self.model = model
+        self.gamma = model.discount
+        k = model.n_keys
+        self._sets: list[np.ndarray] = [np.empty((0, model.n_y)) for _ in range(k)]
+        self._dirty = True
+        self._flat = np.empty((0, model.n_y))
+        self._starts = np.zeros(max(k, 1), dtype=np.int64)
+        init = self._initial_vectors()
+        self.init_vectors = init
+        same = all(v.shape == init[0].shape and np.array_equal(v, init[0]) for v in init)
+        self._init_shared = init[0] if same else None
+        uniform = bool(np.all(model.key_of == model.key_of[:1]) and np.all(model.available == model.available[:1]))
+        self._shared_keys = model.key_of[0].copy() if uniform else None
+        self._shared_avail = model.available[0].copy() if uniform else None
+        for key in range(k):
+            a, xn = int(model.key_action[key]), int(model.key_next[key])
+            # "take a, then follow a known plan of x' whatever is observed": c = γ T_a α.
+            vecs = self.gamma * np.array([_adjoint(model, a, v) for v in init[xn]])
+            self._sets[key] = _prune_pointwise(vecs)
+
+    # -- construction -------------------------------------------------------------------
+    def _initial_vectors(self) -> list[np.ndarray]:
+        """Per observed state, alpha vectors of plans known without search.
+
+        Terminal actions (exact: R[x, a]), "repeat a forever" for self-loop actions
+        ((I − γT_a)⁻¹ R[x, a]), and as a fallback the constant min-reward plan.
+        """
+        m = self.model
+        rmin, _ = m.reward_range()
+        floor = (min(rmin, 0.0) if m.terminal.any() else rmin) / (1.0 - self.gamma)
+        out = []
+        for x in range(m.n_x):
+            vecs = [m.reward[x, a] for a in np.flatnonzero(m.terminal[x])]
+            for a in np.flatnonzero(m.available[x] & (m.next_x[x] == x)):
+                if m.transition is None or m.static_actions[a]:
+                    vecs.append(m.reward[x, a] / (1.0 - self.gamma))
+                else:
+                    vecs.append(np.linalg.solve(np.eye(m.n_y) - self.gamma * m.transition[a], m.reward[x, a]))
+            if not vecs:
+                vecs.append(np.full(m.n_y, floor))
+            out.append(np.array(vecs))
+        return out
+
+    # -- storage ------------------------------------------------------------------------
+    def _flatten(self) -> None:
+        if self._dirty:
+            sizes = np.array([len(s) for s in self._sets], dtype=np.int64)
+            self._starts = np.concatenate([[0], np.cumsum(sizes)[:-1]]) if len(sizes) else np.zeros(1, np.int64)
+            self._flat = np.concatenate(self._sets) if self._sets else np.empty((0, self.model.n_y))
+            self._flat32 = self._flat.astype(np.float32)
+            self._sets32 = [s.astype(np.float32) for s in self._sets]
+            self._dirty = False
+
+    @property
+    def n_vectors(self) -> int:
+        return int(sum(len(s) for s in self._sets))
+
+    def vectors(self) -> tuple[np.ndarray, np.ndarray]:
+        """All continuation vectors (N, Y) and their keys (N,)."""
+        self._flatten()
+        keys = np.repeat(np.arange(len(self._sets)), [len(s) for s in self._sets])
+        return self._flat, keys
+
+    def add(self, key: int, vector: np.ndarray) -> None:
+        self._sets[key] = np.vstack([self._sets[key], vector[None, :]])
+        self._dirty = True
+
+    # -- evaluation -----------------------------------------------------------------------
+    def continuation(self, beliefs: np.ndarray, exact: bool = True) -> np.ndarray:
+        """max_{c ∈ Γ_k} c·b for every belief and key: (N, K) (beliefs may be unnormalised).
+
+        ``exact=False`` computes in float32 — for choosing vectors only (values are recomputed
+        exactly from the chosen vectors, so a near-tie resolved wrongly only loosens the bound).
+        """
+        self._flatten()
+        if not len(self._sets):
+            return np.zeros((len(beliefs), 0))
+        if exact:
+            return np.maximum.reduceat(beliefs @ self._flat.T, self._starts, axis=1)
+        scores = beliefs.astype(np.float32) @ self._flat32.T
+        return np.maximum.reduceat(scores, self._starts, axis=1).astype(np.float64)
+
+    def best_vector(self, key: int, beliefs: np.ndarray) -> np.ndarray:
+        """The maximising continuation vector of key k at each belief: (N, Y) (chosen in float32)."""
+        self._flatten()
+        return self._sets[key][np.argmax(beliefs.astype(np.float32) @ self._sets32[key].T, axis=1)]
+
+    def action_values(self, xs: np.ndarray, beliefs: np.ndarray, cont: np.ndarray | None = None) -> np.ndarray:
+        """Q_L(x, b, a) for beliefs at observed states xs: (N, A), −inf where not available."""
+        m = self.model
+        xs = np.asarray(xs, dtype=np.int64)
+        cont = self.continuation(beliefs) if cont is None else cont
+        q = np.empty((len(beliefs), m.n_a))
+        for x, sel in _groups(xs):
+            q[sel] = beliefs[sel] @ m.reward[x].T
+        if not cont.shape[1]:
+            pass
+        elif self._shared_keys is not None:  # every observed state has the same keys and actions
+            cols = np.flatnonzero(self._shared_keys >= 0)
+            q[:, cols] += cont[:, self._shared_keys[cols]]
+        else:
+            keys = m.key_of[xs]
+            q += np.where(keys >= 0, np.take_along_axis(cont, np.maximum(keys, 0), axis=1), 0.0)
+        if self._shared_avail is not None:
+            q[:, ~self._shared_avail] = -np.inf
+        else:
+            q[~m.available[xs]] = -np.inf
+        return q
+
+    def values(self, xs: np.ndarray, beliefs: np.ndarray) -> np.ndarray:
+        """V_L at beliefs (N, Y) (unnormalised allowed: the value scales) at observed states xs (N,)."""
+        return self.action_values(xs, beliefs).max(axis=1)
+
+    def argmax_alpha(self, xs: np.ndarray, beliefs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The best alpha vector of Γ_x at each belief: (approximate values, (N, Y) exact vectors)."""
+        m = self.model
+        cont = self.continuation(beliefs, exact=False)
+        q = self.action_values(xs, beliefs, cont)
+        best = np.argmax(q, axis=1)
+        alphas = m.reward[xs, best].copy()
+        keys = m.key_of[xs, best]
+        for k in np.unique(keys[keys >= 0]):
+            sel = np.flatnonzero(keys == k)
+            alphas[sel] += self.best_vector(int(k), beliefs[sel])
+        return q[np.arange(len(best)), best], alphas
+
+    def cheap_alpha(self, xs: np.ndarray, beliefs: np.ndarray) -> np.ndarray:
+        """The best of the initial (search-free) vectors of each x at each belief: (N, Y)."""
+        if self._init_shared is not None:
+            vecs = self._init_shared
+            return vecs[np.argmax(beliefs @ vecs.T, axis=1)]
+        out = np.empty((len(beliefs), self.model.n_y))
+        for x, sel in _groups(xs):
+            vecs = self.init_vectors[int(x)]
+            out[sel] = vecs[np.argmax(beliefs[sel] @ vecs.T, axis=1)]
+        return out
+
+    # -- pruning --------------------------------------------------------------------------
+    def relevant_keys(self, beliefs: np.ndarray, margin: float = 1e-3) -> np.ndarray:
+        """(N, K) bool: keys whose action is (nearly) best at the belief in *some* observed state.
+
+        A key k = (a, x') can only matter at belief b if, for some observed state x with an action
+        of that key, R[x, a]·b + C_k(b) is within ``margin``·(1 + |V_L(x, b)|) of V_L(x, b).
+        """
+        m = self.model
+        cont = self.continuation(beliefs)  # (N, K)
+        out = np.zeros(cont.shape, dtype=bool)
+        for x in range(m.n_x):
+            q = self.action_values(np.full(len(beliefs), x), beliefs, cont)  # (N, A)
+            best = q.max(axis=1, keepdims=True)
+            near = q >= best - margin * (1.0 + np.abs(best))
+            keys = m.key_of[x]
+            for a in np.flatnonzero(keys >= 0):
+                out[:, keys[a]] |= near[:, a]
+        return out
+
+    def prune(self, beliefs: np.ndarray, relevant: np.ndarray | None = None) -> int:
+        """Keeps, per key, the vectors that are best at one of ``beliefs`` (N, Y) — only counting the
+        beliefs where the key is relevant (``relevant`` (N, K) bool, default all). Returns how many went.
+
+        Keys no belief needs keep their single best vector at the first belief.
+        """
+        if len(beliefs) == 0:
+            return 0
+        removed = 0
+        for k, s in enumerate(self._sets):
+            if len(s) <= 1:
+                continue
+            rows = np.flatnonzero(relevant[:, k]) if relevant is not None else np.arange(len(beliefs))
+            if rows.size == 0:
+                rows = np.array([0])
+            keep = np.zeros(len(s), dtype=bool)
+            step = max(1, _CHUNK // len(s))
+            for lo in range(0, len(rows), step):
+                keep[np.argmax(beliefs[rows[lo : lo + step]] @ s.T, axis=1)] = True
+            removed += int((~keep).sum())
+            self._sets[k] = s[keep]
+        self._dirty = True
+        return removed
+
+
+def _groups(xs: np.ndarray):
+    """(value, indices) for each distinct value of xs, in order of first appearance of runs."""
+    xs = np.asarray(xs)
+    if len(xs) and np.all(xs == xs[0]):
+        yield int(xs[0]), slice(None)
+        return
+    order = np.argsort(xs, kind="stable")
+    vals, starts = np.unique(xs[order], return_index=True)
+    ends = np.append(starts[1:], len(xs))
+    for v, a, b in zip(vals, starts, ends):
+        yield int(v), order[a:b]
+
+
+def _adjoint(model: Momdp, a: int, v: np.ndarray) -> np.ndarray:
+    """Σ_{y'} T_a(y, y') v(y'): the expectation of v after the hidden transition, (Y,)."""
+    if model.transition is None or model.static_actions[a]:
+        return np.array(v, dtype=float)
+    return model.transition[a] @ v
+
+
+def _prune_pointwise(vecs: np.ndarray) -> np.ndarray:
+    """Drops vectors that another one dominates (≤ everywhere)."""
+    keep = []
+    for i, v in enumerate(vecs):
+        dominated = any(np.all(vecs[j] >= v) and (np.any(vecs[j] > v) or j < i) for j in range(len(vecs)) if j != i)
+        if not dominated:
+            keep.append(i)
+    return vecs[keep]

@@ -1,0 +1,248 @@
+"""The upper bound of the point-based solver: FIB and a sawtooth over belief points.
+
+Per observed state x (reward convention):
+
+* the fast informed bound FIB_x(b) = max_a Q_FIB(x, a)·b (Hauskrecht 2000; for a static
+  hidden state it is QMDP — in the active-detection problem "decide now, or pay one move
+  and then know everything");
+* a sawtooth over points (b_i, v_i(x)) with v_i(x) ≥ V(x, b_i). Writing b = φ b_i + (1−φ) r
+  with φ = φ_i(b) = min_{y: b_i(y)>0} b(y)/b_i(y), convexity gives
+
+      V(x, b) ≤ φ v_i(x) + (1−φ) U(x, r),
+
+  and the residual bound U(x, r) is taken as the better of the corner interpolation (HSVI2's
+  sawtooth) and FIB itself (tighter when the corners are far too optimistic, as here).
+
+The points are shared by all observed states: a backup adds its belief once with one value per
+observed state it improved, so φ is computed once for every state. FIB vectors proportional to
+the all-ones vector (moves, whose reward does not depend on the hidden state) are kept as one
+constant per state; the others are shared rows with a membership mask.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from planning.model.pomdp import Momdp
+
+_CHUNK = 3_000_000  # elements per temporary block
+_SMALL = 20_000  # beliefs × points × Y below which every point is evaluated exactly
+_BIG = 1e300  # finite stand-in for "no value" (0·_BIG = 0, never NaN)
+
+
+class UpperBound:
+    """V_U(x, b) = min(FIB_x(b), corner interpolation, sawtooth points)."""
+
+    def __init__(self, model: Momdp, fib_tol: float = 1e-7, fib_max_iter: int = 20000):
+        self.model = model
+        self.q_fib = fast_informed_bound(model, fib_tol, fib_max_iter)  # (X, A, Y)
+        q = np.where(model.available[:, :, None], self.q_fib, -np.inf)
+        self.corners = q.max(axis=1)  # (X, Y)
+        self._const, self._rows, self._member = _split_fib(q, model.available)
+        ny, nx = model.n_y, model.n_x
+        self._n = 0
+        cap = 64
+        self._points = np.empty((cap, ny))
+        self._vals = np.empty((cap, nx))
+        self._gains = np.empty((cap, nx))
+        self._qrows = np.empty((cap, len(self._rows)))  # rows·b_i
+        self._inv32 = np.empty((ny, cap), dtype=np.float32)  # 1/b_i(y), +inf where b_i(y) = 0
+
+    @property
+    def n_points(self) -> int:
+        """Number of (belief, observed state) pairs in the sawtooth."""
+        return int((self._gains[: self._n] < 0).sum())
+
+    def fib(self, xs: np.ndarray, beliefs: np.ndarray) -> np.ndarray:
+        """FIB_x(b) at normalised beliefs (N, Y): (N,)."""
+        b = np.atleast_2d(beliefs)
+        xs = np.broadcast_to(np.asarray(xs, dtype=np.int64), (len(b),))
+        out = self._const[xs].copy()
+        if len(self._rows):
+            qb = np.where(self._member[xs], b @ self._rows.T, -_BIG)
+            out = np.maximum(out, qb.max(axis=1))
+        return np.minimum(out, np.einsum("ny,ny->n", b, self.corners[xs]))
+
+    def _phi(self, b32: np.ndarray, lo: int, hi: int) -> np.ndarray:
+        """φ_i(b) for beliefs (N, Y) float32 and points lo…hi: (N, c) float64, never above the exact φ.
+
+        Computed in float32 one component at a time (fast, little memory), then shrunk by 1e-6
+        relative — more than float32 rounding — so every φ used is ≤ the exact ratio, which keeps
+        the bound valid (any φ' ∈ [0, φ_i(b)] gives a valid sawtooth value).
+        """
+        inv = self._inv32[:, lo:hi]  # (Y, c), +inf where b_i(y) = 0
+        phi = np.full((len(b32), hi - lo), np.inf, dtype=np.float32)
+        tmp = np.empty_like(phi)
+        with np.errstate(invalid="ignore"):
+            for y in range(b32.shape[1]):
+                np.multiply.outer(b32[:, y], inv[y], out=tmp)  # 0·inf = nan is skipped by fmin
+                np.fmin(phi, tmp, out=phi)
+        out = phi.astype(np.float64)
+        out *= 1.0 - 1e-6
+        return np.clip(out, 0.0, 1.0, out=out)
+
+    def values(self, xs: np.ndarray, beliefs: np.ndarray, top_k: int = 1) -> np.ndarray:
+        """V_U(x, b) for normalised beliefs (N, Y) at observed states xs (N,): (N,).
+
+        All points are screened with conservative float32 ratios; the ``top_k`` best of each
+        belief are then evaluated exactly, with the FIB-residual refinement (a min over fewer
+        valid bounds is still a valid bound).
+        """
+        b = np.atleast_2d(beliefs)
+        xs = np.broadcast_to(np.asarray(xs, dtype=np.int64), (len(b),))
+        base = np.einsum("ny,ny->n", b, self.corners[xs])
+        const = self._const[xs]
+        nf = len(self._rows)
+        qb = np.where(self._member[xs], b @ self._rows.T, -_BIG) if nf else np.zeros((len(b), 0))
+        out = np.minimum(base, np.maximum(const, qb.max(axis=1)) if nf else const)
+        n_p = self._n
+        if not n_p:
+            return out
+        small = len(b) * n_p * self.model.n_y <= _SMALL
+        b32 = None if small else b.astype(np.float32)
+        step = n_p if small else max(1, _CHUNK // max(1, len(b)))
+        for lo in range(0, n_p, step):
+            hi = min(n_p, lo + step)
+            if small:  # few points: evaluate every one exactly
+                idx = np.broadcast_to(np.arange(hi - lo), (len(b), hi - lo))
+            else:
+                saw = self._phi(b32, lo, hi) * self._gains[lo:hi][:, xs].T
+                saw += base[:, None]
+                k = min(top_k, hi - lo)
+                idx = np.argmin(saw, axis=1)[:, None] if k == 1 else np.argpartition(saw, k - 1, axis=1)[:, :k]
+            # Exact ratios (float64) for the k best candidates: precise values at and near points.
+            pk = self._points[lo:hi][idx]  # (N, k, Y)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                ratio = np.where(pk > 0, b[:, None, :] / pk, np.inf)
+            ph = np.clip(ratio.min(axis=2), 0.0, 1.0)  # (N, k)
+            exact = base[:, None] + ph * self._gains[lo:hi][idx, xs[:, None]]
+            out = np.minimum(out, exact.min(axis=1))
+            resid = (1.0 - ph) * const[:, None]
+            if nf:
+                qr = self._qrows[lo:hi][idx]  # (N, k, F)
+                resid = np.maximum(resid, (qb[:, None, :] - ph[:, :, None] * qr).max(axis=2))
+            enh = ph * self._vals[lo:hi][idx, xs[:, None]] + resid
+            out = np.minimum(out, enh.min(axis=1))
+        return out
+
+    def add(self, belief: np.ndarray, values: np.ndarray) -> None:
+        """Adds belief b with V_U(x, b) ≤ values[x] (nan: no value for x); a corner updates in place."""
+        b = np.asarray(belief, dtype=float)
+        v = np.where(np.isfinite(values), values, _BIG)
+        top = int(np.argmax(b))
+        if b[top] >= 1.0 - 1e-12:
+            self.corners[:, top] = np.minimum(self.corners[:, top], v)
+            if self._n:
+                pts = self._points[: self._n]
+                self._gains[: self._n] = np.minimum(self._vals[: self._n] - pts @ self.corners.T, 0.0)
+            return
+        if self._n == len(self._points):
+            self._points, self._vals, self._gains, self._qrows = (
+                np.vstack([a, np.empty_like(a)]) for a in (self._points, self._vals, self._gains, self._qrows)
+            )
+            self._inv32 = np.hstack([self._inv32, np.empty_like(self._inv32)])
+        i = self._n
+        pos = b > 0
+        self._points[i] = b
+        with np.errstate(divide="ignore"):
+            self._inv32[:, i] = np.where(pos, 1.0 / np.where(pos, b, 1.0), np.inf).astype(np.float32)
+        self._vals[i] = v
+        self._gains[i] = np.minimum(v - self.corners @ b, 0.0)
+        self._qrows[i] = self._rows @ b
+        self._n += 1
+
+    def prune(self, keep: np.ndarray | None = None) -> int:
+        """Drops points that the newer points already bound as well (at their own belief).
+
+        Args:
+            keep: (n_points,) bool of points never to drop (e.g. the roots'), optional.
+
+        Returns:
+            How many points were dropped. Any subset of points is still a valid upper bound.
+        """
+        n = self._n
+        if n < 2:
+            return 0
+        drop = np.zeros(n, dtype=bool)
+        pts = self._points[:n]
+        pts32 = pts.astype(np.float32)
+        step = max(1, _CHUNK // max(1, n * self.model.n_x))
+        for lo in range(0, n, step):
+            hi = min(n, lo + step)
+            phi = self._phi(pts32[lo:hi], 0, n)  # (c, n)
+            phi[np.arange(n)[None, :] <= np.arange(lo, hi)[:, None]] = 0.0  # only newer points count
+            base = pts[lo:hi] @ self.corners.T  # (c, X)
+            # best value each point's belief gets from newer points, per observed state: (c, X)
+            others = (base[:, None, :] + phi[:, :, None] * self._gains[None, :n]).min(axis=1)
+            mine = self._vals[lo:hi]
+            drop[lo:hi] = np.all((others <= mine + 1e-12 * (1.0 + np.abs(mine))) | (mine >= _BIG / 2), axis=1)
+        if keep is not None:
+            drop &= ~np.asarray(keep, dtype=bool)[:n]
+        kept = np.flatnonzero(~drop)
+        for name in ("_points", "_vals", "_gains", "_qrows"):
+            arr = getattr(self, name)
+            arr[: len(kept)] = arr[kept]
+        self._inv32[:, : len(kept)] = self._inv32[:, kept]
+        self._n = len(kept)
+        return int(drop.sum())
+
+    @property
+    def points(self) -> np.ndarray:
+        """(n, Y) belief points of the sawtooth."""
+        return self._points[: self._n]
+
+
+def _split_fib(q: np.ndarray, available: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """FIB vectors → per-state best constant (X,), distinct non-constant rows (F, Y), membership (X, F)."""
+    nx, _, ny = q.shape
+    const = np.full(nx, -_BIG)
+    rows: dict[tuple, int] = {}
+    member: list[list[int]] = [[] for _ in range(nx)]
+    for x in range(nx):
+        for a in np.flatnonzero(available[x]):
+            v = q[x, a]
+            if np.ptp(v) <= 1e-12 * (1.0 + abs(v[0])):
+                const[x] = max(const[x], float(v[0]))
+            else:
+                key = tuple(np.round(v, 10))
+                member[x].append(rows.setdefault(key, len(rows)))
+    mat = np.array(list(rows.keys()), dtype=float).reshape(len(rows), ny)
+    mem = np.zeros((nx, len(rows)), dtype=bool)
+    for x, idx in enumerate(member):
+        mem[x, idx] = True
+    return const, mat, mem
+
+
+def fast_informed_bound(model: Momdp, tol: float = 1e-7, max_iter: int = 20000) -> np.ndarray:
+    """The fast informed bound Q_FIB(x, a, y), (X, A, Y) float64.
+
+    Q(x,a,y) = R[x,a,y] + γ Σ_z max_{a'} Σ_{y'} T_a(y,y') O_a(y',z) Q(x',a',y') for non-terminal
+    actions, R for terminal ones. For a static hidden state it is QMDP: R + γ max_{a'} Q(x', a', y).
+    Iterated from a valid upper bound and kept monotone, so even an early stop is an upper bound.
+    """
+    m = model
+    g = m.discount
+    _, rmax = m.reward_range()
+    vmax = max(rmax, 0.0) / (1.0 - g) if m.terminal.any() else rmax / (1.0 - g)
+    nonterm = m.available & (m.next_x >= 0)
+    q = np.where(nonterm[:, :, None], vmax, m.reward)
+    nxt = np.maximum(m.next_x, 0)
+    dynamic = [a for a in range(m.n_a) if m.transition is not None and not m.static_actions[a]]
+    mats = {a: m.transition[a][:, :, None] * m.observation[a][None, :, :] for a in dynamic}  # (Y, Y', Z)
+    scale = max(1.0, abs(vmax), float(np.abs(m.reward[m.available]).max()))
+    for _ in range(max_iter):
+        qa = np.where(m.available[:, :, None], q, -np.inf)
+        v = qa.max(axis=1)  # (X, Y)
+        new = m.reward + g * v[nxt]  # static actions
+        for a in dynamic:
+            for x in np.flatnonzero(nonterm[:, a]):
+                qn = qa[nxt[x, a]][m.available[nxt[x, a]]]  # (A', Y')
+                inner = np.einsum("ijz,bj->izb", mats[a], qn)  # (Y, Z, A')
+                new[x, a] = m.reward[x, a] + g * inner.max(axis=2).sum(axis=1)
+        new = np.where(nonterm[:, :, None], new, m.reward)
+        new = np.minimum(new, q)  # monotone from above
+        delta = float(np.abs(new - q)[m.available].max())
+        q = new
+        if delta <= tol * scale:
+            break
+    return q

@@ -1,0 +1,135 @@
+"""The paper's simulation study (Table I): static, random walk, greedy MI and NVP compared.
+
+70 scenes by default: the object of interest in the middle of the table, 10 scenes for each
+of its 6 yaw hypotheses and 10 with a non-interest object instead (H(c∅)), 2–4 occluders
+around; 50 repetitions per scene from different start viewpoints (the same starts and sensor
+noise for every method: a paired comparison); every observation a rendered noisy cloud
+through the VP-Tree. Default: a free camera placed exactly at viewpoints (the paper's
+simulation); ``robot=True`` moves the simulated PR2 (IK + OMPL + adaptive radius).
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+from functools import lru_cache
+
+import numpy as np
+
+from nvp.defaults import WORKING_RADIUS
+from nvp.sweep import Task
+
+METHODS = ("static", "random", "gmi", "nvp")
+
+
+@dataclass(frozen=True)
+class StudyConfig:
+    """Sizes and settings of a single-object study (simulation or orientation)."""
+
+    scenes_per_hypothesis: int = 10
+    reps: int = 50
+    methods: tuple[str, ...] = METHODS
+    robot: bool = False
+    rho: float = WORKING_RADIUS
+    seed: int = 0
+    quick: bool = False
+    objects: str | None = None
+    interest: str = "handlebottle"
+
+
+def study_tasks(cfg: StudyConfig, n_scenes: int) -> list[Task]:
+    """One task per (scene, repetition, method), keyed so a resumed sweep can skip it."""
+    base = asdict(cfg)
+    base["methods"] = list(cfg.methods)
+    return [
+        Task(f"{s:03d}-{r:02d}-{m}", {**base, "scene": s, "rep": r, "method": m})
+        for s in range(n_scenes)
+        for r in range(cfg.reps)
+        for m in cfg.methods
+    ]
+
+
+@lru_cache(maxsize=2)
+def _context(objects: str | None, interest: str, quick: bool, seed: int, per_hyp: int, n_roll: int = 1):
+    """Per-process models and scenes (loaded from the cache the driver filled)."""
+    from planning.episode.detection_stack import database_and_config, load_detection_stack
+
+    db, config = database_and_config(objects, interest, quick, n_roll)
+    from planning.episode.scenes import simulation_scenes
+
+    stack = load_detection_stack(db, config, progress=False)
+    stack.ensure_solved()
+    scenes = simulation_scenes(db, n_yaws=config.n_yaw, per_hypothesis=per_hyp, seed=seed)
+    return db, stack, scenes
+
+
+def episode_rng(seed: int, scene: int, rep: int) -> np.random.Generator:
+    return np.random.default_rng([seed, scene, rep])
+
+
+def make_single_rig(stack, scene, rng, robot: bool, rho: float):
+    """A free camera or the simulated PR2 for one scene; returns (rig, closer)."""
+    from perception.camera import DepthCamera
+    from planning.motion.arm_stack import READY_Q, build_arm_stack
+    from planning.motion.camera_motion import RadiusConfig
+    from planning.motion.rig import ArmRig, FreeCameraRig
+    from planning.motion.sim_arm import SimulatedArm
+    from robot.kinematics import ArmKinematics
+
+    camera = DepthCamera(stack.config.perception.camera)
+    if not robot:
+        return FreeCameraRig(scene, stack.db, camera, rng, ArmKinematics().camera_pose(READY_Q)), lambda: None
+    arm = SimulatedArm(scene, stack.db, camera, rng, READY_Q)
+    meshes = {o.name: stack.db.mesh(o.name) for o in scene.objects}
+    planner = build_arm_stack(scene, meshes, radii=RadiusConfig(rho=rho))
+    rig = ArmRig(arm, planner, rng)
+
+    def close():
+        arm.close()
+        planner.close()
+
+    return rig, close
+
+
+def simulation_worker(payload: dict) -> dict:
+    """Runs one (scene, repetition, method) of the simulation study."""
+    from planning.episode.single_object import run_single_object
+    from planning.studies.report import true_index
+
+    db, stack, scenes = _context(
+        payload["objects"], payload["interest"], payload["quick"], payload["seed"], payload["scenes_per_hypothesis"]
+    )
+    sim = scenes[payload["scene"]]
+    rng = episode_rng(payload["seed"], payload["scene"], payload["rep"])
+    start = int(rng.integers(len(stack.directions)))
+    rig, close = make_single_rig(stack, sim.scene, rng, payload["robot"], payload["rho"])
+    try:
+        res = run_single_object(
+            rig,
+            stack,
+            sim.scene.table,
+            sim.scene.objects[0].position,
+            start,
+            stack.policy(payload["method"]),
+            rng,
+            payload["rho"],
+        )
+    finally:
+        close()
+    t = true_index(stack, sim.true_class, sim.true_yaw_index)
+    dc = float(stack.problem.decision_cost[res.decided, t])
+    g0 = float(stack.problem.g0)
+    return {
+        "scene": payload["scene"],
+        "rep": payload["rep"],
+        "method": payload["method"],
+        "true": t,
+        "decided": res.decided,
+        "measurements": res.measurements,
+        "movement": res.movement,
+        "decision_cost": dc,
+        "total_cost": g0 * res.measurements + res.movement + dc,
+        "unreachable": len(res.unreachable),
+        "joint_path_length": res.joint_path_length,
+        "forced": res.forced,
+        "wall_s": res.wall_s,
+    }

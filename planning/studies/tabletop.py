@@ -1,0 +1,128 @@
+"""The paper's real-world protocol in simulation (Table II): cluttered tables, the full Algorithm 1.
+
+12 table set-ups, each with 2 instances of the object of interest (random yaw) and 8–10 other
+objects; 10 repetitions per set-up (different sensor noise and policy randomness); the
+simulated PR2 explores the table and decides every object it sees with NVP. Per object the
+paper's costs; the table gives, per true hypothesis, the predicted %, measurements,
+movement, decision and total cost.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+from functools import lru_cache
+
+import numpy as np
+
+from nvp.defaults import WORKING_RADIUS
+from nvp.sweep import Task
+
+
+@dataclass(frozen=True)
+class TabletopConfig:
+    setups: int = 12
+    reps: int = 10
+    method: str = "nvp"
+    rho: float = WORKING_RADIUS
+    seed: int = 0
+    quick: bool = False
+    objects: str | None = None
+    interest: str = "handlebottle"
+    free_camera: bool = False
+
+
+def tabletop_tasks(cfg: TabletopConfig) -> list[Task]:
+    base = asdict(cfg)
+    return [
+        Task(f"{s:02d}-{r:02d}", {**base, "setup": s, "rep": r}) for s in range(cfg.setups) for r in range(cfg.reps)
+    ]
+
+
+@lru_cache(maxsize=2)
+def _context(objects, interest, quick, seed, setups):
+    from planning.episode.detection_stack import database_and_config, load_detection_stack
+    from planning.episode.scenes import tabletop_scenes
+
+    db, config = database_and_config(objects, interest, quick)
+    stack = load_detection_stack(db, config, progress=False)
+    stack.ensure_solved()
+    return db, stack, tabletop_scenes(db, n_setups=setups, seed=seed)
+
+
+def tabletop_worker(payload: dict) -> dict:
+    """One set-up, one repetition of the whole Algorithm 1."""
+    from planning.episode.episode import EpisodeConfig
+    from planning.episode.run import SimulationSetup, simulate_episode
+    from planning.motion.camera_motion import RadiusConfig
+
+    db, stack, scenes = _context(
+        payload["objects"], payload["interest"], payload["quick"], payload["seed"], payload["setups"]
+    )
+    scene = scenes[payload["setup"]]
+    setup = SimulationSetup(use_arm=not payload["free_camera"], radii=RadiusConfig(rho=payload["rho"]))
+    results, _ = simulate_episode(
+        scene,
+        stack,
+        EpisodeConfig(policy=payload["method"], rho=payload["rho"]),
+        setup,
+        seed=int(np.random.default_rng([payload["seed"], payload["setup"], payload["rep"]]).integers(2**31)),
+    )
+    objects = [
+        {k: o[k] for k in ("id", "decided_index", "measurements", "movement", "decision_cost", "total_cost")}
+        | {
+            "true": o["truth"]["index"] if o["truth"] else None,
+            "true_name": o["truth"]["name"] if o["truth"] else None,
+            "orientation_error_deg": o.get("orientation_error_deg"),
+        }
+        for o in results["objects"]
+    ]
+    return {
+        "setup": payload["setup"],
+        "rep": payload["rep"],
+        "objects": objects,
+        "missed": results["missed"],
+        "summary": results["summary"],
+        "totals": results["totals"],
+    }
+
+
+def aggregate_tabletop(records: list[dict], stack) -> dict:
+    """Table II: per true hypothesis over every object seen (objects with no truth match are
+    listed apart), plus the objects of interest never seen."""
+    from planning.studies.report import aggregate
+
+    per_object = []
+    unmatched = 0
+    for rec in records:
+        for o in rec["objects"]:
+            if o["true"] is None or o["decided_index"] is None:
+                unmatched += 1
+                continue
+            per_object.append(
+                {
+                    "method": "nvp",
+                    "true": o["true"],
+                    "decided": o["decided_index"],
+                    "measurements": o["measurements"],
+                    "movement": o["movement"],
+                    "decision_cost": o["decision_cost"],
+                    "total_cost": o["total_cost"],
+                    "orientation_error_deg": o.get("orientation_error_deg"),
+                }
+            )
+    agg = aggregate(per_object, stack.hypotheses.labels, ["nvp"])
+    hyps = stack.hypotheses
+    tp = [r for r in per_object if not hyps[r["true"]].is_null]
+    tn = [r for r in per_object if hyps[r["true"]].is_null]
+    missed = [m for rec in records for m in rec["missed"]]
+    agg["true_positive_percent"] = 100.0 * np.mean([r["decided"] == r["true"] for r in tp]) if tp else None
+    agg["class_detected_percent"] = 100.0 * np.mean([not hyps[r["decided"]].is_null for r in tp]) if tp else None
+    agg["true_negative_percent"] = 100.0 * np.mean([hyps[r["decided"]].is_null for r in tn]) if tn else None
+    agg["objects_evaluated"] = len(per_object)
+    agg["objects_without_truth_match"] = unmatched
+    agg["missed_objects"] = len(missed)
+    agg["missed_objects_of_interest"] = sum(bool(m["interest"]) for m in missed)
+    agg["episodes"] = len(records)
+    agg["mean_episode_wall_s"] = float(np.mean([r["summary"]["wall_s"] for r in records]))
+    agg["mean_explored_fraction"] = float(np.mean([r["summary"]["explored_fraction"] for r in records]))
+    return agg
