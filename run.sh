@@ -2,7 +2,8 @@
 # nvp developer entry point: set-up (idempotent) and the project's jobs.
 #
 #   ./run.sh demo [ARGS]   set up, then run the main job (a simulated PR2 episode)
-#   ./run.sh test [ARGS]   set up, then run the whole test suite (ARGS go to pytest)
+#   ./run.sh test [ARGS]   set up, check (ruff lint + format, import contracts, types), then run
+#                          the whole test suite (ARGS go to pytest)
 #   ./run.sh bench         set up, then run the benchmarks into docs/benchmarks.md
 #   ./run.sh setup         only set up
 #
@@ -71,11 +72,26 @@ setup() {
   fi
 }
 
+# The house's contracts, checked rather than promised (configuration in pyproject.toml):
+# ruff (lint and format) over the whole tree, import-linter's layer / independence / acyclic
+# contracts, and mypy over the package (strict on nvp, planning.model, .solver, .formats).
+checks() {
+  local failed=0
+  say "checks: ruff, ruff format, import contracts, mypy"
+  "$VENV/bin/ruff" check --quiet . || { say "ruff found problems (fix them, or 'ruff check --fix .')"; failed=1; }
+  "$VENV/bin/ruff" format --check --quiet . || { say "files need formatting: run '.venv/bin/ruff format .'"; failed=1; }
+  "$VENV/bin/lint-imports" --no-logo --no-cache > "$VENV/lint-imports.log" 2>&1 \
+    || { cat "$VENV/lint-imports.log" >&2; say "an import contract is broken (see above)"; failed=1; }
+  "$VENV/bin/mypy" --no-error-summary --cache-dir "$VENV/.mypy_cache" || { say "mypy found type errors"; failed=1; }
+  return $failed
+}
+
 cmd=${1:-demo}; [ $# -gt 0 ] && shift
 case "$cmd" in
   setup) setup ;;
   demo)  setup; exec "$VENV/bin/nvp" episode "$@" ;;
-  test)  setup; exec "$VENV/bin/python" -m pytest "$@" ;;
+  test)  setup; checks; exec "$VENV/bin/python" -m pytest "$@" ;;
+  check) setup; checks ;;
   bench) setup; exec "$VENV/bin/python" -m bench "$@" ;;
-  *) say "unknown command '$cmd' (use demo, test, bench or setup)"; exit 2 ;;
+  *) say "unknown command '$cmd' (use demo, test, check, bench or setup)"; exit 2 ;;
 esac
