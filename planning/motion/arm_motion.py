@@ -11,7 +11,9 @@ invalid start/goal gives a failure result with the reason, never an exception.
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -126,7 +128,7 @@ class ArmMotionPlanner:
         self._bounds = bounds
         self.checks = 0
 
-    def _valid(self, state) -> bool:
+    def _valid(self, state: Any) -> bool:  # an OMPL RealVectorStateSpace state (no stubs)
         self.checks += 1
         q = np.array([state[i] for i in range(7)])
         return not self.world.in_collision(q)
@@ -194,7 +196,7 @@ class ArmMotionPlanner:
         path = interpolate(waypoints, cfg.interpolation_step)
         return MotionPlan(True, path, traj, path_length(waypoints), time.perf_counter() - t0, planner)
 
-    def execute(self, plan: MotionPlan, on_state=None) -> None:
+    def execute(self, plan: MotionPlan, on_state: Callable[[float, np.ndarray], None] | None = None) -> None:
         """Moves the simulated arm along the plan's trajectory (sets joint states; no dynamics).
 
         Args:

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from collections.abc import Collection
+
 import numpy as np
 
 from planning.model.pomdp import ActiveDetectionPomdp
@@ -19,13 +21,13 @@ class StaticPolicy:
 
     name = "static"
 
-    def __init__(self, problem: ActiveDetectionPomdp):
+    def __init__(self, problem: ActiveDetectionPomdp) -> None:
         self.problem = problem
 
     def reset(self, rng: np.random.Generator) -> None:
         pass
 
-    def act(self, x, belief, visited, mask) -> Action:
+    def act(self, x: int, belief: np.ndarray, visited: Collection[int], mask: np.ndarray | None) -> Action:
         return decide_min_cost(self.problem, checked_belief(self.problem, belief))
 
 
@@ -40,14 +42,16 @@ class RandomWalkPolicy:
 
     name = "random"
 
-    def __init__(self, problem: ActiveDetectionPomdp, threshold: float = STOP_THRESHOLD, rel_tolerance: float = 0.2):
+    def __init__(
+        self, problem: ActiveDetectionPomdp, threshold: float = STOP_THRESHOLD, rel_tolerance: float = 0.2
+    ) -> None:
         self.problem, self.threshold, self.rel_tolerance = problem, threshold, rel_tolerance
         self.rng = np.random.default_rng(0)
 
     def reset(self, rng: np.random.Generator) -> None:
         self.rng = rng
 
-    def act(self, x, belief, visited, mask) -> Action:
+    def act(self, x: int, belief: np.ndarray, visited: Collection[int], mask: np.ndarray | None) -> Action:
         p = checked_belief(self.problem, belief)
         if p.max() >= self.threshold:
             return Action("decide", int(np.argmax(p)))
@@ -79,13 +83,13 @@ class GreedyMIPolicy:
 
     name = "gmi"
 
-    def __init__(self, problem: ActiveDetectionPomdp, threshold: float = STOP_THRESHOLD):
+    def __init__(self, problem: ActiveDetectionPomdp, threshold: float = STOP_THRESHOLD) -> None:
         self.problem, self.threshold = problem, threshold
 
     def reset(self, rng: np.random.Generator) -> None:
         pass
 
-    def act(self, x, belief, visited, mask) -> Action:
+    def act(self, x: int, belief: np.ndarray, visited: Collection[int], mask: np.ndarray | None) -> Action:
         p = checked_belief(self.problem, belief)
         if p.max() >= self.threshold:
             return Action("decide", int(np.argmax(p)))

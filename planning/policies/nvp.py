@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from collections.abc import Collection
+
 import numpy as np
 
 from nvp.errors import ConfigError, InputError
@@ -53,7 +55,7 @@ class NvpPolicy:
             self._solved[key] = res.policy
         return self._solved[key]
 
-    def act(self, x, belief, visited, mask) -> Action:
+    def act(self, x: int, belief: np.ndarray, visited: Collection[int], mask: np.ndarray | None) -> Action:
         nx = self.problem.n_viewpoints
         allowed_x = allowed_viewpoints(self.problem, mask) & self.problem.mask
         pol = self.policy
