@@ -1,1 +1,2 @@
-"""Thin entry points: the ``nvp`` CLI, ROS 2 processes, experiment runners."""
+"""Thin entry points: the ``nvp`` CLI (one module per subcommand) and the ROS 2 processes. The
+composition root: may import every layer; nothing imports it."""
