@@ -13,8 +13,9 @@ def run() -> str:
     from nvp.scene import Scene, Table
     from nvp.sphere import planning_directions
     from planning.motion.arm_motion import ArmMotionPlanner, MotionPlanConfig
-    from planning.motion.arm_stack import READY_Q, build_arm_stack
+    from planning.motion.arm_stack import build_arm_stack
     from planning.motion.reachability import reachability_at
+    from robot.description import READY_Q
     from robot.ik import CameraIK
 
     center = np.array([0.55, -0.30, 0.72])

@@ -27,7 +27,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "--initial-q",
         metavar="Q1,...,Q7",  # negative values: --initial-q=-0.9,...
         help="start configuration, rad, written --initial-q=-0.99,-0.48,... (default: the planner's "
-        "ready pose planning.motion.arm_stack.READY_Q)",
+        "ready pose robot.description.READY_Q)",
     )
     p.add_argument("--torso", type=float, default=None, help="torso height, m (default 0.30)")
     p.add_argument("--noise", type=float, default=None, help="depth noise sigma, m (default: the camera's, 0.002)")
@@ -49,7 +49,7 @@ def run(args: argparse.Namespace) -> int:
     from nvp.scene import Scene
     from perception.camera import CameraConfig
     from perception.objects import ObjectDatabase
-    from robot.description import RobotConfig
+    from robot.description import READY_Q, RobotConfig
     from robot.ros.sim_arm_node import SimArmNode, default_sim_scene
 
     env = configure_environment(args)
@@ -61,8 +61,6 @@ def run(args: argparse.Namespace) -> int:
         if q0.shape != (7,) or not np.all(np.isfinite(q0)):
             raise InputError(f"--initial-q must be 7 finite numbers, got '{args.initial_q}'")
     else:
-        from planning.motion.arm_stack import READY_Q
-
         q0 = READY_Q
     db = ObjectDatabase.default()
     scene = Scene.load(args.scene) if args.scene else default_sim_scene(db, args.object)

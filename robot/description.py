@@ -33,6 +33,10 @@ ARM_JOINTS = (
     "r_wrist_flex_joint",
     "r_wrist_roll_joint",
 )
+# A collision-free arm configuration (rad, in ``ARM_JOINTS`` order) with the camera 0.5 m above
+# the default object of interest's position (0.55, -0.30, 0.72), looking down at the table
+# (found with CameraIK for the topmost planning viewpoint; the episodes' start pose).
+READY_Q = np.array([-0.99, -0.48, -1.36, -1.33, -1.03, -1.74, 2.54])
 CAMERA_FRAME = "wrist_camera_optical_frame"
 CAMERA_LINK = "wrist_camera_link"
 TORSO_RANGE = (0.0, 0.31)

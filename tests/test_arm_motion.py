@@ -4,7 +4,7 @@ import pytest
 from nvp.errors import ConfigError
 from nvp.scene import Scene, Table
 from planning.motion.arm_motion import ArmMotionPlanner, MotionPlanConfig
-from planning.motion.arm_stack import READY_Q
+from robot.description import READY_Q
 from robot.kinematics import ArmKinematics
 from robot.world import PyBulletWorld
 

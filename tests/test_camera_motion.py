@@ -4,8 +4,9 @@ import pytest
 from nvp.errors import ConfigError
 from nvp.geometry import make_transform
 from nvp.scene import PlacedObject, Scene, Table
-from planning.motion.arm_stack import READY_Q, build_arm_stack
+from planning.motion.arm_stack import build_arm_stack
 from planning.motion.camera_motion import RadiusConfig
+from robot.description import READY_Q
 from robot.ik import camera_pose_for
 
 CENTER = np.array([0.55, -0.30, 0.72])

@@ -10,7 +10,7 @@ pytest.importorskip("rclpy")
 
 from helpers_ros import RosContext, fresh_domain_id, ros_env, start, stop, wait_until  # noqa: E402
 
-from planning.motion.arm_stack import READY_Q  # noqa: E402
+from robot.description import READY_Q  # noqa: E402
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 

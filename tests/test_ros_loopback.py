@@ -14,11 +14,10 @@ pytest.importorskip("rclpy")
 
 from helpers_ros import RosContext, fresh_domain_id, ros_env, start, stop, wait_until  # noqa: E402
 
-from robot.description import ARM_JOINTS  # noqa: E402
+from robot.description import ARM_JOINTS, READY_Q  # noqa: E402
 
 pytestmark = pytest.mark.ros
 
-READY_Q = np.array([-0.99, -0.48, -1.36, -1.33, -1.03, -1.74, 2.54])  # planning.motion.arm_stack.READY_Q
 SIM = ["-m", "launch_scripts.ros_sim_arm", "--initial-q=" + ",".join(map(str, READY_Q))]
 
 

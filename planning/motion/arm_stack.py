@@ -5,8 +5,6 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
-import numpy as np
-
 from nvp.scene import Scene
 from planning.motion.arm_motion import ArmMotionPlanner, MotionPlanConfig
 from planning.motion.camera_motion import CameraMover, RadiusConfig
@@ -15,11 +13,6 @@ from robot.ik import CameraIK, IKConfig
 from robot.kinematics import ArmKinematics
 from robot.obstacles import BoxObstacle, Mesh, scene_obstacles
 from robot.world import PyBulletWorld, WorldConfig
-
-# A collision-free arm configuration with the camera 0.5 m above the default object of
-# interest's position (0.55, -0.30, 0.72), looking down at the table (found with CameraIK
-# for the topmost planning viewpoint; the episodes' start pose).
-READY_Q = np.array([-0.99, -0.48, -1.36, -1.33, -1.03, -1.74, 2.54])
 
 
 @dataclass

@@ -19,7 +19,8 @@ import numpy as np
 
 from nvp.errors import InputError
 from nvp.scene import Table
-from planning.motion.arm_stack import READY_Q, ArmStack
+from planning.motion.arm_stack import ArmStack
+from robot.description import READY_Q
 from robot.ik import MAX_REACH_FROM_SHOULDER
 
 
