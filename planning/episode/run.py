@@ -15,10 +15,11 @@ from perception.camera import DepthCamera
 from planning.episode.detection_stack import DetectionStack
 from planning.episode.episode import EpisodeConfig, Reporter, run_episode
 from planning.episode.report import episode_results, plot_beliefs, plot_paths, render_scene_picture
-from planning.motion.arm_stack import READY_Q, build_arm_stack
+from planning.motion.arm_stack import build_arm_stack
 from planning.motion.camera_motion import RadiusConfig
 from planning.motion.rig import ArmRig, FreeCameraRig
 from planning.motion.sim_arm import SimulatedArm
+from robot.description import READY_Q
 
 
 @dataclass(frozen=True)

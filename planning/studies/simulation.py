@@ -69,10 +69,11 @@ def episode_rng(seed: int, scene: int, rep: int) -> np.random.Generator:
 def make_single_rig(stack, scene, rng, robot: bool, rho: float):
     """A free camera or the simulated PR2 for one scene; returns (rig, closer)."""
     from perception.camera import DepthCamera
-    from planning.motion.arm_stack import READY_Q, build_arm_stack
+    from planning.motion.arm_stack import build_arm_stack
     from planning.motion.camera_motion import RadiusConfig
     from planning.motion.rig import ArmRig, FreeCameraRig
     from planning.motion.sim_arm import SimulatedArm
+    from robot.description import READY_Q
     from robot.kinematics import ArmKinematics
 
     camera = DepthCamera(stack.config.perception.camera)
