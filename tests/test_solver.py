@@ -1,3 +1,4 @@
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -185,3 +186,37 @@ def test_random_two_state_pomdps_with_dynamics_are_bracketed(seed):
     assert res.lower_bound <= exact + 1e-4
     assert res.upper_bound >= exact - 1e-4
     assert res.upper_bound - res.lower_bound <= 1e-3
+
+
+def sparse_pomdp_text(n_states=92, n_actions=5, n_obs=17, noise=1e-20, seed=0):
+    """A seeded random Cassandra POMDP of Hallway2's size: three successors per (a, s), and per end
+    state one likely observation and two of probability ``noise`` (beliefs get entries ~1e-40)."""
+    rng = np.random.default_rng(seed)
+    lines = ["discount: 0.95", "values: reward", f"states: {n_states}", f"actions: {n_actions}"]
+    lines += [f"observations: {n_obs}", "start: uniform"]
+    for a in range(n_actions):
+        for s in range(n_states):
+            for e, q in zip(rng.choice(n_states, 3, replace=False), rng.dirichlet(np.ones(3))):
+                lines.append(f"T: {a} : {s} : {e} {q:.17g}")
+        for e in range(n_states):
+            for z, q in zip(rng.choice(n_obs, 3, replace=False), (1.0, noise, noise)):
+                lines.append(f"O: {a} : {e} : {z} {q:.17g}")
+    lines += [f"R: * : {g} : * : * 1" for g in rng.choice(n_states, 4, replace=False)]
+    return "\n".join(lines) + "\n"
+
+
+def test_beliefs_below_float32_range_do_not_overflow_the_upper_bound(tmp_path):
+    # `nvp solve` on a 92-state file warned "overflow encountered in cast": the sawtooth stored
+    # 1/b_i(y) as float32, which overflows for b_i(y) < 2.9e-39.
+    path = tmp_path / "sparse92.pomdp"
+    path.write_text(sparse_pomdp_text())
+    model = read_pomdp(path).to_momdp()
+    assert model.n_y == 92
+    solver = Solver(model, SolverConfig(max_trials=4, time_limit_s=60))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        res = solver.solve()
+    points = solver.upper.points
+    tiny = (points > 0) & (points < 1.0 / np.finfo(np.float32).max)
+    assert tiny.any()  # the case the warning came from did arise
+    assert np.isfinite(res.lower_bound) and res.lower_bound <= res.upper_bound

@@ -28,6 +28,7 @@ from planning.model.pomdp import Momdp
 _CHUNK = 3_000_000  # elements per temporary block
 _SMALL = 20_000  # beliefs × points × Y below which every point is evaluated exactly
 _BIG = 1e300  # finite stand-in for "no value" (0·_BIG = 0, never NaN)
+_F32_MAX = float(np.finfo(np.float32).max)  # largest finite float32
 
 
 class UpperBound:
@@ -144,8 +145,12 @@ class UpperBound:
         i = self._n
         pos = b > 0
         self._points[i] = b
-        with np.errstate(divide="ignore"):
-            self._inv32[:, i] = np.where(pos, 1.0 / np.where(pos, b, 1.0), np.inf).astype(np.float32)
+        # 1/b_i(y) beyond float32's range (b_i(y) < 2.9e-39) is stored as float32's largest finite
+        # value: still ≤ the exact inverse, so φ stays conservative, and a belief with b(y) = 0 then
+        # gets φ = 0 from it (an inf would make 0·inf = nan, which fmin skips). Where 1/b_i(y) fits,
+        # the stored value is the same as a plain cast.
+        inv = np.where(pos, np.minimum(1.0 / np.where(pos, b, 1.0), _F32_MAX), np.inf)
+        self._inv32[:, i] = inv.astype(np.float32)
         self._vals[i] = v
         self._gains[i] = np.minimum(v - self.corners @ b, 0.0)
         self._qrows[i] = self._rows @ b
