@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import datetime as dt
 import importlib
+import os
 import pkgutil
 import re
 import sys
@@ -29,11 +30,13 @@ runs. Targets come from the issues; a target that is not met says so.
 
 
 def available() -> list[str]:
+    """Names of the benchmarks (modules ``bench/bench_<NAME>.py``)."""
     here = Path(__file__).resolve().parent
     return sorted(m.name[len("bench_") :] for m in pkgutil.iter_modules([str(here)]) if m.name.startswith("bench_"))
 
 
 def read_sections(text: str) -> dict[str, str]:
+    """The ``<!-- bench:NAME -->`` sections of docs/benchmarks.md by name."""
     sections = {}
     for m in re.finditer(r"<!-- bench:(\w+) -->\n(.*?)<!-- /bench:\1 -->", text, re.S):
         sections[m.group(1)] = m.group(2)
@@ -64,8 +67,6 @@ def main(argv: list[str] | None = None) -> int:
         atomic_write_text(DOC, out)
         print(f"bench: {name} written to {DOC}", file=sys.stderr, flush=True)
     sys.stdout.flush()
-    import os
-
     os._exit(0)  # skip interpreter teardown (nanobind leak warnings from OMPL)
 
 

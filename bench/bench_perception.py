@@ -2,23 +2,70 @@
 
 ``python -m bench perception``. Trains the default database from scratch in a temporary
 cache (so training times are real, and the user's cache is untouched), then times the
-run-time pieces on a five-object table scene with the 160 × 120 camera.
+run-time pieces on a five-object table scene with the default camera.
 """
 
 from __future__ import annotations
 
 import os
+import resource
 import tempfile
 import time
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from bench.common import peak_rss_mb, time_calls
+from bench.common import Timing, peak_rss_mb, time_calls, usable_cores
 
+if TYPE_CHECKING:
+    from nvp.scene import Scene
+    from perception.objects import ObjectDatabase
+
+# Targets, seconds (issue 3, benchmarks).
 TARGETS = {"render": 5e-3, "query": 2e-3, "measurement": 20e-3, "vptree_train": 120.0, "model_train": 600.0}
 
 
-def _scene(db):
+def _met(value: float, target: float) -> str:
+    return "yes" if value <= target else "**no**"
+
+
+def training_lines(
+    workers: int,
+    tree_s: float,
+    model_s: float,
+    total_s: float,
+    worker_cpu_s: float,
+    main_cpu_s: float,
+    load_before: float,
+    load_after: float,
+) -> list[str]:
+    """The training table and the CPU-time paragraph, from what was measured.
+
+    Args:
+        workers: Worker processes training was given (one: it runs in the main process).
+        tree_s, model_s, total_s: Wall times, s. worker_cpu_s, main_cpu_s: CPU time (user + system) of
+            the worker processes and of the main process during training, s.
+        load_before, load_after: 1-minute load average before and after training.
+    """
+    cpu = worker_cpu_s + main_cpu_s
+    return [
+        f"| training ({workers} worker processes, from scratch) | time | target | met |",
+        "| --- | --- | --- | --- |",
+        f"| VP-Tree (templates + k-means) | {tree_s:.1f} s | ≤ {TARGETS['vptree_train']:g} s | "
+        f"{_met(tree_s, TARGETS['vptree_train'])} |",
+        f"| observation model h° | {model_s:.1f} s | ≤ {TARGETS['model_train']:g} s | "
+        f"{_met(model_s, TARGETS['model_train'])} |",
+        f"| total | {total_s:.1f} s | | |",
+        "",
+        f"Training used {cpu:.0f} CPU-seconds ({worker_cpu_s:.0f} in worker processes, {main_cpu_s:.0f} in the "
+        f"main process), i.e. {cpu / workers:.0f} s for each of the {workers} worker(s): the wall time training "
+        f"would take if each had a core of its own and nothing else ran. The 1-minute load average was "
+        f"{load_before:.1f} before and {load_after:.1f} after training ({os.cpu_count()} cores in the machine; "
+        "other jobs sharing them make the wall times above longer).",
+    ]
+
+
+def _scene(db: ObjectDatabase) -> Scene:
     from nvp.scene import DEFAULT_INTEREST_XY, PlacedObject, Scene, Table, resting_pose
 
     table = Table()
@@ -33,7 +80,7 @@ def _scene(db):
     return Scene(table, objs, "bench")
 
 
-def _poses(target, radius, n, seed=0):
+def _poses(target: np.ndarray, radius: float, n: int, seed: int = 0) -> list[np.ndarray]:
     from nvp.geometry import look_at_transform
     from nvp.sphere import planning_directions
 
@@ -59,15 +106,17 @@ def run() -> str:
     with tempfile.TemporaryDirectory() as tmp:
         os.environ["NVP_CACHE_DIR"] = tmp
         try:
-            import resource
-
+            workers = usable_cores()
             cpu0 = resource.getrusage(resource.RUSAGE_CHILDREN)
+            self0 = resource.getrusage(resource.RUSAGE_SELF)
             load0 = os.getloadavg()[0]
             t0 = time.perf_counter()
-            tree, model, info = load_or_train(db, cfg, progress=False, workers=0, with_info=True)
+            tree, model, info = load_or_train(db, cfg, progress=False, workers=workers, with_info=True)
             total_train = time.perf_counter() - t0
             cpu1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+            self1 = resource.getrusage(resource.RUSAGE_SELF)
             worker_cpu = (cpu1.ru_utime - cpu0.ru_utime) + (cpu1.ru_stime - cpu0.ru_stime)
+            main_cpu = (self1.ru_utime - self0.ru_utime) + (self1.ru_stime - self0.ru_stime)
             load1 = os.getloadavg()[0]
         finally:
             if saved is None:
@@ -81,15 +130,17 @@ def run() -> str:
     det = Detector(tree, db, cfg.features, cfg.observation.occlusion)
     target = scene.objects[0].position
     rng = np.random.default_rng(0)
-    rows = []
+    rows: list[tuple[str, Timing, float | None]] = []
 
-    poses = _poses(target, 0.5, 60)
+    rho = 0.5
+    poses = _poses(target, rho, 60)
     it = iter(poses * 10)
     cam.render(scene, db, poses[0], rng)  # builds the ray-casting scene once
     t_render = time_calls(lambda: cam.render(scene, db, next(it), rng), 200)
-    rows.append(("render (5 objects + table, 160×120, ρ = 0.5 m)", t_render, TARGETS["render"]))
+    size = f"{cfg.camera.width}×{cfg.camera.height}"
+    rows.append((f"render ({len(scene.objects)} objects + table, {size}, ρ = {rho:g} m)", t_render, TARGETS["render"]))
 
-    clouds = {r: [] for r in (0.3, 0.5, 1.0)}
+    clouds: dict[float, list[np.ndarray]] = {r: [] for r in (0.3, rho, 1.0)}
     for r in clouds:
         for pose in _poses(target, r, 40, seed=int(10 * r)):
             c = cam.render(scene, db, pose, rng)
@@ -100,18 +151,18 @@ def run() -> str:
         rows.append(
             (
                 f"features of the object's cloud at ρ = {r} m",
-                time_calls(lambda: extract_features(next(k), cfg.features), 100),
+                time_calls(lambda k=k: extract_features(next(k), cfg.features), 100),
                 None,
             )
         )
-    descs = [extract_features(det.camera_frame_points(p, np.eye(4)), cfg.features).descriptors for p in clouds[0.5]]
+    descs = [extract_features(det.camera_frame_points(p, np.eye(4)), cfg.features).descriptors for p in clouds[rho]]
     k = iter(descs * 10)
     t_query = time_calls(lambda: tree.top(next(k)), 200)
     rows.append(("VP-Tree query (top match, excluding features)", t_query, TARGETS["query"]))
 
     k = iter(poses * 10)
 
-    def measurement():
+    def measurement() -> object:
         pose = next(k)
         cloud = cam.render(scene, db, pose, rng)
         clusters = segment(cloud.points_world, scene.table)
@@ -123,10 +174,13 @@ def run() -> str:
     t_meas = time_calls(measurement, 100)
     rows.append(("one whole measurement (render + segment + features + query + ψ)", t_meas, TARGETS["measurement"]))
 
-    hyps = [("handlebottle", rotation_from_euler(a)) for a in np.linspace(0, 2 * np.pi, 6, endpoint=False)]
+    hyps: list[tuple[str | None, np.ndarray]] = [
+        ("handlebottle", rotation_from_euler(a)) for a in np.linspace(0, 2 * np.pi, 6, endpoint=False)
+    ]
     hyps.append((None, np.eye(3)))
-    t_h = time_calls(lambda: model.planning_model(planning_directions(), hyps), 5)
-    rows.append(("planning model h (42 viewpoints × 7 hypotheses, ψ = none)", t_h, None))
+    dirs = planning_directions()
+    t_h = time_calls(lambda: model.planning_model(dirs, hyps), 5)
+    rows.append((f"planning model h ({len(dirs)} viewpoints × {len(hyps)} hypotheses, ψ = none)", t_h, None))
 
     lines = [
         "## Perception",
@@ -134,29 +188,19 @@ def run() -> str:
         f"Default database ({len(db.names)} models, I = {{{', '.join(db.interest)}}}), default configuration "
         f"(G = {tree.n_views}, {tree.n_entries} template entries, VP-Tree k = {cfg.vptree.branching}, "
         f"{cfg.vptree.levels} levels, {tree.n_nodes} nodes; |V°| = {model.nominal.shape[0]}, "
-        f"{cfg.observation.renders_per_view} renders per (v, c), |Ψ| = 16, |Z| = {model.n_observations}).",
+        f"{cfg.observation.renders_per_view} renders per (v, c), |Ψ| = {model.nominal.shape[2]}, "
+        f"|Z| = {model.n_observations}).",
         "",
         "| step | median | p95 | target | met |",
         "| --- | --- | --- | --- | --- |",
     ]
     for name, t, target_s in rows:
-        met = "" if target_s is None else ("yes" if t.median <= target_s else "**no**")
+        met = "" if target_s is None else _met(t.median, target_s)
         tgt = "" if target_s is None else f"≤ {1e3 * target_s:g} ms"
         lines.append(f"| {name} | {1e3 * t.median:.2f} ms | {1e3 * t.p95:.2f} ms | {tgt} | {met} |")
     lines += [
         "",
-        "| training (2 cores, from scratch) | time | target | met |",
-        "| --- | --- | --- | --- |",
-        f"| VP-Tree (templates + k-means) | {info.tree_s:.1f} s | ≤ 120 s | "
-        f"{'yes' if info.tree_s <= TARGETS['vptree_train'] else '**no**'} |",
-        f"| observation model h° | {info.model_s:.1f} s | ≤ 600 s | "
-        f"{'yes' if info.model_s <= TARGETS['model_train'] else '**no**'} |",
-        f"| total | {total_train:.1f} s | | |",
-        "",
-        f"The worker processes used {worker_cpu:.0f} CPU-seconds in all, i.e. "
-        f"{worker_cpu / 2:.0f} s of wall time on two otherwise idle cores; the 1-minute load average "
-        f"was {load0:.1f} before and {load1:.1f} after training (other jobs share these 2 cores, so the "
-        "wall times above can exceed that).",
+        *training_lines(workers, info.tree_s, info.model_s, total_train, worker_cpu, main_cpu, load0, load1),
         "",
         f"Peak memory of the training run: {rss_self:.0f} MiB (main process), {rss_children:.0f} MiB "
         f"(largest worker process).",

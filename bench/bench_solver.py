@@ -1,22 +1,76 @@
 """Point-based solver benchmark: Tiger, the default active-detection problem, scaling, policy cost.
 
-Run with ``python -m bench solver`` (about 6 minutes on 2 cores). Every problem except Tiger
-uses the seeded **synthetic** observation model (planning.model.synthetic), so the numbers are for
-*our* synthetic instances, not the one the C++ SARSOP figures of the issue were measured on.
+Run with ``python -m bench solver`` (several minutes). Every problem except Tiger uses the seeded
+**synthetic** observation model (planning.model.synthetic), so the numbers are for *our* synthetic
+instances, not the one the C++ SARSOP reference figures were measured on.
+
+The C++ SARSOP figures below are **reference figures measured elsewhere** (this bench never runs
+``pomdpsol``); each carries its source. Every verdict is computed from what this bench measured.
 """
 
 from __future__ import annotations
 
+import shutil
 import time
+from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
 
 from bench.common import Timing, peak_rss_mb
 
+if TYPE_CHECKING:
+    from planning.model.pomdp import ActiveDetectionPomdp
+    from planning.solver.config import SolveResult, TracePoint
+
 TIGER = Path(__file__).resolve().parent.parent / "tests" / "fixtures" / "pomdp" / "tiger.pomdp"
-SARSOP_CPP = {10: (-4.73, -2.47), 131: (-4.48, -2.79)}  # the issue's C++ SARSOP run, another synthetic instance
+
+# Targets (issue 4, "Targets (bench, 2 cores)").
+TIGER_LOWER = 19.3  # lower bound to reach on Tiger ...
+TIGER_SECONDS = 1.0  # ... within this wall time (p95 over the repeats)
+GAP_GOAL = 0.05  # gap / |lower| ...
+GAP_SECONDS = 60.0  # ... within this wall time, on the default problem
 
 
-def _at(trace, t: float) -> tuple[float, float]:
+@dataclass(frozen=True)
+class Reference:
+    """A C++ SARSOP result measured elsewhere, with where it comes from.
+
+    Attributes:
+        lower, upper: Bounds (reward convention). after: Wall time as reported there (text).
+        source: Where the figure was measured and recorded.
+    """
+
+    lower: float
+    upper: float
+    after: str
+    source: str
+
+    def gap_pct(self) -> float:
+        return _gap_pct(self.lower, self.upper)
+
+
+TIGER_SARSOP = Reference(
+    19.37,
+    19.38,
+    "< 0.1 s",
+    "C++ SARSOP on Tiger, 2 cores of this machine kind, from the project's reference sheet "
+    "(`../shared/reference/parameters.md`; issue 4 quotes the lower bound 19.37); not re-run here",
+)
+_SYNTHETIC_SOURCE = (
+    "issue 4 (solver targets): C++ SARSOP on *another* synthetic instance of the default size "
+    "(42 viewpoints, 6 yaws + null, 57 observations, the paper's costs, γ = 0.99); the instance and the "
+    "machine are not recorded beyond that; not re-run here"
+)
+SYNTHETIC_SARSOP = (
+    Reference(-4.73, -2.47, "10 s", _SYNTHETIC_SOURCE),
+    Reference(-4.48, -2.79, "131 s", _SYNTHETIC_SOURCE),
+)
+
+
+def _at(trace: Sequence[TracePoint], t: float) -> tuple[float, float]:
     """Bounds at time t from a trace (the last point at or before t)."""
     best = trace[0]
     for tp in trace:
@@ -25,7 +79,7 @@ def _at(trace, t: float) -> tuple[float, float]:
     return best.lower, best.upper
 
 
-def _problem(n_yaw: int = 6, n_roll: int = 1, n_viewpoints: int = 42):
+def _problem(n_yaw: int = 6, n_roll: int = 1, n_viewpoints: int = 42) -> ActiveDetectionPomdp:
     from planning.model.hypotheses import HypothesisConfig
     from planning.model.problem import ProblemConfig, default_problem
 
@@ -34,7 +88,7 @@ def _problem(n_yaw: int = 6, n_roll: int = 1, n_viewpoints: int = 42):
     )
 
 
-def _solve(problem, seconds: float):
+def _solve(problem: ActiveDetectionPomdp, seconds: float) -> SolveResult:
     from planning.solver.point_based import SolverConfig, solve
 
     return solve(problem.to_momdp(), SolverConfig(time_limit_s=seconds, target_gap=1e-3, trace_every_s=0.25))
@@ -44,100 +98,189 @@ def _gap_pct(lo: float, up: float) -> float:
     return 100.0 * (up - lo) / max(abs(lo), 1e-12)
 
 
-def tiger_section() -> str:
+def _verdict(ok: bool) -> str:
+    return "met" if ok else "not met"
+
+
+def _sizes(problem: ActiveDetectionPomdp) -> str:
+    """The problem's sizes, costs and discount, read from the problem itself."""
+    n_null = sum(1 for label in problem.labels if label == "null")
+    hyps = f"{problem.n_hypotheses - n_null} orientations" + (" + null" if n_null else "")
+    return (
+        f"{problem.n_viewpoints} viewpoints, {problem.n_hypotheses} hypotheses ({hyps}), "
+        f"{problem.n_observations} observations, γ = {problem.discount:g}"
+    )
+
+
+def _start(problem: ActiveDetectionPomdp) -> str:
+    """The start-viewpoint distribution in words, read from the problem."""
+    if problem.start is None:
+        return "start viewpoint not set"
+    support = np.flatnonzero(problem.start > 0)
+    kind = "uniform" if np.allclose(problem.start[support], 1.0 / len(support)) else "distributed"
+    if len(support) == problem.n_viewpoints:
+        return f"start viewpoint {kind} over the {problem.n_viewpoints}"
+    return f"start viewpoint {kind} over {len(support)} of the {problem.n_viewpoints}"
+
+
+def tiger_text(
+    to_target: Timing, final_lower: float, final_upper: float, final_s: float, vectors: int, sizes: str
+) -> str:
+    """The Tiger section from its measurements (times in s, bounds in reward)."""
+    ok = to_target.p95 <= TIGER_SECONDS
+    ref = TIGER_SARSOP
+    return (
+        f"### Tiger (`tests/fixtures/pomdp/tiger.pomdp`, {sizes})\n\n"
+        "| measure | value |\n| --- | --- |\n"
+        f"| time until the lower bound ≥ {TIGER_LOWER:g} | median {to_target.median:.2f} s, "
+        f"p95 {to_target.p95:.2f} s (n = {to_target.n}) |\n"
+        f"| final bounds (target gap 0.001) | {final_lower:.4f} / {final_upper:.4f} after "
+        f"{final_s:.2f} s, {vectors} vectors |\n"
+        f"| C++ SARSOP (reference figure, measured elsewhere) | {ref.lower:.2f} / {ref.upper:.2f} in {ref.after} |\n\n"
+        f"Reference source: {ref.source}.\n\n"
+        f"Target: lower bound ≥ {TIGER_LOWER:g} within ≤ {TIGER_SECONDS:g} s — **{_verdict(ok)}** "
+        f"(p95 {to_target.p95:.2f} s).\n"
+    )
+
+
+def tiger_section(repeats: int = 5) -> str:
     from planning.formats.cassandra import read_pomdp
     from planning.solver.point_based import SolverConfig, solve
 
     model = read_pomdp(TIGER).to_momdp()
     to_target, finals = [], []
-    for _ in range(5):
+    for _ in range(repeats):
         res = solve(model, SolverConfig(target_gap=1e-3, time_limit_s=10.0, trace_every_s=0.0))
-        hit = [tp.time_s for tp in res.trace if tp.lower >= 19.3]
+        hit = [tp.time_s for tp in res.trace if tp.lower >= TIGER_LOWER]
         to_target.append(hit[0] if hit else float("inf"))
         finals.append(res)
-    t = Timing.of(to_target)
     last = finals[-1]
-    ok = t.p95 <= 1.0
-    return (
-        "### Tiger (`tests/fixtures/pomdp/tiger.pomdp`, 2 states / 3 actions / 2 observations, γ = 0.95)\n\n"
-        "| measure | value |\n| --- | --- |\n"
-        f"| time until the lower bound ≥ 19.3 | median {t.median:.2f} s, p95 {t.p95:.2f} s (n = {t.n}) |\n"
-        f"| final bounds (target gap 0.001) | {last.lower_bound:.4f} / {last.upper_bound:.4f} after "
-        f"{last.time_s:.2f} s, {last.alpha_vectors} vectors |\n"
-        "| C++ SARSOP (reference) | 19.37 / 19.38 in < 0.1 s |\n\n"
-        f"Target: lower bound ≥ 19.3 within ≤ 1 s — **{'met' if ok else 'not met'}** (p95 {t.p95:.2f} s).\n"
+    sizes = (
+        f"{model.n_y} states / {model.n_a} actions / {model.n_z} observations, γ = {model.discount:g}"
+        if model.n_x == 1
+        else f"{model.n_x} × {model.n_y} states / {model.n_a} actions / {model.n_z} observations, "
+        f"γ = {model.discount:g}"
     )
+    return tiger_text(Timing.of(to_target), last.lower_bound, last.upper_bound, last.time_s, last.alpha_vectors, sizes)
 
 
-def default_section() -> tuple[str, object, object]:
-    problem = _problem()
-    res = _solve(problem, 60.0)
+def default_text(
+    description: str,
+    marks: Sequence[tuple[float, float, float]],
+    pomdpsol: str | None,
+) -> str:
+    """The default-problem section: ``marks`` are (time s, lower, upper) in reward, the last at GAP_SECONDS."""
     rows = ["| time | lower (reward) | upper (reward) | gap | gap / |lower| |", "| --- | --- | --- | --- | --- |"]
-    for t in (1, 10, 60):
-        lo, up = _at(res.trace, t)
-        rows.append(f"| {t} s | {lo:.3f} | {up:.3f} | {up - lo:.3f} | {_gap_pct(lo, up):.0f} % |")
-    lo10, _ = _at(res.trace, 10)
-    lo60, up60 = _at(res.trace, 60)
-    text = (
-        "### Default active-detection problem (42 viewpoints, 6 yaws + null, 57 observations, γ = 0.99)\n\n"
-        f"Observation model: {problem.source}; start viewpoint uniform over the 42; costs g = gcd + 1 "
-        "(staying 3), wrong decision 75; values as reward = −cost. "
-        f"{res.backups} backups, {res.alpha_vectors} alpha vectors, {res.upper_points} upper-bound points.\n\n"
-        + "\n".join(rows)
-        + "\n\n"
-        "C++ SARSOP on *another* synthetic instance of the same size (the issue's figures, not re-run "
-        "here): −4.73 / −2.47 after 10 s, −4.48 / −2.79 after 131 s (gap 38 %). The two instances differ, "
-        "so only the relative gaps compare; to compare on the same instance run `pomdpsol` on "
-        "`nvp solve --default --export-pomdpx default.pomdpx` (same discount and costs).\n\n"
-        f'Goal "gap within 5 % of the value in ≤ 60 s": **not met** (gap {_gap_pct(lo60, up60):.0f} % '
-        f"at 60 s). The lower bound at 10 s is {lo10:.3f}; whether it beats the C++ SARSOP at 60 s on our "
-        "POMDPX could not be measured here (no `pomdpsol` on this machine).\n"
+    for t, lo, up in marks:
+        rows.append(f"| {t:g} s | {lo:.3f} | {up:.3f} | {up - lo:.3f} | {_gap_pct(lo, up):.0f} % |")
+    t_goal, lo_goal, up_goal = marks[-1]
+    gap = _gap_pct(lo_goal, up_goal)
+    refs = ", ".join(
+        f"{r.lower:.2f} / {r.upper:.2f} after {r.after} (gap {r.gap_pct():.0f} %)" for r in SYNTHETIC_SARSOP
     )
-    return text, problem, res
+    compare = (
+        "could not be measured here (no `pomdpsol` on PATH)"
+        if pomdpsol is None
+        else f"is not measured by this bench (`pomdpsol` is at {pomdpsol}; run it by hand on the export)"
+    )
+    return (
+        description + "\n\n" + "\n".join(rows) + "\n\n"
+        f"C++ SARSOP reference figures (measured elsewhere, on a different instance): {refs}. "
+        f"Source: {SYNTHETIC_SARSOP[0].source}. The two instances differ, so only the relative gaps compare; "
+        "to compare on the same instance run `pomdpsol` on `nvp solve --default --model synthetic "
+        "--export-pomdpx default.pomdpx` (same discount and costs).\n\n"
+        f'Goal "gap within {100 * GAP_GOAL:g} % of the value in ≤ {GAP_SECONDS:g} s": '
+        f"**{_verdict(gap <= 100 * GAP_GOAL)}** (gap {gap:.0f} % at {t_goal:g} s). Whether the lower bound "
+        f"at 10 s beats the C++ SARSOP at {GAP_SECONDS:g} s on our POMDPX {compare}.\n"
+    )
 
 
-def scaling_section() -> str:
+def default_section() -> tuple[str, ActiveDetectionPomdp, SolveResult]:
+    problem = _problem()
+    res = _solve(problem, GAP_SECONDS)
+    marks = [(t, *_at(res.trace, t)) for t in (1.0, 10.0, GAP_SECONDS)]
+    g = problem.move_cost
+    description = (
+        f"### Default active-detection problem ({_sizes(problem)})\n\n"
+        f"Observation model: {problem.source}; {_start(problem)}; "
+        f"costs g = gcd + {problem.g0:g} (staying {g[0, 0]:g}), wrong decision {problem.decision_cost.max():g}; "
+        f"values as reward = −cost. {res.backups} backups, {res.alpha_vectors} alpha vectors, "
+        f"{res.upper_points} upper-bound points."
+    )
+    return default_text(description, marks, shutil.which("pomdpsol")), problem, res
+
+
+def scaling_section(seconds: float = 30.0) -> str:
+    marks = (*(t for t in (1.0, 10.0) if t < seconds), seconds)
     rows = [
-        "| hypotheses | viewpoints | lower / upper at 1 s | at 10 s | at 30 s | gap at 30 s | backups |",
-        "| --- | --- | --- | --- | --- | --- | --- |",
+        f"| hypotheses | viewpoints | lower / upper at {marks[0]:g} s | "
+        + "".join(f"at {t:g} s | " for t in marks[1:])
+        + f"gap at {seconds:g} s | backups |",
+        "| --- | --- | " + "--- | " * len(marks) + "--- | --- |",
     ]
     cases = [(6, 1, 42), (6, 4, 42), (7, 7, 42), (6, 1, 12), (6, 1, 24), (6, 1, 80)]
+    kinds: dict[int, str] = {}
     for n_yaw, n_roll, nx in cases:
         problem = _problem(n_yaw, n_roll, nx)
-        res = _solve(problem, 30.0)
-        cells = [f"{lo:.2f} / {up:.2f}" for lo, up in (_at(res.trace, t) for t in (1, 10, 30))]
-        lo, up = _at(res.trace, 30)
+        res = _solve(problem, seconds)
+        cells = [f"{lo:.2f} / {up:.2f}" for lo, up in (_at(res.trace, t) for t in marks)]
+        lo, up = _at(res.trace, seconds)
+        kinds[problem.n_hypotheses] = f"{n_yaw} yaws" + (f" × {n_roll} rolls" if n_roll > 1 else "") + " + null"
         rows.append(
             f"| {problem.n_hypotheses} | {nx} | {' | '.join(cells)} | {_gap_pct(lo, up):.0f} % | {res.backups} |"
         )
+    legend = ", ".join(f"{m} = {k}" for m, k in sorted(kinds.items()))
     return (
         "### Bounds over time as the problem grows (reward = −cost, synthetic models)\n\n"
-        "Hypotheses 7 = 6 yaws + null, 25 = 6 yaws × 4 rolls + null, 50 = 7 yaws × 7 rolls + null.\n\n"
-        + "\n".join(rows)
-        + "\n"
+        f"Hypotheses {legend}.\n\n" + "\n".join(rows) + "\n"
     )
 
 
-def policy_section(problem, res) -> str:
+def policy_text(
+    episodes: int,
+    per_hypothesis: int,
+    elapsed_s: float,
+    policy_s: float,
+    table: str,
+    nvp_model_cost: float,
+    lower: float,
+    upper: float,
+    discount: float,
+) -> str:
+    """The policy section from its measurements (``lower``/``upper``: the solve's bounds, reward)."""
+    return (
+        "### Policies on the default problem (model-sampled)\n\n"
+        f"{episodes} episodes per policy ({per_hypothesis} per true hypothesis, random start "
+        f"viewpoints, the same episodes for every policy), observations drawn from the synthetic model; "
+        f"{elapsed_s:.1f} s for the whole sweep. NVP uses the {policy_s:.0f}-s policy above.\n\n" + table + "\n"
+        f"NVP's model-sampled mean cost as the POMDP counts it (stay surcharge included, undiscounted): "
+        f"{nvp_model_cost:.2f}. The solve's bounds are on another quantity, the POMDP's discounted "
+        f"(γ = {discount:g}) expected cost from the start distribution: between {-upper:.2f} and {-lower:.2f}. "
+        "The two do not compare: the simulator measures once at the start viewpoint for g₀ before asking "
+        "the policy, while the POMDP starts without an observation and pays a move (or a stay) for its "
+        "first one; and the sample mean is undiscounted.\n"
+    )
+
+
+def policy_section(problem: ActiveDetectionPomdp, res: SolveResult, per_hypothesis: int = 200) -> str:
     from planning.episode.simulate import sweep
     from planning.policies.factory import make_policy
 
     pols = {n: make_policy(n, problem, res.policy) for n in ("static", "random", "gmi", "nvp")}
     t0 = time.perf_counter()
-    sw = sweep(problem, pols, episodes_per_hypothesis=200, seed=2024)
+    sw = sweep(problem, pols, episodes_per_hypothesis=per_hypothesis, seed=2024)
     elapsed = time.perf_counter() - t0
     nvp = sw.summaries["nvp"]
-    return (
-        "### Policies on the default problem (model-sampled)\n\n"
-        f"{sw.summaries['nvp'].episodes} episodes per policy (200 per true hypothesis, random start "
-        f"viewpoints, the same episodes for every policy), observations drawn from the synthetic model; "
-        f"{elapsed:.1f} s for the whole sweep. NVP uses the 60-s policy above.\n\n"
-        + sw.to_markdown().split("\n", 2)[2]
-        + "\n"
-        f"NVP's simulated cost as the POMDP counts it (stay surcharge included, undiscounted): "
-        f"{nvp.model_cost_mean:.2f}; its lower bound promises an expected discounted cost of at most "
-        f"{-res.lower_bound:.2f}, and the upper bound says no policy can do better than "
-        f"{-res.upper_bound:.2f}.\n"
+    return policy_text(
+        nvp.episodes,
+        per_hypothesis,
+        elapsed,
+        res.time_s,
+        sw.to_markdown().split("\n", 2)[2],
+        nvp.model_cost_mean,
+        res.lower_bound,
+        res.upper_bound,
+        problem.discount,
     )
 
 

@@ -23,6 +23,7 @@ class Timing:
 
     @staticmethod
     def of(samples: list[float] | np.ndarray) -> Timing:
+        """Median, p95 and count of ``samples`` (s)."""
         a = np.asarray(samples, dtype=float)
         return Timing(float(np.median(a)), float(np.percentile(a, 95)), int(a.size))
 
@@ -37,7 +38,7 @@ def time_calls(fn: Callable[[], object], repeats: int, warmup: int = 1) -> Timin
     """Median and p95 wall time of ``fn()`` over ``repeats`` calls after ``warmup`` calls."""
     for _ in range(warmup):
         fn()
-    samples = []
+    samples: list[float] = []
     for _ in range(repeats):
         t0 = time.perf_counter()
         fn()
@@ -51,7 +52,16 @@ def peak_rss_mb(children: bool = False) -> float:
     return resource.getrusage(who).ru_maxrss / 1024.0
 
 
+def usable_cores() -> int:
+    """The cores this process may run on (what ``workers=0`` resolves to in training)."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:
+        return max(1, os.cpu_count() or 1)
+
+
 def machine_description() -> str:
+    """CPU model, core count, RAM, OS, Python and the git commit, read from this machine."""
     cpu = platform.processor() or "unknown CPU"
     try:
         with open("/proc/cpuinfo") as f:
