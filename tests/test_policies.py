@@ -100,14 +100,22 @@ def test_nvp_resolve_on_a_new_mask(problem, nvp):
 def test_factory_and_errors(problem, nvp):
     assert make_policy("gmi", problem).name == "gmi"
     assert make_policy("nvp", problem, nvp.policy).name == "nvp"
+    for name, cls in (("static", StaticPolicy), ("random", RandomWalkPolicy), ("gmi", GreedyMIPolicy)):
+        assert type(make_policy(name, problem)) is cls
+    made = make_policy("nvp", problem, nvp.policy)
+    assert isinstance(made, NvpPolicy) and made.policy is nvp.policy
     with pytest.raises(ConfigError):
         make_policy("nvp", problem)
     with pytest.raises(InputError):
         make_policy("oracle", problem)
-    with pytest.raises(InputError):
-        StaticPolicy(problem).act(0, np.full(5, 0.2), set(), None) and RandomWalkPolicy(problem).act(
-            0, np.full(5, 0.2), set(), np.ones(3, bool)
-        )
+    # A uniform belief with nothing visited is valid input: static decides the least expected cost.
+    uniform = np.full(5, 0.2)
+    expected = int(np.argmin(problem.decision_cost @ uniform))
+    assert StaticPolicy(problem).act(0, uniform, set(), None) == Action("decide", expected)
+    # A mask of the wrong size is refused by every policy that reads it.
+    for pol in (RandomWalkPolicy(problem), GreedyMIPolicy(problem), nvp):
+        with pytest.raises(InputError, match="mask must be"):
+            pol.act(0, uniform, set(), np.ones(3, bool))
     for pol in (StaticPolicy(problem), RandomWalkPolicy(problem), GreedyMIPolicy(problem), nvp):
         with pytest.raises(InputError):
             pol.act(0, np.array([0.5, np.nan, 0.5, 0.0, 0.0]), {0}, None)
