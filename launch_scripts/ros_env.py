@@ -12,6 +12,10 @@ from __future__ import annotations
 import argparse
 import os
 from collections.abc import MutableMapping
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:  # rclpy is the ros extra: imported only where a node runs
+    from rclpy.node import Node
 
 MAX_DOMAIN_ID = 101  # the largest id whose DDS ports are valid on every platform
 
@@ -59,7 +63,7 @@ def ros_arguments(args: argparse.Namespace) -> list[str]:
     """The rclpy command-line arguments (``--ros-args -p ...``) for the -p options."""
     from nvp.errors import InputError
 
-    out = []
+    out: list[str] = []
     for item in args.param:
         if ":=" not in item or not item.split(":=", 1)[0]:
             raise InputError(f"a parameter is NAME:=VALUE, got '{item}'")
@@ -69,7 +73,7 @@ def ros_arguments(args: argparse.Namespace) -> list[str]:
 
 def forward_arguments(args: argparse.Namespace) -> list[str]:
     """The ROS options of ``args`` as command-line arguments for a child process."""
-    out = []
+    out: list[str] = []
     if args.domain_id is not None:
         out += ["--domain-id", str(args.domain_id)]
     if args.network:
@@ -79,15 +83,18 @@ def forward_arguments(args: argparse.Namespace) -> list[str]:
     return out
 
 
-def spin(node) -> None:
-    """Spins ``node`` until Ctrl-C (SIGINT), SIGTERM or an external shutdown."""
+def spin(node: Node) -> bool:
+    """Spins ``node`` until Ctrl-C (SIGINT), SIGTERM or an external shutdown; True if it was
+    interrupted (the caller exits with status 130), False if the executor simply stopped."""
     from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 
     executor = SingleThreadedExecutor(context=node.context)
     executor.add_node(node)
+    interrupted = False
     try:
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
-        pass
+        interrupted = True
     finally:
         executor.shutdown(timeout_sec=1.0)
+    return interrupted

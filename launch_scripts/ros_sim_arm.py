@@ -1,7 +1,8 @@
 """The simulated PR2 as a ROS 2 process (``nvp ros2 sim`` or ``python -m launch_scripts.ros_sim_arm``).
 
-Runs :class:`robot.ros.sim_arm_node.SimArmNode` — joint states at 50 Hz, trajectory commands
-executed with their timing, a depth cloud and camera pose after every motion — until Ctrl-C.
+Runs :class:`robot.ros.sim_arm_node.SimArmNode` around :class:`robot.sim_arm.SimulatedArm` — joint
+states at 50 Hz, trajectory commands executed with their timing, a depth cloud and camera pose
+after every motion — until Ctrl-C (exit status 130).
 Topics and frames are node parameters (``-p NAME:=VALUE``); see docs/ros.md.
 """
 
@@ -10,6 +11,7 @@ from __future__ import annotations
 import argparse
 import sys
 from pathlib import Path
+from typing import Any
 
 from launch_scripts.ros_env import add_ros_arguments, configure_environment, ros_arguments, spin
 
@@ -38,19 +40,23 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Builds the simulated arm (the perception layer's depth camera and object database plugged
+    into :class:`robot.sim_arm.SimulatedArm`) and spins its node; 130 if interrupted."""
     from robot.ros import require_ros
 
     require_ros()
+    # heavy: rclpy, the node, pybullet and the perception layer load only when the sim runs
     import numpy as np
     import rclpy
 
     from nvp.errors import InputError
     from nvp.io import atomic_write_json
     from nvp.scene import Scene
-    from perception.camera import CameraConfig
+    from perception.camera import CameraConfig, DepthCamera
     from perception.objects import ObjectDatabase
     from robot.description import READY_Q, RobotConfig
-    from robot.ros.sim_arm_node import SimArmNode, default_sim_scene
+    from robot.ros.sim_arm_node import SimArmNode
+    from robot.sim_arm import SimulatedArm, default_sim_scene
 
     env = configure_environment(args)
     if args.initial_q:
@@ -65,19 +71,28 @@ def run(args: argparse.Namespace) -> int:
     db = ObjectDatabase.default()
     scene = Scene.load(args.scene) if args.scene else default_sim_scene(db, args.object)
     robot = RobotConfig() if args.torso is None else RobotConfig(torso_height=args.torso)
-    camera = CameraConfig() if args.noise is None else CameraConfig(noise_sigma=args.noise)
-    status = (lambda s: atomic_write_json(args.status_file, s)) if args.status_file else None
+    camera = DepthCamera(CameraConfig() if args.noise is None else CameraConfig(noise_sigma=args.noise))
+
+    def make_arm(rng: np.random.Generator) -> SimulatedArm[ObjectDatabase]:
+        return SimulatedArm(scene, db, camera, rng, q0, robot)
+
+    def write_status(status: dict[str, Any]) -> None:
+        atomic_write_json(args.status_file, status)
+
     rclpy.init(args=ros_arguments(args))
     node = None
+    interrupted = False
     try:
-        node = SimArmNode(scene, db, robot, camera, initial_q=q0, status_callback=status)
+        node = SimArmNode(make_arm, status_callback=write_status if args.status_file else None)
         node.get_logger().info(f"discovery: {env}")
-        spin(node)
+        interrupted = spin(node)
+    except KeyboardInterrupt:  # Ctrl-C while the node was being built
+        interrupted = True
     finally:
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
-    return 0
+    return 130 if interrupted else 0
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -2,7 +2,7 @@
 
 The episode loop (Algorithm 1, ``planning.episode.episode``) plans with its own model of the robot
 (``planning.motion.arm_stack``: IK, OMPL, collision world) and talks to the arm through this
-interface only, so the same loop drives the simulated PR2 (``planning.motion.sim_arm.SimulatedArm``)
+interface only, so the same loop drives the simulated PR2 (``robot.sim_arm.SimulatedArm``)
 and any arm on the ROS 2 wire (``robot.ros.ros_arm.RosArm``).
 """
 

@@ -35,7 +35,16 @@ class Trajectory:
 
     def sample(self, t: float) -> np.ndarray:
         """Joint positions (7,) at time t (linear between stored samples, clamped to the ends)."""
-        return np.array([np.interp(t, self.times, self.positions[:, j]) for j in range(self.positions.shape[1])])
+        return _interpolate(t, self.times, self.positions)
+
+    def sample_velocity(self, t: float) -> np.ndarray:
+        """Joint velocities (7,) at time t (linear between stored samples, clamped to the ends)."""
+        return _interpolate(t, self.times, self.velocities)
+
+
+def _interpolate(t: float, times: np.ndarray, values: np.ndarray) -> np.ndarray:
+    """(n,) the rows of ``values`` (K, n) linearly interpolated at time t, clamped to the ends."""
+    return np.array([np.interp(t, times, values[:, j]) for j in range(values.shape[1])])
 
 
 def _segment_profile(distance: float, v_max: float, a_max: float) -> tuple[float, float, float]:
