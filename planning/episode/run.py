@@ -18,8 +18,8 @@ from planning.episode.report import episode_results, plot_beliefs, plot_paths, r
 from planning.motion.arm_stack import build_arm_stack
 from planning.motion.camera_motion import RadiusConfig
 from planning.motion.rig import ArmRig, FreeCameraRig
-from planning.motion.sim_arm import SimulatedArm
 from robot.description import READY_Q
+from robot.sim_arm import SimulatedArm
 
 
 @dataclass(frozen=True)

@@ -72,9 +72,9 @@ def make_single_rig(stack, scene, rng, robot: bool, rho: float):
     from planning.motion.arm_stack import build_arm_stack
     from planning.motion.camera_motion import RadiusConfig
     from planning.motion.rig import ArmRig, FreeCameraRig
-    from planning.motion.sim_arm import SimulatedArm
     from robot.description import READY_Q
     from robot.kinematics import ArmKinematics
+    from robot.sim_arm import SimulatedArm
 
     camera = DepthCamera(stack.config.perception.camera)
     if not robot:
