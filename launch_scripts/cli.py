@@ -1,9 +1,9 @@
 """The ``nvp`` command line.
 
 Each subcommand lives in its own ``launch_scripts/cmd_*.py`` module exposing
-``register(subparsers)``; heavy imports happen inside the command functions so that
-``nvp --help`` stays fast. Errors the stack raises on purpose (:class:`nvp.errors.NvpError`)
-are printed as one line and give exit status 2.
+``register(subparsers)``; imports of the planning stack (scipy, perception, robot) happen
+inside the command functions so that ``nvp --help`` stays fast. Errors the stack raises on
+purpose (:class:`nvp.errors.NvpError`) are printed as one line and give exit status 2.
 """
 
 from __future__ import annotations
@@ -13,6 +13,8 @@ import importlib
 import os
 import sys
 from collections.abc import Sequence
+
+from nvp.errors import NvpError
 
 # Subcommand modules, in the order ``nvp --help`` lists them.
 COMMAND_MODULES = [
@@ -52,8 +54,6 @@ def _finish(code: int) -> None:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    from nvp.errors import NvpError
-
     parser = build_parser()
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):

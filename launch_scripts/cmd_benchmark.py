@@ -6,9 +6,17 @@ import argparse
 import json
 import os
 import sys
+from dataclasses import asdict, replace
 from pathlib import Path
+from typing import Any
+
+from tqdm import tqdm
 
 from nvp.defaults import WORKING_RADIUS
+from nvp.errors import InputError
+from nvp.io import atomic_write_json, atomic_write_text
+from nvp.paths import runs_dir
+from nvp.sweep import Task, run_sweep
 
 
 def _common(p: argparse.ArgumentParser, reps: int) -> None:
@@ -99,16 +107,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=lambda a: (p.print_help(), 2)[1])
 
 
-def _out_dir(args, study: str) -> Path:
-    from nvp.paths import runs_dir
+def _out_dir(args: argparse.Namespace, study: str) -> Path:
+    out: Path = args.out or runs_dir() / f"benchmark-{study}"
+    return out
 
-    return args.out or runs_dir() / f"benchmark-{study}"
 
-
-def _check_resume(out: Path, config: dict, resume: bool) -> None:
-    from nvp.errors import InputError
-    from nvp.io import atomic_write_json
-
+def _check_resume(out: Path, config: dict[str, Any], resume: bool) -> None:
     path = out / "config.json"
     if resume and path.exists():
         old = json.loads(path.read_text())
@@ -121,11 +125,7 @@ def _check_resume(out: Path, config: dict, resume: bool) -> None:
     atomic_write_json(path, config)
 
 
-def _sweep(tasks, worker: str, out: Path, args) -> list[dict]:
-    from tqdm import tqdm
-
-    from nvp.sweep import run_sweep
-
+def _sweep(tasks: list[Task], worker: str, out: Path, args: argparse.Namespace) -> list[dict[str, Any]]:
     bar = tqdm(total=len(tasks), desc="episodes", unit=" ep", file=sys.stderr, disable=None)
 
     def progress(done: int, total: int) -> None:
@@ -140,10 +140,8 @@ def _sweep(tasks, worker: str, out: Path, args) -> list[dict]:
         bar.close()
 
 
-def _finish(args, out: Path, data: dict, text: str, text_name: str, figure: str) -> int:
+def _finish(args: argparse.Namespace, out: Path, data: dict[str, Any], text: str, text_name: str, figure: str) -> int:
     """Writes results.json and the Markdown, prints JSON (``--json``) or the Markdown."""
-    from nvp.io import atomic_write_json, atomic_write_text
-
     atomic_write_json(out / "results.json", data)
     atomic_write_text(out / text_name, text)
     if args.json:
@@ -155,9 +153,8 @@ def _finish(args, out: Path, data: dict, text: str, text_name: str, figure: str)
 
 
 def run_simulation(args: argparse.Namespace) -> int:
-    from dataclasses import asdict
-
-    from nvp.errors import InputError
+    """``nvp benchmark simulation``: Table I as a resumable sweep."""
+    # deferred: the stack pulls in perception, robot and scipy, kept out of `nvp --help`
     from planning.episode.detection_stack import database_and_config, load_detection_stack
     from planning.studies.report import aggregate, markdown_table, plot_study
     from planning.studies.simulation import METHODS, StudyConfig, study_tasks
@@ -208,9 +205,8 @@ def run_simulation(args: argparse.Namespace) -> int:
 
 
 def run_orientation(args: argparse.Namespace) -> int:
-    from dataclasses import asdict, replace
-
-    from nvp.errors import InputError
+    """``nvp benchmark orientation``: the orientation-accuracy study as a resumable sweep."""
+    # deferred: the stack pulls in perception, robot and scipy, kept out of `nvp --help`
     from planning.episode.detection_stack import database_and_config, load_detection_stack
     from planning.studies.orientation import OrientationConfig, orientation_tasks, plot_orientation, summarize
 
@@ -251,9 +247,8 @@ def run_orientation(args: argparse.Namespace) -> int:
 
 
 def run_tabletop(args: argparse.Namespace) -> int:
-    from dataclasses import asdict
-
-    from nvp.errors import InputError
+    """``nvp benchmark tabletop``: cluttered tables (Table II in simulation) as a resumable sweep."""
+    # deferred: the stack pulls in perception, robot and scipy, kept out of `nvp --help`
     from planning.episode.detection_stack import database_and_config, load_detection_stack
     from planning.studies.report import markdown_table, plot_study
     from planning.studies.simulation import METHODS

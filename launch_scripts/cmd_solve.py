@@ -1,11 +1,13 @@
 """``nvp solve``: solve a POMDP with the package's point-based solver.
 
     nvp solve FILE.pomdp|FILE.pomdpx [--time-limit S] [--target-gap G] [--json] [--policy-out P]
-    nvp solve --default [--yaws N --rolls N --viewpoints N] [...]
+    nvp solve --default [--model perception|synthetic] [--yaws N --rolls N --viewpoints N] [...]
     nvp solve --default --export-pomdpx PATH
 
-Values are printed in the file's own convention (a ``values: cost`` file reports costs); the
-active-detection problem reports reward = −cost, like the C++ SARSOP on its POMDPX.
+``--default`` uses the trained detector's observation model (trained and cached on first use,
+as for ``nvp episode``); ``--model synthetic`` the seeded synthetic one. Values are printed in
+the file's own convention (a ``values: cost`` file reports costs); the active-detection
+problem reports reward = −cost, like the C++ SARSOP on its POMDPX.
 """
 
 from __future__ import annotations
@@ -13,8 +15,18 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from dataclasses import replace
+from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
+from tqdm import tqdm
+
+from nvp.errors import InputError
+
+if TYPE_CHECKING:
+    from planning.model.pomdp import ActiveDetectionPomdp, Momdp
+    from planning.solver.config import TracePoint
 
 
 def default_problem(
@@ -23,14 +35,15 @@ def default_problem(
     n_roll: int = 1,
     n_viewpoints: int = 42,
     synthetic_seed: int = 0,
-    **kwargs,
-):
+    mask: np.ndarray | None = None,
+    start: int | np.ndarray | None = None,
+    prior: np.ndarray | None = None,
+) -> ActiveDetectionPomdp:
     """The default active-detection problem (see :func:`planning.model.problem.default_problem`).
 
     Without ``observation_h`` (X, M, Z) the model is the seeded synthetic one.
     """
-    from dataclasses import replace
-
+    # deferred: planning pulls in scipy (about half a second), kept out of `nvp --help`
     from planning.model.hypotheses import HypothesisConfig
     from planning.model.problem import ProblemConfig
     from planning.model.problem import default_problem as build
@@ -38,7 +51,7 @@ def default_problem(
 
     cfg = ProblemConfig(n_viewpoints=n_viewpoints, hypotheses=HypothesisConfig(n_yaw=n_yaw, n_roll=n_roll))
     cfg = replace(cfg, synthetic=SyntheticModelConfig(seed=synthetic_seed))
-    return build(observation_h, cfg, **kwargs)
+    return build(observation_h, cfg, mask, start, prior)
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -76,16 +89,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
-def _load(args):
-    from nvp.errors import InputError
-
+def _load(args: argparse.Namespace) -> tuple[ActiveDetectionPomdp | None, Momdp, str]:
+    """The problem (None for a file), its solver form and a name to print."""
     if args.default == bool(args.file):
         raise InputError("give either a problem FILE or --default")
     if args.default:
         h = None
         if args.model == "perception":
-            from dataclasses import replace
-
+            # deferred: the detection stack pulls in perception, robot and scipy, kept out of `nvp --help`
             from planning.episode.detection_stack import database_and_config, load_detection_stack
 
             db, cfg = database_and_config(None, None, False, args.rolls)
@@ -97,30 +108,29 @@ def _load(args):
         return problem, problem.to_momdp(), "default active-detection problem"
     if args.export_pomdpx:
         raise InputError("--export-pomdpx writes the default problem; use it with --default")
-    from pathlib import Path
+    # deferred: planning pulls in scipy (about half a second), kept out of `nvp --help`
+    from planning.formats.cassandra import read_pomdp
+    from planning.formats.pomdpx import read_pomdpx
 
     path = Path(args.file)
     if not path.exists():
         raise InputError(f"no such file: {path}")
     if path.suffix.lower() == ".pomdpx" or path.suffix.lower() == ".xml":
-        from planning.formats.pomdpx import read_pomdpx
-
         return None, read_pomdpx(path), str(path)
-    from planning.formats.cassandra import read_pomdp
-
     return None, read_pomdp(path).to_momdp(), str(path)
 
 
 def run(args: argparse.Namespace) -> int:
-    from nvp.errors import InputError
+    """``nvp solve``: solves (or exports) the problem and prints its bounds."""
+    # deferred: planning pulls in scipy (about half a second), kept out of `nvp --help`
+    from planning.formats.pomdpx import write_pomdpx
     from planning.solver.point_based import Solver, SolverConfig
 
     if not args.time_limit > 0 or not args.target_gap >= 0:
         raise InputError("--time-limit must be > 0 and --target-gap >= 0")
     problem, model, name = _load(args)
     if args.export_pomdpx:
-        from planning.formats.pomdpx import write_pomdpx
-
+        assert problem is not None  # _load refuses --export-pomdpx without --default
         out = write_pomdpx(problem, args.export_pomdpx)
         msg = {
             "pomdpx": str(out),
@@ -142,11 +152,9 @@ def run(args: argparse.Namespace) -> int:
     solver = Solver(model, config)
     bar = None
     if not args.quiet and sys.stderr.isatty():
-        from tqdm import tqdm
-
         bar = tqdm(total=round(args.time_limit, 1), unit="s", desc="solving", file=sys.stderr, leave=False)
 
-    def progress(tp) -> None:
+    def progress(tp: TracePoint) -> None:
         if bar is not None:
             bar.n = min(round(tp.time_s, 1), bar.total)
             bar.set_postfix(lower=f"{tp.lower:.4g}", upper=f"{tp.upper:.4g}", vectors=tp.alpha_vectors)
@@ -182,11 +190,12 @@ def run(args: argparse.Namespace) -> int:
         f"{model.n_z} observations, discount {model.discount:g})"
     )
     if problem is not None:
-        synth = problem.source.startswith("synthetic")
-        print(
-            f"observation model: {problem.source}"
-            + (" — the perception layer's model is not wired in yet" if synth else "")
+        kind = (
+            "the seeded synthetic model, --model synthetic"
+            if problem.source.startswith("synthetic")
+            else "the trained detector's"
         )
+        print(f"observation model: {problem.source} ({kind})")
     print(f"values as {summary['convention']}")
     print(f"lower bound   {summary['lower_bound']:.6g}")
     print(f"upper bound   {summary['upper_bound']:.6g}")
