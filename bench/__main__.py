@@ -25,7 +25,9 @@ HEADER = """# Benchmarks
 
 Measured with `./run.sh bench` (or `python -m bench NAME` for one section). Each section
 says the machine and date it was measured on; numbers are medians (and p95) over repeated
-runs. Targets come from the issues; a target that is not met says so.
+runs. Targets come from the issues; every verdict (met / not met) is computed from the
+measurement. Figures measured elsewhere (the C++ SARSOP references) are labelled as such, with
+their source.
 """
 
 

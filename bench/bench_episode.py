@@ -130,8 +130,8 @@ def solver_lines(
         f"The solve bounds another quantity, the POMDP's discounted (γ = {discount:g}) expected cost from the "
         f"start distribution: between {-upper:.2f} and {-lower:.2f}. They do not compare: the simulator "
         "measures once at the start viewpoint for g₀ before asking the policy, while the POMDP starts without "
-        "an observation and pays a move (or a stay) for its first one, and the sample mean is undiscounted "
-        "(rendered-cloud results: docs/results.md).",
+        "an observation and pays a move (or a stay) for its first one, the sample mean is undiscounted, and "
+        "this total (the Table I columns) leaves out the stay surcharge (rendered-cloud results: docs/results.md).",
         "",
     ]
 
