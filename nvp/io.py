@@ -7,11 +7,12 @@ import hashlib
 import json
 import os
 import tempfile
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from pathlib import Path
-from typing import Any
+from typing import IO, Any
 
 import numpy as np
+import numpy.typing as npt
 
 from nvp.errors import CacheError
 
@@ -50,7 +51,7 @@ def config_hash(*configs: Any, length: int = 12) -> str:
     return hashlib.sha256(text.encode()).hexdigest()[:length]
 
 
-def _atomic_write(path: Path, write) -> None:
+def _atomic_write(path: Path, write: Callable[[IO[bytes]], object]) -> None:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
@@ -83,15 +84,18 @@ def atomic_write_json(path: str | Path, obj: Any, indent: int | None = 2) -> Non
     atomic_write_text(path, json.dumps(_to_jsonable(obj), indent=indent, sort_keys=False) + "\n")
 
 
-def save_npz_atomic(path: str | Path, **arrays: np.ndarray) -> None:
+def save_npz_atomic(path: str | Path, **arrays: npt.ArrayLike) -> None:
     """Saves arrays to a compressed ``.npz`` atomically. Object arrays are refused (no pickle)."""
     for key, value in arrays.items():
         if np.asarray(value).dtype == object:
             raise TypeError(f"array '{key}' has dtype object, which would need pickle; convert it first")
-    _atomic_write(Path(path), lambda f: np.savez_compressed(f, **arrays))
+        if key == "allow_pickle":  # newer numpy takes it as savez's own flag and saves nothing
+            raise TypeError("an array cannot be named 'allow_pickle' (numpy reads it as an option); rename it")
+    # numpy's stub lets **kwds fill savez_compressed(allow_pickle: bool); the check above rules that out
+    _atomic_write(Path(path), lambda f: np.savez_compressed(f, **arrays))  # type: ignore[arg-type]
 
 
-def load_npz(path: str | Path) -> dict[str, np.ndarray]:
+def load_npz(path: str | Path) -> dict[str, npt.NDArray[Any]]:
     """Loads every array of an ``.npz`` file without pickle.
 
     Raises:

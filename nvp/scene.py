@@ -9,13 +9,17 @@ base by default (the robot base pose is configuration of the robot layer).
 from __future__ import annotations
 
 import json
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 
 from nvp.errors import InputError
 from nvp.geometry import make_transform, rotation_from_euler
+from nvp.typing import FloatArray
 
 
 @dataclass(frozen=True)
@@ -34,13 +38,13 @@ class Table:
     height: float = 0.65
     thickness: float = 0.04
 
-    def contains_xy(self, xy: np.ndarray, margin: float = 0.0) -> bool:
+    def contains_xy(self, xy: npt.ArrayLike, margin: float = 0.0) -> bool:
         """True if the world point's (x, y) lies on the table top, ``margin`` inside its edges."""
         d = np.abs(np.asarray(xy, dtype=float)[:2] - np.asarray(self.center_xy))
         return bool(np.all(d <= np.asarray(self.size_xy) / 2.0 - margin))
 
     @property
-    def top_center(self) -> np.ndarray:
+    def top_center(self) -> FloatArray:
         """(3,) world point at the centre of the top surface."""
         return np.array([self.center_xy[0], self.center_xy[1], self.height])
 
@@ -55,11 +59,12 @@ class PlacedObject:
     """
 
     name: str
-    pose: np.ndarray
+    pose: FloatArray
 
     @property
-    def position(self) -> np.ndarray:
-        return np.asarray(self.pose)[:3, 3]
+    def position(self) -> FloatArray:
+        p: FloatArray = np.asarray(self.pose)[:3, 3]
+        return p
 
 
 @dataclass(frozen=True)
@@ -70,7 +75,7 @@ class Scene:
     objects: tuple[PlacedObject, ...] = ()
     name: str = "scene"
 
-    def to_json(self) -> dict:
+    def to_json(self) -> dict[str, Any]:
         return {
             "name": self.name,
             "table": {
@@ -83,12 +88,12 @@ class Scene:
         }
 
     @staticmethod
-    def from_json(data: dict, source: str = "scene") -> Scene:
+    def from_json(data: dict[str, Any], source: str = "scene") -> Scene:
         try:
             t = data.get("table", {})
             table = Table(
-                center_xy=tuple(float(v) for v in t.get("center_xy", Table.center_xy)),
-                size_xy=tuple(float(v) for v in t.get("size_xy", Table.size_xy)),
+                center_xy=_xy(t.get("center_xy", Table.center_xy)),
+                size_xy=_xy(t.get("size_xy", Table.size_xy)),
                 height=float(t.get("height", Table.height)),
                 thickness=float(t.get("thickness", Table.thickness)),
             )
@@ -116,9 +121,17 @@ class Scene:
         return Scene.from_json(data, str(path))
 
 
+def _xy(values: Iterable[Any]) -> tuple[float, float]:
+    """Two numbers as an (x, y) pair; ValueError if there are not exactly two."""
+    xy = tuple(float(v) for v in values)
+    if len(xy) != 2:
+        raise ValueError(f"expected two numbers (x, y), got {len(xy)}")
+    return xy[0], xy[1]
+
+
 def resting_pose(
-    vertices: np.ndarray, table: Table, x: float, y: float, yaw: float = 0.0, roll: float = 0.0, pitch: float = 0.0
-) -> np.ndarray:
+    vertices: npt.ArrayLike, table: Table, x: float, y: float, yaw: float = 0.0, roll: float = 0.0, pitch: float = 0.0
+) -> FloatArray:
     """World pose (4, 4) that rests a model (vertices in its centroid frame) on the table top.
 
     Args:

@@ -9,11 +9,14 @@ They live here, below both perception and planning, so neither has to import the
 from __future__ import annotations
 
 import numpy as np
+import numpy.typing as npt
+
+from nvp.typing import FloatArray
 
 GOLDEN_ANGLE = np.pi * (3.0 - np.sqrt(5.0))
 
 
-def fibonacci_sphere(n: int, azimuth_offset: float = 0.0) -> np.ndarray:
+def fibonacci_sphere(n: int, azimuth_offset: float = 0.0) -> FloatArray:
     """n near-uniform unit vectors on the whole sphere (a Fibonacci lattice).
 
     Args:
@@ -32,7 +35,7 @@ def fibonacci_sphere(n: int, azimuth_offset: float = 0.0) -> np.ndarray:
     return np.column_stack([r * np.cos(phi), r * np.sin(phi), z])
 
 
-def fibonacci_cap(n: int, z_min: float = 0.0, z_max: float = 1.0, azimuth_offset: float = 0.0) -> np.ndarray:
+def fibonacci_cap(n: int, z_min: float = 0.0, z_max: float = 1.0, azimuth_offset: float = 0.0) -> FloatArray:
     """n near-uniform unit vectors on the spherical zone z_min < z ≤ z_max (equal-area spiral).
 
     With z_min = 0 this is the upper hemisphere: every point strictly above the z = 0 plane.
@@ -51,7 +54,7 @@ def fibonacci_cap(n: int, z_min: float = 0.0, z_max: float = 1.0, azimuth_offset
     return np.column_stack([r * np.cos(phi), r * np.sin(phi), z])
 
 
-def great_circle_distances(a: np.ndarray, b: np.ndarray | None = None) -> np.ndarray:
+def great_circle_distances(a: npt.ArrayLike, b: npt.ArrayLike | None = None) -> FloatArray:
     """Great-circle distance (rad, on the unit sphere) between every row of a and of b.
 
     Args:
@@ -61,13 +64,14 @@ def great_circle_distances(a: np.ndarray, b: np.ndarray | None = None) -> np.nda
     Returns:
         (N, M) float64 angles in [0, π].
     """
-    a = np.asarray(a, dtype=float)
-    a = a / np.linalg.norm(a, axis=-1, keepdims=True)
-    b = a if b is None else np.asarray(b, dtype=float) / np.linalg.norm(b, axis=-1, keepdims=True)
-    return np.arccos(np.clip(a @ b.T, -1.0, 1.0))
+    u: FloatArray = np.asarray(a, dtype=float)
+    u = u / np.linalg.norm(u, axis=-1, keepdims=True)
+    v: FloatArray = u if b is None else np.asarray(b, dtype=float) / np.linalg.norm(b, axis=-1, keepdims=True)
+    angles: FloatArray = np.arccos(np.clip(u @ v.T, -1.0, 1.0))
+    return angles
 
 
-def nearest_direction(directions: np.ndarray, query: np.ndarray) -> int:
+def nearest_direction(directions: npt.ArrayLike, query: npt.ArrayLike) -> int:
     """Index of the row of ``directions`` (N, 3) closest in angle to ``query`` (3,)."""
     q = np.asarray(query, dtype=float)
     q = q / np.linalg.norm(q)
@@ -84,16 +88,16 @@ N_FINE = 128
 FINE_AZIMUTH_OFFSET = 3.3336
 
 
-def template_directions(n: int = N_TEMPLATE) -> np.ndarray:
+def template_directions(n: int = N_TEMPLATE) -> FloatArray:
     """The VP-Tree template viewpoints {v_1 … v_G}: (n, 3) unit directions on the whole sphere."""
     return fibonacci_sphere(n)
 
 
-def fine_directions(n: int = N_FINE) -> np.ndarray:
+def fine_directions(n: int = N_FINE) -> FloatArray:
     """The fine viewpoints V° of the nominal observation model: (n, 3) unit directions."""
     return fibonacci_sphere(n, azimuth_offset=FINE_AZIMUTH_OFFSET)
 
 
-def planning_directions(n: int = N_PLANNING, min_elevation_deg: float = 0.0) -> np.ndarray:
+def planning_directions(n: int = N_PLANNING, min_elevation_deg: float = 0.0) -> FloatArray:
     """The planning viewpoints X: (n, 3) unit directions with elevation > min_elevation_deg."""
     return fibonacci_cap(n, z_min=float(np.sin(np.radians(min_elevation_deg))))

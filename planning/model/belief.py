@@ -22,13 +22,15 @@ entries, so this only happens with foreign or corrupt models.
 from __future__ import annotations
 
 import numpy as np
+import numpy.typing as npt
 
 from nvp.errors import InputError
+from nvp.typing import FloatArray
 
 ZERO_MASS = 1e-300
 
 
-def normalize(p: np.ndarray) -> np.ndarray:
+def normalize(p: npt.ArrayLike) -> FloatArray:
     """A copy of p (M,) scaled to sum 1; uniform if it sums to 0. Raises on negative or NaN entries."""
     p = np.asarray(p, dtype=float)
     if p.ndim != 1 or p.size == 0 or not np.all(np.isfinite(p)) or np.any(p < 0):
@@ -37,7 +39,7 @@ def normalize(p: np.ndarray) -> np.ndarray:
     return p / s if s > 0 else np.full(p.size, 1.0 / p.size)
 
 
-def update_checked(p: np.ndarray, likelihood: np.ndarray) -> tuple[np.ndarray, bool]:
+def update_checked(p: npt.ArrayLike, likelihood: npt.ArrayLike) -> tuple[FloatArray, bool]:
     """Bayes update with a report of whether the observation was usable.
 
     Args:
@@ -64,12 +66,12 @@ def update_checked(p: np.ndarray, likelihood: np.ndarray) -> tuple[np.ndarray, b
     return w / s, True
 
 
-def update(p: np.ndarray, likelihood: np.ndarray) -> np.ndarray:
+def update(p: npt.ArrayLike, likelihood: npt.ArrayLike) -> FloatArray:
     """T(p, x, z, ψ) from the likelihood vector: (M,) posterior. See the module doc for zero likelihoods."""
     return update_checked(p, likelihood)[0]
 
 
-def update_with_model(p: np.ndarray, h: np.ndarray, x: int, z: int, psi: int | None = None) -> np.ndarray:
+def update_with_model(p: npt.ArrayLike, h: npt.ArrayLike, x: int, z: int, psi: int | None = None) -> FloatArray:
     """T(p, x, z, ψ) with an observation-model array.
 
     Args:
@@ -89,7 +91,7 @@ def update_with_model(p: np.ndarray, h: np.ndarray, x: int, z: int, psi: int | N
     return update(p, lik)
 
 
-def posterior(prior: np.ndarray, h: np.ndarray, xs: np.ndarray, zs: np.ndarray) -> np.ndarray:
+def posterior(prior: npt.ArrayLike, h: npt.ArrayLike, xs: npt.ArrayLike, zs: npt.ArrayLike) -> FloatArray:
     """The belief after a sequence of observations, in log space: (M,) float64.
 
     Args:
@@ -103,11 +105,12 @@ def posterior(prior: np.ndarray, h: np.ndarray, xs: np.ndarray, zs: np.ndarray) 
     if not np.any(np.isfinite(logp)):
         return prior
     logp -= logp[np.isfinite(logp)].max()
-    w = np.exp(logp)
-    return w / w.sum()
+    w: FloatArray = np.exp(logp)
+    post: FloatArray = w / w.sum()
+    return post
 
 
-def entropy_bits(p: np.ndarray) -> float:
+def entropy_bits(p: npt.ArrayLike) -> float:
     """Shannon entropy of a belief in bits."""
     p = np.asarray(p, dtype=float)
     nz = p[p > 0]

@@ -22,14 +22,16 @@ paper's experiments (0 when right, 75 otherwise, λ = 1); the authors' code used
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
+import numpy.typing as npt
 
 from nvp.errors import ConfigError
 from nvp.geometry import rotation_angle, rotation_from_euler
+from nvp.typing import FloatArray
 
 NULL_LABEL = "null"
 
@@ -55,7 +57,7 @@ class Hypothesis:
         return self.cls is None
 
     @property
-    def rotation(self) -> np.ndarray:
+    def rotation(self) -> FloatArray:
         """(3, 3) float64 rotation R = Rz(yaw)·Ry(pitch)·Rx(roll) of the object (identity for r∅)."""
         return rotation_from_euler(self.yaw, self.pitch, self.roll)
 
@@ -140,7 +142,7 @@ class HypothesisSet:
     def __getitem__(self, i: int) -> Hypothesis:
         return self.hypotheses[i]
 
-    def __iter__(self):
+    def __iter__(self) -> Iterator[Hypothesis]:
         return iter(self.hypotheses)
 
     @property
@@ -151,7 +153,7 @@ class HypothesisSet:
     @property
     def interest(self) -> tuple[str, ...]:
         """The objects of interest I, in order of first appearance."""
-        return tuple(dict.fromkeys(h.cls for h in self.hypotheses if not h.is_null))
+        return tuple(dict.fromkeys(h.cls for h in self.hypotheses if h.cls is not None))
 
     @property
     def labels(self) -> list[str]:
@@ -164,9 +166,10 @@ class HypothesisSet:
                 return i
         raise ConfigError(f"no hypothesis ({cls}, {orientation}); known: {self.labels}")
 
-    def rotations(self) -> np.ndarray:
+    def rotations(self) -> FloatArray:
         """(M, 3, 3) float64 rotations of the hypotheses (identity for the dummy one)."""
-        return np.stack([h.rotation for h in self.hypotheses])
+        rs: FloatArray = np.stack([h.rotation for h in self.hypotheses])
+        return rs
 
 
 @dataclass(frozen=True)
@@ -207,7 +210,7 @@ def orientation_cost(r_hat: Hypothesis, r: Hypothesis, config: DecisionCostConfi
     return config.k_orientation * rotation_angle(r_hat.rotation, r.rotation) / np.pi
 
 
-def decision_cost_matrix(hypotheses: HypothesisSet, config: DecisionCostConfig = DecisionCostConfig()) -> np.ndarray:
+def decision_cost_matrix(hypotheses: HypothesisSet, config: DecisionCostConfig = DecisionCostConfig()) -> FloatArray:
     """J_D as an (M, M) float64 matrix, rows = decision (ĉ, r̂), columns = truth (c, r). Not scaled by λ."""
     m = len(hypotheses)
     jd = np.zeros((m, m))
@@ -222,17 +225,18 @@ def decision_cost_matrix(hypotheses: HypothesisSet, config: DecisionCostConfig =
     return jd
 
 
-def weighted_decision_cost(hypotheses: HypothesisSet, config: DecisionCostConfig = DecisionCostConfig()) -> np.ndarray:
+def weighted_decision_cost(hypotheses: HypothesisSet, config: DecisionCostConfig = DecisionCostConfig()) -> FloatArray:
     """λ·J_D, (M, M) float64 (rows = decision, columns = truth): what the planner pays."""
     return config.lam * decision_cost_matrix(hypotheses, config)
 
 
-def expected_decision_costs(belief: np.ndarray, cost: np.ndarray) -> np.ndarray:
+def expected_decision_costs(belief: npt.ArrayLike, cost: npt.ArrayLike) -> FloatArray:
     """Σ_{c,r} λJ_D(ĉ, r̂, c, r) p(c, r) for every decision: (M,) float64, from p (M,) and λJ_D (M, M)."""
-    return np.asarray(cost, dtype=float) @ np.asarray(belief, dtype=float)
+    e: FloatArray = np.asarray(cost, dtype=float) @ np.asarray(belief, dtype=float)
+    return e
 
 
-def best_decision(belief: np.ndarray, cost: np.ndarray) -> tuple[int, float]:
+def best_decision(belief: npt.ArrayLike, cost: npt.ArrayLike) -> tuple[int, float]:
     """The terminal cost J_τ(p) = min over decisions of the expected λJ_D, and its argmin.
 
     Returns:

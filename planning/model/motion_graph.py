@@ -21,10 +21,12 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+import numpy.typing as npt
 from scipy.sparse.csgraph import floyd_warshall
 
 from nvp.errors import ConfigError
 from nvp.sphere import great_circle_distances
+from nvp.typing import BoolArray, FloatArray, IntArray
 from planning.model.viewsphere import planning_viewpoints
 
 
@@ -62,11 +64,11 @@ class MotionGraph:
         path_length: (X, X) float64 g_M(x, x'), shortest path length over edges (inf if none).
     """
 
-    directions: np.ndarray
-    adjacency: np.ndarray
+    directions: FloatArray
+    adjacency: BoolArray
     config: MotionGraphConfig = MotionGraphConfig()
-    path_length: np.ndarray = field(init=False, repr=False)
-    great_circle: np.ndarray = field(init=False, repr=False)
+    path_length: FloatArray = field(init=False, repr=False)
+    great_circle: FloatArray = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         d = np.asarray(self.directions, dtype=float)
@@ -87,9 +89,9 @@ class MotionGraph:
 
     @staticmethod
     def build(
-        directions: np.ndarray | None = None,
+        directions: npt.ArrayLike | None = None,
         config: MotionGraphConfig = MotionGraphConfig(),
-        adjacency: np.ndarray | None = None,
+        adjacency: BoolArray | None = None,
     ) -> MotionGraph:
         """The motion graph of ``directions`` (default: the 42 planning viewpoints).
 
@@ -112,7 +114,7 @@ class MotionGraph:
         return bool(np.all(np.isfinite(self.path_length)))
 
     @property
-    def cost(self) -> np.ndarray:
+    def cost(self) -> FloatArray:
         """(X, X) float64 g(x, x') = g_M(x, x') + g₀, and g₀ + stay_extra on the diagonal."""
         g = self.path_length + self.config.g0
         np.fill_diagonal(g, self.config.g0 + self.config.stay_extra)
@@ -128,7 +130,7 @@ class MotionGraph:
         """The movement part g_M(x, x') (rad on the unit sphere; 0 when staying)."""
         return float(self.path_length[x, x_next])
 
-    def nearest(self, x: int, candidates: np.ndarray, rel_tolerance: float = 0.0) -> np.ndarray:
+    def nearest(self, x: int, candidates: npt.ArrayLike, rel_tolerance: float = 0.0) -> IntArray:
         """Candidates at the smallest movement g_M from x (within a relative tolerance).
 
         Args:
@@ -143,4 +145,5 @@ class MotionGraph:
         if cand.size == 0:
             return cand
         dist = self.path_length[x, cand]
-        return cand[dist <= dist.min() * (1.0 + rel_tolerance) + 1e-9]
+        nearest: IntArray = cand[dist <= dist.min() * (1.0 + rel_tolerance) + 1e-9]
+        return nearest

@@ -20,14 +20,16 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+import numpy.typing as npt
 
 from nvp.errors import ConfigError, InputError
+from nvp.typing import BoolArray, FloatArray, IntArray
 
 TERMINAL = -1
 PROB_TOL = 1e-6
 
 
-def _check_stochastic(name: str, a: np.ndarray, axis: int = -1, tol: float = PROB_TOL) -> None:
+def _check_stochastic(name: str, a: FloatArray, axis: int = -1, tol: float = PROB_TOL) -> None:
     if not np.all(np.isfinite(a)) or np.any(a < -1e-12):
         raise ConfigError(f"{name} must hold finite probabilities >= 0")
     s = a.sum(axis=axis)
@@ -53,23 +55,23 @@ class Momdp:
         value_sign: +1 if the source counts rewards, −1 if it counts costs (for reporting).
     """
 
-    reward: np.ndarray
-    available: np.ndarray
-    next_x: np.ndarray
-    observation: np.ndarray
-    transition: np.ndarray | None
+    reward: FloatArray
+    available: BoolArray
+    next_x: IntArray
+    observation: FloatArray
+    transition: FloatArray | None
     discount: float
-    initial_x: np.ndarray
-    initial_belief: np.ndarray
+    initial_x: FloatArray
+    initial_belief: FloatArray
     x_names: tuple[str, ...] = ()
     y_names: tuple[str, ...] = ()
     a_names: tuple[str, ...] = ()
     z_names: tuple[str, ...] = ()
     value_sign: float = 1.0
-    key_of: np.ndarray = field(init=False, repr=False)
-    key_action: np.ndarray = field(init=False, repr=False)
-    key_next: np.ndarray = field(init=False, repr=False)
-    static_actions: np.ndarray = field(init=False, repr=False)
+    key_of: IntArray = field(init=False, repr=False)
+    key_action: IntArray = field(init=False, repr=False)
+    key_next: IntArray = field(init=False, repr=False)
+    static_actions: BoolArray = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         r = np.asarray(self.reward, dtype=float)
@@ -145,34 +147,36 @@ class Momdp:
 
     @property
     def n_x(self) -> int:
-        return self.reward.shape[0]
+        return int(self.reward.shape[0])
 
     @property
     def n_a(self) -> int:
-        return self.reward.shape[1]
+        return int(self.reward.shape[1])
 
     @property
     def n_y(self) -> int:
-        return self.reward.shape[2]
+        return int(self.reward.shape[2])
 
     @property
     def n_z(self) -> int:
-        return self.observation.shape[2]
+        return int(self.observation.shape[2])
 
     @property
     def n_keys(self) -> int:
         return len(self.key_action)
 
     @property
-    def terminal(self) -> np.ndarray:
+    def terminal(self) -> BoolArray:
         """(X, A) bool: available actions that end the episode."""
-        return self.available & (self.next_x == TERMINAL)
+        ends: BoolArray = self.available & (self.next_x == TERMINAL)
+        return ends
 
-    def predict(self, a: int, b: np.ndarray) -> np.ndarray:
+    def predict(self, a: int, b: FloatArray) -> FloatArray:
         """Hidden-state prediction Σ_y b(y) T_a(y, ·): (Y,) or, for b (N, Y), (N, Y)."""
         if self.transition is None or self.static_actions[a]:
             return b
-        return b @ self.transition[a]
+        predicted: FloatArray = b @ self.transition[a]
+        return predicted
 
     def reward_range(self) -> tuple[float, float]:
         """(min, max) reward over available actions."""
@@ -180,7 +184,7 @@ class Momdp:
         return float(r.min()), float(r.max())
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, init=False)
 class ActiveDetectionPomdp:
     """The paper's active-detection problem (costs, not rewards, in these fields).
 
@@ -196,22 +200,40 @@ class ActiveDetectionPomdp:
         labels: Hypothesis labels (M,).
         source: Where h came from (e.g. ``"synthetic(seed=0)"`` or ``"perception"``).
         g0: The measurement cost g₀ inside move_cost (for reporting measurements × g₀).
+
+    The constructor takes array-likes and checks them; None for ``mask``, ``start`` or ``movement``
+    asks for the default above. The fields always hold the checked, read-only float64/bool arrays.
     """
 
-    h: np.ndarray
-    move_cost: np.ndarray
-    decision_cost: np.ndarray
-    prior: np.ndarray
-    discount: float = 0.99
-    mask: np.ndarray | None = None
-    start: np.ndarray | None = None
-    movement: np.ndarray | None = None
-    labels: tuple[str, ...] = ()
-    source: str = "unspecified"
-    g0: float = 1.0
+    h: FloatArray
+    move_cost: FloatArray
+    decision_cost: FloatArray
+    prior: FloatArray
+    discount: float
+    mask: BoolArray
+    start: FloatArray
+    movement: FloatArray
+    labels: tuple[str, ...]
+    source: str
+    g0: float
 
-    def __post_init__(self) -> None:
-        h = np.asarray(self.h, dtype=float)
+    def __init__(
+        self,
+        h: npt.ArrayLike,
+        move_cost: npt.ArrayLike,
+        decision_cost: npt.ArrayLike,
+        prior: npt.ArrayLike,
+        discount: float = 0.99,
+        mask: npt.ArrayLike | None = None,
+        start: npt.ArrayLike | None = None,
+        movement: npt.ArrayLike | None = None,
+        labels: tuple[str, ...] = (),
+        source: str = "unspecified",
+        g0: float = 1.0,
+    ) -> None:
+        for k, raw in (("discount", discount), ("source", source), ("g0", g0)):
+            object.__setattr__(self, k, raw)
+        h = np.asarray(h, dtype=float)
         if h.ndim != 3:
             raise InputError(f"observation model h must be (X, M, Z), got shape {h.shape}")
         nx, m, _ = h.shape
@@ -219,33 +241,33 @@ class ActiveDetectionPomdp:
             raise InputError("observation model h must be finite with no zero entries (smooth it first)")
         if not np.allclose(h.sum(axis=2), 1.0, atol=1e-6):
             raise InputError("every row h[x, hypothesis, :] must sum to 1 over observations")
-        g = np.asarray(self.move_cost, dtype=float)
-        jd = np.asarray(self.decision_cost, dtype=float)
+        g = np.asarray(move_cost, dtype=float)
+        jd = np.asarray(decision_cost, dtype=float)
         if g.shape != (nx, nx):
             raise InputError(f"move_cost must be ({nx}, {nx}) for {nx} viewpoints, got {g.shape}")
         if jd.shape != (m, m):
             raise InputError(f"decision_cost must be ({m}, {m}) for {m} hypotheses, got {jd.shape}")
         if not np.all(np.isfinite(jd)) or np.any(jd < 0):
             raise InputError("decision costs must be finite and >= 0")
-        mask = np.ones(nx, dtype=bool) if self.mask is None else np.asarray(self.mask, dtype=bool)
+        mask = np.ones(nx, dtype=bool) if mask is None else np.asarray(mask, dtype=bool)
         if mask.shape != (nx,) or not mask.any():
             raise InputError(f"mask must be ({nx},) bool with at least one reachable viewpoint")
         if np.any(~np.isfinite(g[np.ix_(mask, mask)])) or np.any(g[np.ix_(mask, mask)] <= 0):
             raise InputError("move costs between reachable viewpoints must be finite and > 0")
-        prior = np.asarray(self.prior, dtype=float)
+        prior = np.asarray(prior, dtype=float)
         if prior.shape != (m,) or np.any(prior < 0) or prior.sum() <= 0:
             raise InputError(f"prior must be ({m},) non-negative")
-        start = mask / mask.sum() if self.start is None else np.asarray(self.start, dtype=float)
+        start = mask / mask.sum() if start is None else np.asarray(start, dtype=float)
         if start.shape != (nx,) or np.any(start < 0) or start.sum() <= 0:
             raise InputError(f"start must be a ({nx},) distribution")
-        if self.movement is None:
-            mv = np.where(np.isfinite(g), np.maximum(g - self.g0, 0.0), np.inf)
+        if movement is None:
+            mv = np.where(np.isfinite(g), np.maximum(g - g0, 0.0), np.inf)
             np.fill_diagonal(mv, 0.0)
         else:
-            mv = np.asarray(self.movement, dtype=float)
+            mv = np.asarray(movement, dtype=float)
         if mv.shape != (nx, nx):
             raise InputError(f"movement must be ({nx}, {nx}), got {mv.shape}")
-        labels = self.labels or tuple(f"H{i}" for i in range(m))
+        labels = labels or tuple(f"H{i}" for i in range(m))
         if len(labels) != m:
             raise InputError(f"need {m} hypothesis labels, got {len(labels)}")
         for k, v in (
@@ -263,15 +285,15 @@ class ActiveDetectionPomdp:
 
     @property
     def n_viewpoints(self) -> int:
-        return self.h.shape[0]
+        return int(self.h.shape[0])
 
     @property
     def n_hypotheses(self) -> int:
-        return self.h.shape[1]
+        return int(self.h.shape[1])
 
     @property
     def n_observations(self) -> int:
-        return self.h.shape[2]
+        return int(self.h.shape[2])
 
     def move_action(self, x_next: int) -> int:
         return int(x_next)
@@ -283,7 +305,7 @@ class ActiveDetectionPomdp:
         """("move", viewpoint) or ("decide", hypothesis) for a Momdp action index."""
         return ("move", int(a)) if a < self.n_viewpoints else ("decide", int(a) - self.n_viewpoints)
 
-    def with_mask(self, mask: np.ndarray | None) -> ActiveDetectionPomdp:
+    def with_mask(self, mask: npt.ArrayLike | None) -> ActiveDetectionPomdp:
         """The same problem with another mask of reachable viewpoints (start restricted to it)."""
         m = np.ones(self.n_viewpoints, bool) if mask is None else np.asarray(mask, bool)
         start = self.start * m
@@ -302,7 +324,7 @@ class ActiveDetectionPomdp:
             self.g0,
         )
 
-    def with_prior(self, prior: np.ndarray) -> ActiveDetectionPomdp:
+    def with_prior(self, prior: npt.ArrayLike) -> ActiveDetectionPomdp:
         """The same problem with another prior p₀."""
         return ActiveDetectionPomdp(
             self.h,
@@ -351,14 +373,14 @@ class ActiveDetectionPomdp:
 
 
 def build_active_detection(
-    h: np.ndarray,
-    move_cost: np.ndarray,
-    decision_cost: np.ndarray,
-    prior: np.ndarray | None = None,
+    h: npt.ArrayLike,
+    move_cost: npt.ArrayLike,
+    decision_cost: npt.ArrayLike,
+    prior: npt.ArrayLike | None = None,
     discount: float = 0.99,
-    mask: np.ndarray | None = None,
-    start: np.ndarray | int | None = None,
-    movement: np.ndarray | None = None,
+    mask: npt.ArrayLike | None = None,
+    start: int | FloatArray | None = None,
+    movement: npt.ArrayLike | None = None,
     labels: tuple[str, ...] = (),
     source: str = "unspecified",
     g0: float = 1.0,

@@ -12,8 +12,10 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+import numpy.typing as npt
 
 from nvp.errors import InputError
+from nvp.typing import FloatArray
 from planning.model.hypotheses import DecisionCostConfig, HypothesisConfig, HypothesisSet, weighted_decision_cost
 from planning.model.motion_graph import MotionGraph, MotionGraphConfig
 from planning.model.pomdp import ActiveDetectionPomdp, build_active_detection
@@ -34,11 +36,11 @@ class ProblemConfig:
 
 
 def default_problem(
-    observation_h: np.ndarray | None = None,
+    observation_h: npt.ArrayLike | None = None,
     config: ProblemConfig = ProblemConfig(),
-    mask: np.ndarray | None = None,
-    start: int | np.ndarray | None = None,
-    prior: np.ndarray | None = None,
+    mask: npt.ArrayLike | None = None,
+    start: int | FloatArray | None = None,
+    prior: npt.ArrayLike | None = None,
 ) -> ActiveDetectionPomdp:
     """The default active-detection POMDP.
 

@@ -29,9 +29,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import numpy.typing as npt
 
 from nvp.errors import ConfigError
 from nvp.sphere import fine_directions, template_directions
+from nvp.typing import FloatArray
 from planning.model.hypotheses import HypothesisConfig, HypothesisSet
 from planning.model.viewsphere import planning_viewpoints
 
@@ -82,20 +84,22 @@ def n_observations(n_templates: int, n_database: int, n_interest: int) -> int:
     return n_templates * n_interest + n_database - n_interest
 
 
-def _softmax_rows(logits: np.ndarray) -> np.ndarray:
-    e = np.exp(logits - logits.max(axis=-1, keepdims=True))
-    return e / e.sum(axis=-1, keepdims=True)
+def _softmax_rows(logits: FloatArray) -> FloatArray:
+    e: FloatArray = np.exp(logits - logits.max(axis=-1, keepdims=True))
+    p: FloatArray = e / e.sum(axis=-1, keepdims=True)
+    return p
 
 
-def _elevation(u: np.ndarray) -> np.ndarray:
-    return np.arcsin(np.clip(u[..., 2], -1.0, 1.0))
+def _elevation(u: FloatArray) -> FloatArray:
+    el: FloatArray = np.arcsin(np.clip(u[..., 2], -1.0, 1.0))
+    return el
 
 
 def synthetic_observation_model(
-    viewpoints: np.ndarray | None = None,
+    viewpoints: npt.ArrayLike | None = None,
     hypotheses: HypothesisSet | None = None,
     config: SyntheticModelConfig = SyntheticModelConfig(),
-) -> np.ndarray:
+) -> FloatArray:
     """A synthetic h_z(x, c, r, ψ∅): (X, M, Z) float64, rows sum to 1, no zeros.
 
     Args:
@@ -124,13 +128,14 @@ def synthetic_observation_model(
     fp = np.clip(rng.normal(config.false_positive, 0.04, size=n_c), 0.0, 0.4)
     fp = np.minimum(fp, 0.98 - self_p)
 
-    def azimuth_free(u: np.ndarray) -> np.ndarray:
-        w = np.exp(-0.5 * ((tmpl_elev[None, :] - _elevation(u)[:, None]) / config.elevation_sigma) ** 2)
-        return w / w.sum(axis=1, keepdims=True)
+    def azimuth_free(u: FloatArray) -> FloatArray:
+        w: FloatArray = np.exp(-0.5 * ((tmpl_elev[None, :] - _elevation(u)[:, None]) / config.elevation_sigma) ** 2)
+        p: FloatArray = w / w.sum(axis=1, keepdims=True)
+        return p
 
     h = np.zeros((len(d), len(hyps), nz))
     for m_idx, hyp in enumerate(hyps):
-        if hyp.is_null:
+        if hyp.cls is None:  # H(c∅), filled below
             continue
         ci = interest.index(hyp.cls)
         v = d @ hyp.rotation  # rows: Rᵀ d, the view direction in the object frame
@@ -170,4 +175,5 @@ def synthetic_observation_model(
         null += row / n_c
     h[:, hyps.null_index, :] = null
     h = np.clip(h, 0.0, None) + config.smoothing
-    return h / h.sum(axis=2, keepdims=True)
+    normalised: FloatArray = h / h.sum(axis=2, keepdims=True)
+    return normalised

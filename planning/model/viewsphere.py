@@ -14,8 +14,10 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+import numpy.typing as npt
 
 from nvp.defaults import WORKING_RADIUS
+from nvp.errors import ConfigError
 from nvp.sphere import (
     N_FINE,
     N_PLANNING,
@@ -26,19 +28,20 @@ from nvp.sphere import (
     planning_directions,
     template_directions,
 )
+from nvp.typing import FloatArray
 
 
-def planning_viewpoints(n: int = N_PLANNING, min_elevation_deg: float = 0.0) -> np.ndarray:
+def planning_viewpoints(n: int = N_PLANNING, min_elevation_deg: float = 0.0) -> FloatArray:
     """The planning viewpoints X: (n, 3) unit directions with elevation > min_elevation_deg."""
     return planning_directions(n, min_elevation_deg)
 
 
-def template_viewpoints(n: int = N_TEMPLATE) -> np.ndarray:
+def template_viewpoints(n: int = N_TEMPLATE) -> FloatArray:
     """The VP-Tree template viewpoints: (n, 3) unit directions on the whole sphere."""
     return template_directions(n)
 
 
-def fine_viewpoints(n: int = N_FINE) -> np.ndarray:
+def fine_viewpoints(n: int = N_FINE) -> FloatArray:
     """The fine viewpoints V° of the nominal observation model: (n, 3) unit directions."""
     return fine_directions(n)
 
@@ -52,9 +55,9 @@ class Viewsphere:
         radius: ρ in metres.
     """
 
-    directions: np.ndarray
+    directions: FloatArray
     radius: float = WORKING_RADIUS
-    _gcd: np.ndarray = field(init=False, repr=False, compare=False)
+    _gcd: FloatArray = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         d = np.asarray(self.directions, dtype=float)
@@ -62,24 +65,22 @@ class Viewsphere:
         object.__setattr__(self, "directions", d)
         object.__setattr__(self, "_gcd", great_circle_distances(d))
         if not np.isfinite(self.radius) or self.radius <= 0:
-            from nvp.errors import ConfigError
-
             raise ConfigError(f"viewsphere radius must be a positive number of metres, got {self.radius}")
 
     def __len__(self) -> int:
         return len(self.directions)
 
     @property
-    def great_circle(self) -> np.ndarray:
+    def great_circle(self) -> FloatArray:
         """(N, N) great-circle distances gcd(x, x') on the unit sphere."""
         return self._gcd
 
-    def positions(self, center: np.ndarray, radius: float | None = None) -> np.ndarray:
+    def positions(self, center: npt.ArrayLike, radius: float | None = None) -> FloatArray:
         """(N, 3) sensor positions c + ρ·d."""
         rho = self.radius if radius is None else radius
         return np.asarray(center, dtype=float) + rho * self.directions
 
-    def nearest(self, direction: np.ndarray) -> int:
+    def nearest(self, direction: npt.ArrayLike) -> int:
         """Index of the viewpoint closest in angle to a direction from the centroid."""
         return nearest_direction(self.directions, direction)
 
