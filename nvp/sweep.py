@@ -1,31 +1,62 @@
-"""Resumable parallel sweeps: run many independent tasks, append each result as it finishes.
+"""The task engine: many independent tasks in worker processes (or on Ray), results in task order.
 
-A sweep is a list of :class:`Task` (a unique key and a JSON-able payload) and a worker
-function referenced by its import path (``"package.module:function"``), called as
-``function(payload) -> dict`` in worker processes. Results go to a JSONL file, one line per
-task, appended and flushed as soon as the task finishes: an interrupted sweep loses nothing,
-and ``resume=True`` skips every task whose key is already in the file. Results are returned
-ordered by task order, so a resumed sweep gives the same final result as an uninterrupted one.
+One engine, two entry points:
 
-Backends: ``process`` (a local process pool, ``workers`` processes, spawn start method so
-every worker imports cleanly) and ``ray`` (Ray tasks on a local instance or a cluster at
-``ray_address``; needs the ``ray`` extra). ``workers=1`` with the process backend runs inline.
+* :func:`map_tasks` — an in-memory map: ``fn(context, task)`` for every task, results returned
+  in task order, with a tqdm progress bar. Training uses it (template renders, the nominal
+  observation model, detector evaluation). ``context`` is what every task shares (meshes,
+  configurations, a trained tree); it is pickled once and handed to every task.
+* :func:`run_sweep` — a resumable sweep: a list of :class:`Task` (a unique key and a JSON-able
+  payload) and a worker function referenced by its import path (``"package.module:function"``),
+  called as ``function(payload) -> dict``. Results go to a JSONL file, one line per task,
+  appended and flushed as soon as the task finishes: an interrupted sweep loses nothing, and
+  ``resume=True`` skips every task whose key is already in the file. Results are returned
+  ordered by task order, so a resumed sweep gives the same final result as an uninterrupted
+  one. The benchmarks use it.
+
+Backends: ``process`` (a local process pool, ``workers`` processes, spawn start method so every
+worker imports cleanly; the caller's ``__main__`` script is hidden from the workers unless the
+task function lives there) and ``ray`` (Ray tasks on a local instance or a cluster at
+``ray_address``; needs the ``ray`` extra). One worker (or one task) with the process backend
+runs inline, in this process. A task that raises stops the run with a :class:`TaskError`
+naming the task; the worker's exception is its ``__cause__``.
 """
 
 from __future__ import annotations
 
+import contextlib
 import importlib
 import multiprocessing as mp
 import os
+import pickle
 import sys
-from collections.abc import Callable, Sequence
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from collections.abc import Callable, Iterator, Sequence
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
-from nvp.errors import InputError, MissingDependencyError
+from tqdm import tqdm
+
+from nvp.errors import InputError, MissingDependencyError, NvpError
 from nvp.io import append_jsonl, read_jsonl
+
+C = TypeVar("C")
+T = TypeVar("T")
+R = TypeVar("R")
+BACKENDS = ("process", "ray")
+
+
+class TaskError(NvpError):
+    """A task raised: the message names the task and the error; ``__cause__`` is the worker's exception.
+
+    Attributes:
+        task: What failed, e.g. ``"templates task 3 of 24"`` or ``"sweep task 't007'"``.
+    """
+
+    def __init__(self, task: str, cause: BaseException):
+        super().__init__(f"{task} failed: {type(cause).__name__}: {cause}")
+        self.task = task
 
 
 @dataclass(frozen=True)
@@ -33,23 +64,249 @@ class Task:
     """One unit of a sweep: ``key`` must be unique within the sweep."""
 
     key: str
-    payload: dict
+    payload: dict[str, Any]
 
 
-def resolve(path: str) -> Callable[[dict], dict]:
+def resolve(path: str) -> Callable[[dict[str, Any]], dict[str, Any]]:
     """Imports ``"module:function"``."""
     module, _, name = path.partition(":")
     if not module or not name:
         raise InputError(f"worker must be given as 'module:function', got '{path}'")
-    return getattr(importlib.import_module(module), name)
+    fn = getattr(importlib.import_module(module), name)
+    if not callable(fn):
+        raise InputError(f"worker '{path}' is not a function")
+    resolved: Callable[[dict[str, Any]], dict[str, Any]] = fn
+    return resolved
 
 
-def _call(worker: str, key: str, payload: dict) -> dict:
+def resolve_workers(workers: int | None) -> int:
+    """The number of worker processes: ``workers`` itself, or the usable cores for None or 0."""
+    if workers and workers > 0:
+        return int(workers)
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # not on Linux
+        return max(1, os.cpu_count() or 1)
+
+
+# ---------------------------------------------------------------- the engine
+def _execute(
+    fn: Callable[..., Any],
+    calls: Sequence[tuple[Any, ...]],
+    on_done: Callable[[int, Any], None],
+    describe: Callable[[int], str],
+    workers: int,
+    backend: str,
+    ray_address: str | None,
+    initializer: Callable[[], None] | None,
+    hide_main: bool,
+) -> None:
+    """Calls ``fn(*calls[i])`` for every i and ``on_done(i, result)`` as each one finishes.
+
+    Raises:
+        TaskError: for the first call that raised (``describe(i)`` names it); the others are
+            cancelled.
+    """
+    if backend == "ray":
+        _execute_ray(fn, calls, on_done, describe, workers, ray_address, initializer)
+    elif workers <= 1 or len(calls) <= 1:
+        for i, args in enumerate(calls):
+            try:
+                result = fn(*args)
+            except Exception as exc:
+                raise TaskError(describe(i), exc) from exc
+            on_done(i, result)
+    else:
+        ctx = mp.get_context("spawn")  # not fork: Open3D's and OMPL's threads do not survive a fork
+        with (
+            _main_module_hidden(hide_main),
+            ProcessPoolExecutor(min(workers, len(calls)), mp_context=ctx, initializer=initializer) as pool,
+        ):
+            index: dict[Future[Any], int] = {pool.submit(fn, *args): i for i, args in enumerate(calls)}
+            pending = set(index)
+            try:
+                while pending:
+                    finished, pending = wait(pending, return_when=FIRST_COMPLETED)
+                    for f in sorted(finished, key=index.__getitem__):
+                        error = f.exception()
+                        if error is not None:
+                            raise TaskError(describe(index[f]), error) from error
+                        on_done(index[f], f.result())
+            except BaseException:
+                for f in pending:
+                    f.cancel()
+                raise
+
+
+@contextlib.contextmanager
+def _main_module_hidden(hide: bool) -> Iterator[None]:
+    """Keeps spawned workers from re-running the caller's script.
+
+    A spawned worker normally re-imports ``__main__`` (so scripts need an
+    ``if __name__ == "__main__"`` guard). When the task function lives in an importable
+    module, the main module is hidden while the workers start.
+    """
+    main = sys.modules.get("__main__")
+    saved = {k: getattr(main, k) for k in ("__file__", "__spec__") if hide and main is not None and hasattr(main, k)}
+    try:
+        for k in saved:
+            if k == "__spec__":
+                main.__spec__ = None  # type: ignore[union-attr]
+            else:
+                delattr(main, k)
+        yield
+    finally:
+        for k, v in saved.items():
+            setattr(main, k, v)
+
+
+def _lives_in_main(fn: Callable[..., Any]) -> bool:
+    return getattr(fn, "__module__", None) == "__main__"
+
+
+@contextlib.contextmanager
+def _ray_session(address: str | None, workers: int) -> Iterator[Any]:
+    """The ``ray`` module, initialised (and shut down afterwards) unless it already was."""
+    try:
+        import ray  # optional: the ray extra
+    except ImportError as exc:
+        raise MissingDependencyError(
+            "the ray backend needs Ray: pip install 'nvp[ray]' (./run.sh setup installs it)"
+        ) from exc
+    started = False
+    if not ray.is_initialized():
+        kwargs: dict[str, Any] = dict(include_dashboard=False, log_to_driver=False, configure_logging=False)
+        if address:
+            kwargs["address"] = address
+        else:
+            kwargs["num_cpus"] = workers
+        # Workers must import this project: hand them the driver's sys.path.
+        kwargs["runtime_env"] = {"env_vars": {"PYTHONPATH": os.pathsep.join(p for p in sys.path if p)}}
+        ray.init(**kwargs)
+        started = True
+    try:
+        yield ray
+    finally:
+        if started:
+            ray.shutdown()
+
+
+def _set_up_then_call(initializer: Callable[[], None], fn: Callable[..., Any], *args: Any) -> Any:
+    """Ray task body when there is a per-process set-up (Ray reuses processes: it must be idempotent)."""
+    initializer()
+    return fn(*args)
+
+
+def _execute_ray(
+    fn: Callable[..., Any],
+    calls: Sequence[tuple[Any, ...]],
+    on_done: Callable[[int, Any], None],
+    describe: Callable[[int], str],
+    workers: int,
+    address: str | None,
+    initializer: Callable[[], None] | None,
+) -> None:
+    with _ray_session(address, workers) as ray:
+        prefix: tuple[Any, ...] = ()
+        if initializer is None:
+            remote = ray.remote(fn)
+        else:
+            remote, prefix = ray.remote(_set_up_then_call), (initializer, fn)
+        index = {remote.remote(*prefix, *args): i for i, args in enumerate(calls)}
+        pending = list(index)
+        try:
+            while pending:
+                ready, pending = ray.wait(pending, num_returns=1)
+                for ref in ready:
+                    try:
+                        result = ray.get(ref)
+                    except Exception as exc:
+                        raise TaskError(describe(index[ref]), exc) from exc
+                    on_done(index[ref], result)
+        except BaseException:
+            for ref in pending:
+                ray.cancel(ref)
+            raise
+
+
+def _check_backend(backend: str) -> None:
+    if backend not in BACKENDS:
+        raise InputError(f"unknown backend '{backend}' (use process or ray)")
+
+
+# ---------------------------------------------------------------- in-memory maps (training)
+def _with_pickled_context(fn: Callable[[Any, Any], Any], context: bytes, task: Any) -> Any:
+    """Process-pool task body: the shared context travels pickled once, as bytes."""
+    return fn(pickle.loads(context), task)
+
+
+def map_tasks(
+    fn: Callable[[C, T], R],
+    tasks: Sequence[T],
+    context: C,
+    workers: int | None = None,
+    backend: str = "process",
+    ray_address: str | None = None,
+    progress: bool = False,
+    desc: str = "tasks",
+    initializer: Callable[[], None] | None = None,
+) -> list[R]:
+    """``[fn(context, t) for t in tasks]``, computed by the workers, in task order.
+
+    Args:
+        fn: A module-level (picklable) function ``(context, task) -> result``.
+        tasks: The tasks (picklable).
+        context: What every task shares (picklable), pickled once; each task unpickles it.
+        workers: Parallel workers (None or 0: the usable cores; 1: inline, in this process).
+        backend: ``"process"`` or ``"ray"``.
+        ray_address: Address of a running Ray cluster (default: start a local instance).
+        progress: Show a tqdm bar (``desc`` labels it).
+        initializer: Set-up run in every worker process before its tasks (not inline).
+
+    Returns:
+        The results, ``results[i]`` for ``tasks[i]``.
+
+    Raises:
+        TaskError: a task raised (the message says which, e.g. "templates task 3 of 24").
+    """
+    _check_backend(backend)
+    n = resolve_workers(workers)
+    results: dict[int, R] = {}
+    bar = tqdm(total=len(tasks), desc=desc, disable=not progress, unit="task", leave=False)
+
+    def done(i: int, result: R) -> None:
+        results[i] = result
+        bar.update()
+
+    def describe(i: int) -> str:
+        return f"{desc} task {i + 1} of {len(tasks)}"
+
+    try:
+        if backend == "process" and (n <= 1 or len(tasks) <= 1):
+            _execute(fn, [(context, t) for t in tasks], done, describe, 1, backend, None, None, False)
+        elif backend == "process":
+            blob = pickle.dumps(context, protocol=pickle.HIGHEST_PROTOCOL)
+            pickled = [(fn, blob, t) for t in tasks]
+            _execute(
+                _with_pickled_context, pickled, done, describe, n, backend, None, initializer, not _lives_in_main(fn)
+            )
+        else:
+            with _ray_session(ray_address, n) as ray:
+                shared = ray.put(context)  # once in the object store; resolved for every task
+                calls = [(shared, t) for t in tasks]
+                _execute(fn, calls, done, describe, n, backend, ray_address, initializer, False)
+    finally:
+        bar.close()
+    return [results[i] for i in range(len(tasks))]
+
+
+# ---------------------------------------------------------------- resumable sweeps (benchmarks)
+def _call(worker: str, key: str, payload: dict[str, Any]) -> dict[str, Any]:
     result = resolve(worker)(payload)
     return {"key": key, **result}
 
 
-def _done_records(out: Path, keys: set[str]) -> dict[str, dict]:
+def _done_records(out: Path, keys: set[str]) -> dict[str, dict[str, Any]]:
     done = {}
     for rec in read_jsonl(out):
         if isinstance(rec, dict) and rec.get("key") in keys:
@@ -66,7 +323,7 @@ def run_sweep(
     resume: bool = False,
     ray_address: str | None = None,
     progress: Callable[[int, int], None] | None = None,
-) -> list[dict]:
+) -> list[dict[str, Any]]:
     """Runs the tasks and returns their results in task order.
 
     Args:
@@ -78,12 +335,14 @@ def run_sweep(
         resume: keep the results already in ``out`` and run only the missing tasks.
         ray_address: address of a running Ray cluster (default: start a local instance).
         progress: called as ``progress(done, total)`` after every finished task.
+
+    Raises:
+        TaskError: a task raised (the message names its key); what finished before is kept.
     """
     keys = [t.key for t in tasks]
     if len(set(keys)) != len(keys):
         raise InputError("sweep task keys must be unique")
-    if backend not in ("process", "ray"):
-        raise InputError(f"unknown backend '{backend}' (use process or ray)")
+    _check_backend(backend)
     resolve(worker)  # fail early on a bad worker path
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -109,7 +368,7 @@ def run_sweep(
     if progress:
         progress(finished, total)
 
-    def record(rec: dict) -> None:
+    def record(_i: int, rec: dict[str, Any]) -> None:
         nonlocal finished
         append_jsonl(out, rec)
         done[rec["key"]] = rec
@@ -117,55 +376,10 @@ def run_sweep(
         if progress:
             progress(finished, total)
 
-    workers = workers or os.cpu_count() or 1
-    if backend == "ray":
-        _run_ray(todo, worker, record, ray_address, workers)
-    elif workers <= 1 or len(todo) <= 1:
-        for t in todo:
-            record(_call(worker, t.key, t.payload))
-    else:
-        ctx = mp.get_context("spawn")
-        with ProcessPoolExecutor(max_workers=min(workers, len(todo)), mp_context=ctx) as pool:
-            pending = {pool.submit(_call, worker, t.key, t.payload) for t in todo}
-            try:
-                while pending:
-                    finished_now, pending = wait(pending, return_when=FIRST_COMPLETED)
-                    for f in finished_now:
-                        record(f.result())
-            except BaseException:
-                for f in pending:
-                    f.cancel()
-                raise
+    def describe(i: int) -> str:
+        return f"sweep task '{todo[i].key}'"
+
+    calls = [(worker, t.key, t.payload) for t in todo]
+    hide_main = worker.partition(":")[0] != "__main__"
+    _execute(_call, calls, record, describe, resolve_workers(workers), backend, ray_address, None, hide_main)
     return [done[k] for k in keys]
-
-
-def _run_ray(
-    todo: Sequence[Task], worker: str, record: Callable[[dict], None], address: str | None, workers: int
-) -> None:
-    try:
-        import ray
-    except ImportError as exc:
-        raise MissingDependencyError(
-            "the ray backend needs Ray: pip install 'nvp[ray]' (./run.sh setup installs it)"
-        ) from exc
-    started = False
-    if not ray.is_initialized():
-        kwargs: dict[str, Any] = dict(include_dashboard=False, log_to_driver=False, configure_logging=False)
-        if address:
-            kwargs["address"] = address
-        else:
-            kwargs["num_cpus"] = workers
-        # Workers must import this project: hand them the driver's sys.path.
-        kwargs["runtime_env"] = {"env_vars": {"PYTHONPATH": os.pathsep.join(p for p in sys.path if p)}}
-        ray.init(**kwargs)
-        started = True
-    try:
-        remote = ray.remote(_call)
-        pending = [remote.remote(worker, t.key, t.payload) for t in todo]
-        while pending:
-            ready, pending = ray.wait(pending, num_returns=1)
-            for ref in ready:
-                record(ray.get(ref))
-    finally:
-        if started:
-            ray.shutdown()

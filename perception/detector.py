@@ -19,7 +19,7 @@ ignores it. The detector never raises on bad clouds (only on a malformed camera 
 
 Interface::
 
-    det = Detector(tree, db)                       # or Detector.from_names(tree, names, n_interest)
+    det = Detector(tree, db)                       # or Detector(tree, n_interest=k) without a database
     obs = det.observe(points_world, camera_pose)   # Observation(z, psi, model, template_view, score, n_points)
 """
 
@@ -32,7 +32,8 @@ import numpy as np
 from nvp.errors import InputError
 from nvp.geometry import look_at_rotation
 from perception.features import FeatureConfig, clean_points, extract_features, voxel_downsample
-from perception.observation_model import observation_index
+from perception.objects import ObjectDatabase
+from perception.observation_space import observation_index
 from perception.occlusion import FULL, OcclusionConfig, occlusion_state
 from perception.vptree import VPTree
 
@@ -63,16 +64,25 @@ class Observation:
 
 
 class Detector:
-    """The VP-Tree detector with occlusion states (see the module docstring)."""
+    """The VP-Tree detector with occlusion states (see the module docstring).
+
+    Args:
+        tree: The trained VP-Tree.
+        db: The object database it was trained on (checked); None: the tree's model names,
+            with ``n_interest`` objects of interest first.
+        features: FPFH configuration (as in training).
+        occlusion: ε, E and the crop of the occlusion states.
+        n_interest: |I| when ``db`` is None.
+    """
 
     def __init__(
         self,
         tree: VPTree,
-        db=None,
+        db: ObjectDatabase | None = None,
         features: FeatureConfig | None = None,
         occlusion: OcclusionConfig | None = None,
         n_interest: int | None = None,
-    ):
+    ) -> None:
         self.tree = tree
         self.names = tuple(db.names) if db is not None else tuple(tree.model_names)
         if db is not None and tuple(db.names) != tuple(tree.model_names):

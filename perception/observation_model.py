@@ -1,10 +1,9 @@
 """The observation model of the VP-Tree detector (paper, section "Observation Model").
 
-Observations. The detector's output is the index of its top template P_{g,l}, kept with its
-viewpoint only for objects of interest (they come first in D)::
-
-    z = (l − 1)·G + g − 1        if l ≤ |I|      (0-based here)
-    z = G·|I| + (l − |I|) − 1    if l > |I|      →  |Z| = G·|I| + |D| − |I|
+Observations z ∈ Z are the detector's top templates (:mod:`perception.observation_space`
+holds the index arithmetic and |Z|); this module holds the model over them and how it is
+stored. It is built from renders by :func:`perception.nominal_model.build_observation_model`
+and cached by :func:`perception.pipeline.load_or_train`.
 
 Nominal model h°(z | v, c, ψ) on the fine viewpoints V° (128, whole sphere, radius 0.5 m) for
 every c ∈ D and every ψ ∈ Ψ: each (v, c) is rendered ``renders_per_view`` times with fresh
@@ -29,7 +28,7 @@ Interface::
     model.n_observations, model.occlusion_states, model.nominal   # (V°, |D|, |Ψ|, |Z|)
     h = model.planning_model(directions, hypotheses, psi=0)       # (X, M, |Z|), rows sum to 1
     lik = model.likelihood(direction, z, psi, hypotheses)         # (M,), for the Bayes update
-    tree, model = load_or_train(db, config, seed, progress=True)  # cached by configuration hash
+    model.save(path); ObservationModel.load(path, expected_key)   # versioned npz, no pickle
 """
 
 from __future__ import annotations
@@ -51,32 +50,12 @@ from perception.occlusion import (
     NONE,
     STATE_NAMES,
     OcclusionConfig,
-    occlude,
     occlusion_mask,
     occlusion_state,
 )
 
 FORMAT_VERSION = 1
 Hypothesis = tuple[str | None, np.ndarray]
-
-
-def n_observations(n_views: int, n_models: int, n_interest: int) -> int:
-    """|Z| = G·|I| + |D| − |I|."""
-    return n_views * n_interest + n_models - n_interest
-
-
-def observation_index(model: int, view: int, n_views: int, n_interest: int) -> int:
-    """The paper's Z index of template P_{g,l} (0-based model l − 1 and view g − 1)."""
-    if model < n_interest:
-        return model * n_views + view
-    return n_views * n_interest + (model - n_interest)
-
-
-def decode_observation(z: int, n_views: int, n_interest: int) -> tuple[int, int | None]:
-    """(model index, view index or None) of an observation z (inverse of observation_index)."""
-    if z < n_views * n_interest:
-        return z // n_views, z % n_views
-    return n_interest + (z - n_views * n_interest), None
 
 
 @dataclass(frozen=True)
@@ -295,84 +274,3 @@ class ObservationModel:
             raise
         except Exception as exc:
             raise CacheError(f"{path}: not a valid observation-model file ({exc})") from exc
-
-
-# ---------------------------------------------------------------- building h° (worker side)
-def _nominal_task(task: tuple) -> tuple[np.ndarray, np.ndarray]:
-    """Worker: counts (views, |Ψ|, |Z| + 1) and clean clouds (views, P, 3) of model m.
-
-    Each cropped render goes through the run-time detector (occlusion check, features,
-    VP-Tree), so a crop the detector would call "no observation" is counted as such.
-    """
-    from perception.detector import Detector
-    from perception.training import _STATE, view_pose
-
-    m, directions, cfg, seed = task
-    extra = _STATE["extra"]
-    tree, nz = extra["tree"], extra["nz"]
-    det = Detector(tree, None, _STATE["features"], cfg.occlusion, n_interest=extra["n_interest"])
-    v, t = _STATE["meshes"][m]
-    cam = _STATE["camera"]
-    rng = np.random.default_rng(seed)
-    counts = np.zeros((len(directions), N_STATES, nz + 1), np.int32)
-    clouds = np.full((len(directions), cfg.max_stored_points, 3), np.nan, np.float32)
-    for i, d in enumerate(directions):
-        pose = view_pose(d, cfg.radius)
-        clean = cam.render_model(v, t, pose, rng, noise_sigma=0.0).points_cam
-        if len(clean):
-            cells = np.unique(np.floor(clean / cfg.occlusion.voxel_size).astype(np.int64), axis=0, return_index=True)[1]
-            keep = clean[cells]
-            if len(keep) > cfg.max_stored_points:
-                keep = keep[rng.choice(len(keep), cfg.max_stored_points, replace=False)]
-            clouds[i, : len(keep)] = keep
-        for _ in range(cfg.renders_per_view):
-            pts = cam.render_model(v, t, pose, rng, noise_sigma=cfg.noise_sigma).points_cam
-            for psi in range(N_STATES - 1):
-                obs = det.observe_camera_points(occlude(pts, psi, cfg.occlusion) if psi else pts)
-                counts[i, psi, nz if obs.z is None else obs.z] += 1
-    return counts, clouds
-
-
-def build_observation_model(
-    tree,
-    db,
-    camera,
-    features,
-    config: ObservationModelConfig,
-    seed: int = 0,
-    workers: int = 0,
-    progress: bool = True,
-    key: str = "",
-) -> ObservationModel:
-    """Renders, crops and classifies every (v, c, ψ) in worker processes and smooths the counts."""
-    from nvp.sphere import fine_directions
-    from perception.training import run_parallel
-
-    fine = fine_directions(config.n_fine_views)
-    nz = n_observations(tree.n_views, len(db.names), len(db.interest))
-    chunk = 4
-    tasks, labels = [], []
-    for m in range(len(db.names)):
-        for s in range(0, len(fine), chunk):
-            tasks.append(
-                (m, fine[s : s + chunk], config, int(np.random.SeedSequence([seed, 4, m, s]).generate_state(1)[0]))
-            )
-            labels.append((m, s))
-    extra = {"tree": tree, "n_interest": len(db.interest), "nz": nz}
-    res = run_parallel(_nominal_task, tasks, db, camera, features, workers, progress, "observation model", extra)
-    counts = np.zeros((len(fine), len(db.names), N_STATES, nz + 1), np.int32)
-    clouds = np.full((len(fine), len(db.names), config.max_stored_points, 3), np.nan, np.float32)
-    for (m, s), (c, cl) in zip(labels, res):
-        counts[s : s + len(c), m] = c
-        clouds[s : s + len(c), m] = cl
-    return ObservationModel.from_counts(counts, clouds, fine, db.names, len(db.interest), tree.n_views, config, key)
-
-
-def load_or_train(db, config=None, seed: int | None = None, progress: bool = True, workers: int = 0):
-    """The trained (VPTree, ObservationModel) for a database, from the cache or trained now.
-
-    See :func:`perception.pipeline.load_or_train` (this is a re-export).
-    """
-    from perception.pipeline import load_or_train as _impl
-
-    return _impl(db, config, seed=seed, progress=progress, workers=workers)

@@ -14,15 +14,17 @@ from __future__ import annotations
 import time
 import warnings
 from dataclasses import dataclass, field, replace
+from typing import Literal, overload
 
 from nvp.errors import CacheError
 from nvp.io import config_hash
 from nvp.paths import cache_dir
 from perception.camera import CameraConfig
 from perception.features import FeatureConfig
+from perception.nominal_model import build_observation_model
 from perception.objects import ObjectDatabase
 from perception.observation_model import FORMAT_VERSION as OM_VERSION
-from perception.observation_model import ObservationModel, ObservationModelConfig, build_observation_model
+from perception.observation_model import ObservationModel, ObservationModelConfig
 from perception.training import TemplateConfig, train_vptree
 from perception.vptree import FORMAT_VERSION as TREE_VERSION
 from perception.vptree import VPTree, VPTreeConfig
@@ -63,13 +65,52 @@ class TrainingInfo:
 
 
 def tree_key(db: ObjectDatabase, cfg: PerceptionConfig) -> str:
+    """The VP-Tree's cache key: a hash of the database geometry and every training input."""
     return config_hash(
         "vptree", TREE_VERSION, db.content_hash(), cfg.camera, cfg.features, cfg.templates, cfg.vptree, cfg.seed
     )
 
 
 def model_key(db: ObjectDatabase, cfg: PerceptionConfig) -> str:
+    """The observation model's cache key: the tree's key and the model's configuration."""
     return config_hash("obsmodel", OM_VERSION, tree_key(db, cfg), cfg.observation)
+
+
+@overload
+def load_or_train(
+    db: ObjectDatabase,
+    config: PerceptionConfig | None = None,
+    seed: int | None = None,
+    progress: bool = True,
+    workers: int = 0,
+    with_info: Literal[False] = False,
+    vptree_only: Literal[False] = False,
+) -> tuple[VPTree, ObservationModel]: ...
+
+
+@overload
+def load_or_train(
+    db: ObjectDatabase,
+    config: PerceptionConfig | None = None,
+    seed: int | None = None,
+    progress: bool = True,
+    workers: int = 0,
+    *,
+    with_info: Literal[True],
+    vptree_only: Literal[False] = False,
+) -> tuple[VPTree, ObservationModel, TrainingInfo]: ...
+
+
+@overload
+def load_or_train(
+    db: ObjectDatabase,
+    config: PerceptionConfig | None = None,
+    seed: int | None = None,
+    progress: bool = True,
+    workers: int = 0,
+    with_info: bool = False,
+    vptree_only: bool = False,
+) -> tuple[VPTree, ObservationModel | None] | tuple[VPTree, ObservationModel | None, TrainingInfo]: ...
 
 
 def load_or_train(
@@ -80,7 +121,7 @@ def load_or_train(
     workers: int = 0,
     with_info: bool = False,
     vptree_only: bool = False,
-):
+) -> tuple[VPTree, ObservationModel | None] | tuple[VPTree, ObservationModel | None, TrainingInfo]:
     """The trained VP-Tree and observation model of ``db``, cached by configuration hash.
 
     Args:
@@ -103,7 +144,8 @@ def load_or_train(
     tree_path, model_path = folder / f"vptree-{tk}.npz", folder / f"obsmodel-{mk}.npz"
 
     t0 = time.perf_counter()
-    tree, tree_cached = None, False
+    tree: VPTree | None = None
+    tree_cached = False
     if tree_path.exists():
         try:
             tree, tree_cached = VPTree.load(tree_path, expected_key=tk), True
@@ -115,7 +157,8 @@ def load_or_train(
     tree_s = time.perf_counter() - t0
 
     t0 = time.perf_counter()
-    model, model_cached = None, False
+    model: ObservationModel | None = None
+    model_cached = False
     if vptree_only:
         info = TrainingInfo(tree_cached, False, tree_s, 0.0, str(tree_path), "")
         return (tree, None, info) if with_info else (tree, None)

@@ -7,25 +7,21 @@ image up = model z). Each viewpoint is rendered once per σ in
 (l, g)), which makes the tree robust to sensor noise. Evaluation queries are always fresh
 renders (new noise, and by default the fine viewpoints, none of which is a template one).
 
-Work is spread over processes (``workers``; 0 = all cores) with a tqdm progress bar; each
-worker limits Open3D to one thread.
+Work is spread over processes by the task engine (:func:`nvp.sweep.map_tasks`; ``workers``,
+0 = all cores, 1 = in this process) with a tqdm progress bar; each worker process limits
+Open3D to one thread. A task is a :class:`RenderTask`; what the tasks share (meshes, camera,
+features, a trained tree) is passed to each as an argument, never kept in module state.
 """
 
 from __future__ import annotations
 
-import contextlib
-import multiprocessing as mp
-import os
-import sys
-import time
-from collections.abc import Callable, Sequence
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
 
 from nvp.geometry import look_at_transform
 from nvp.sphere import template_directions
+from nvp.sweep import map_tasks
 from perception.camera import CameraConfig, DepthCamera
 from perception.features import FeatureConfig, extract_features
 from perception.objects import ObjectDatabase
@@ -55,130 +51,84 @@ def view_pose(direction: np.ndarray, radius: float, target: np.ndarray | None = 
     return look_at_transform(t + radius * d / np.linalg.norm(d), t)
 
 
-# ---------------------------------------------------------------- worker processes
-_STATE: dict = {}
+# ---------------------------------------------------------------- render tasks (run by nvp.sweep)
+Mesh = tuple[np.ndarray, np.ndarray]  # (V, 3) float64 vertices, (T, 3) int64 triangles, model frame
 
 
-def _init_worker(
-    meshes: list[tuple[np.ndarray, np.ndarray]],
-    camera: CameraConfig,
-    features: FeatureConfig,
-    extra: dict | None = None,
-) -> None:
-    import open3d as o3d
+@dataclass(frozen=True)
+class RenderSetup:
+    """What every render task shares: the meshes of D, the camera and the features.
+
+    Attributes:
+        meshes: One (vertices, triangles) per model of D, in D's order, in the model frame.
+        camera: The depth camera (each task builds its own :class:`DepthCamera` from it).
+        features: The FPFH feature configuration.
+    """
+
+    meshes: tuple[Mesh, ...]
+    camera: CameraConfig
+    features: FeatureConfig
+
+    @staticmethod
+    def of(db: ObjectDatabase, camera: CameraConfig, features: FeatureConfig) -> RenderSetup:
+        return RenderSetup(tuple(db.mesh(n) for n in db.names), camera, features)
+
+
+@dataclass(frozen=True)
+class RenderTask:
+    """Renders of model ``model`` from each of ``directions`` (one seed for the whole task).
+
+    Attributes:
+        model: Index l − 1 of the model in D.
+        directions: (K, 3) unit directions object → camera, model frame.
+        radius: Viewing radius ρ, metres.
+        sigma: Range noise σ, metres (0 = clean).
+        seed: Seed of the task's noise generator.
+    """
+
+    model: int
+    directions: np.ndarray
+    radius: float
+    sigma: float
+    seed: int
+
+
+def task_seed(*entropy: int) -> int:
+    """A task's seed, derived from the run's seed and the task's place in it."""
+    return int(np.random.SeedSequence(list(entropy)).generate_state(1)[0])
+
+
+def single_threaded_open3d() -> None:
+    """Worker-process set-up: one Open3D thread per worker (the workers are the parallelism)."""
+    import open3d as o3d  # heavy (seconds to import): only in training workers
 
     o3d.utility.set_max_threads(1)
-    _STATE.clear()
-    _STATE.update(meshes=meshes, camera=DepthCamera(camera), features=features, extra=extra or {})
 
 
-def _render_features_task(task: tuple) -> list[np.ndarray]:
-    """Worker: features of model m rendered from the given directions (one seed per task)."""
-    m, directions, radius, sigma, seed = task
-    v, t = _STATE["meshes"][m]
-    cam: DepthCamera = _STATE["camera"]
-    rng = np.random.default_rng(seed)
+def render_features(setup: RenderSetup, task: RenderTask) -> list[np.ndarray]:
+    """Worker: the FPFH descriptors (n_i, 33) of each render of the task."""
+    v, t = setup.meshes[task.model]
+    cam = DepthCamera(setup.camera)
+    rng = np.random.default_rng(task.seed)
     out = []
-    for d in directions:
-        cloud = cam.render_model(v, t, view_pose(d, radius), rng, noise_sigma=sigma)
-        out.append(extract_features(cloud.points_cam, _STATE["features"]).descriptors)
+    for d in task.directions:
+        cloud = cam.render_model(v, t, view_pose(d, task.radius), rng, noise_sigma=task.sigma)
+        out.append(extract_features(cloud.points_cam, setup.features).descriptors)
     return out
-
-
-def resolve_workers(workers: int) -> int:
-    """0 → the number of usable cores."""
-    if workers and workers > 0:
-        return int(workers)
-    try:
-        return max(1, len(os.sched_getaffinity(0)))
-    except AttributeError:
-        return max(1, os.cpu_count() or 1)
-
-
-def run_parallel(
-    fn: Callable,
-    tasks: Sequence,
-    db: ObjectDatabase,
-    camera: CameraConfig,
-    features: FeatureConfig,
-    workers: int = 0,
-    progress: bool = True,
-    desc: str = "",
-    extra: dict | None = None,
-) -> list:
-    """Maps ``fn`` over ``tasks`` in worker processes (in order), with a tqdm bar.
-
-    With one worker everything runs in this process (no start-up cost; used by tests).
-    """
-    from tqdm import tqdm
-
-    meshes = [db.mesh(n) for n in db.names]
-    n = resolve_workers(workers)
-    bar = tqdm(total=len(tasks), desc=desc, disable=not progress, unit="task", leave=False)
-    results = []
-    if n == 1 or len(tasks) <= 1:
-        saved = dict(_STATE)
-        _init_worker(meshes, camera, features, extra)
-        try:
-            for t in tasks:
-                results.append(fn(t))
-                bar.update()
-        finally:
-            import open3d as o3d
-
-            o3d.utility.set_max_threads(0)
-            _STATE.clear()
-            _STATE.update(saved)
-        bar.close()
-        return results
-    ctx = mp.get_context("spawn")  # not fork: Open3D's thread pool does not survive a fork
-    with (
-        _main_module_hidden(),
-        ProcessPoolExecutor(
-            n, mp_context=ctx, initializer=_init_worker, initargs=(meshes, camera, features, extra)
-        ) as pool,
-    ):
-        for r in pool.map(fn, tasks, chunksize=1):
-            results.append(r)
-            bar.update()
-    bar.close()
-    return results
-
-
-@contextlib.contextmanager
-def _main_module_hidden():
-    """Keeps spawned workers from re-running the caller's script.
-
-    A spawned worker normally re-imports ``__main__`` (so scripts need an
-    ``if __name__ == "__main__"`` guard). The worker functions live in ``perception``
-    modules, so the main module is hidden while the workers start.
-    """
-    main = sys.modules.get("__main__")
-    saved = {k: getattr(main, k) for k in ("__file__", "__spec__") if main is not None and hasattr(main, k)}
-    try:
-        for k in saved:
-            if k == "__spec__":
-                main.__spec__ = None
-            else:
-                delattr(main, k)
-        yield
-    finally:
-        for k, v in saved.items():
-            setattr(main, k, v)
 
 
 # ---------------------------------------------------------------- templates and the tree
 def template_tasks(
     db: ObjectDatabase, cfg: TemplateConfig, seed: int, chunk: int = 8
-) -> tuple[list[tuple], list[tuple[int, int]]]:
-    """Render tasks (model, directions, radius, σ, seed) and their (model, first view) labels."""
+) -> tuple[list[RenderTask], list[tuple[int, int]]]:
+    """The template render tasks and their (model, first view) labels."""
     dirs = template_directions(cfg.n_views)
     tasks, labels = [], []
     for si, sigma in enumerate(cfg.noise_sigmas):
         for m in range(len(db.names)):
             for start in range(0, len(dirs), chunk):
-                task_seed = int(np.random.SeedSequence([seed, 1, si, m, start]).generate_state(1)[0])
-                tasks.append((m, dirs[start : start + chunk], cfg.radius, float(sigma), task_seed))
+                seed_k = task_seed(seed, 1, si, m, start)
+                tasks.append(RenderTask(m, dirs[start : start + chunk], cfg.radius, float(sigma), seed_k))
                 labels.append((m, start))
     return tasks, labels
 
@@ -196,8 +146,20 @@ def train_vptree(
 ) -> VPTree:
     """Renders the templates of every model and trains the VP-Tree on their features."""
     tasks, labels = template_tasks(db, templates, seed)
-    res = run_parallel(_render_features_task, tasks, db, camera, features, workers, progress, "templates")
-    descs, entry_of, entry_model, entry_view = [], [], [], []
+    setup = RenderSetup.of(db, camera, features)
+    res = map_tasks(
+        render_features,
+        tasks,
+        setup,
+        workers,
+        progress=progress,
+        desc="templates",
+        initializer=single_threaded_open3d,
+    )
+    descs: list[np.ndarray] = []
+    entry_of: list[np.ndarray] = []
+    entry_model: list[int] = []
+    entry_view: list[int] = []
     for (m, start), feats in zip(labels, res):
         for k, f in enumerate(feats):
             e = len(entry_model)
@@ -220,12 +182,11 @@ def train_vptree(
 
 
 # ---------------------------------------------------------------- evaluation
-def _classify_task(task: tuple) -> list[tuple[int, int]]:
-    """Worker: (top model, top view) of fresh renders of model m (-1 when no observation)."""
-    m, directions, radius, sigma, seed = task
-    tree: VPTree = _STATE["extra"]["tree"]
+def classify(context: tuple[RenderSetup, VPTree], task: RenderTask) -> list[tuple[int, int]]:
+    """Worker: (top model, top view) of each fresh render of the task ((−1, −1): no observation)."""
+    setup, tree = context
     out = []
-    for desc in _render_features_task((m, directions, radius, sigma, seed)):
+    for desc in render_features(setup, task):
         top = tree.top(desc)
         out.append((-1, -1) if top is None else (top[0], top[1]))
     return out
@@ -253,10 +214,10 @@ def classify_renders(
     tasks, labels = [], []
     for m in range(len(db.names)):
         for s in range(0, len(directions), chunk):
-            task_seed = int(np.random.SeedSequence([seed, 3, m, s]).generate_state(1)[0])
-            tasks.append((m, directions[s : s + chunk], radius, float(sigma), task_seed))
+            tasks.append(RenderTask(m, directions[s : s + chunk], radius, float(sigma), task_seed(seed, 3, m, s)))
             labels.append((m, s))
-    res = run_parallel(_classify_task, tasks, db, camera, features, workers, progress, desc, {"tree": tree})
+    context = (RenderSetup.of(db, camera, features), tree)
+    res = map_tasks(classify, tasks, context, workers, progress=progress, desc=desc, initializer=single_threaded_open3d)
     out = np.full((len(db.names), len(directions), 2), -1, np.int64)
     for (m, s), r in zip(labels, res):
         out[m, s : s + len(r)] = np.array(r, dtype=np.int64).reshape(-1, 2)
@@ -277,9 +238,3 @@ def confusion_matrix(top: np.ndarray) -> np.ndarray:
         pred = top[m, :, 0]
         cm[m] = np.bincount(np.where(pred < 0, n, pred), minlength=n + 1)
     return cm / np.maximum(cm.sum(axis=1, keepdims=True), 1)
-
-
-def timed(fn: Callable, *a, **k):
-    t0 = time.perf_counter()
-    r = fn(*a, **k)
-    return r, time.perf_counter() - t0

@@ -1,15 +1,32 @@
 """Shared test set-up: every test session gets its own cache and runs directories, so tests
-never read or write the user's caches (``~/.cache/nvp``) or ``./runs``."""
+never read or write the user's caches (``~/.cache/nvp``) or ``./runs``.
+
+Fixtures for the perception tests: ``tiny_trained``, the tiny perception training
+(``PerceptionConfig.tiny()`` on three models, in this process), trained once per session in
+its own temporary cache directory ``tiny_cache``.
+"""
 
 from __future__ import annotations
 
 import os
+import shutil
+from collections.abc import Callable, Iterator
+from pathlib import Path
 
 import pytest
 
+from nvp.paths import PACKAGE_ROOT
+from perception.objects import ObjectDatabase
+from perception.observation_model import ObservationModel
+from perception.pipeline import PerceptionConfig, TrainingInfo, load_or_train
+from perception.vptree import VPTree
+
+TINY_MODELS = ("handlebottle", "mug", "cerealbox")
+TinyTrained = tuple[ObjectDatabase, PerceptionConfig, VPTree, ObservationModel, TrainingInfo]
+
 
 @pytest.fixture(autouse=True, scope="session")
-def _isolated_dirs(tmp_path_factory):
+def _isolated_dirs(tmp_path_factory: pytest.TempPathFactory) -> Iterator[None]:
     old = {k: os.environ.get(k) for k in ("NVP_CACHE_DIR", "NVP_RUNS_DIR")}
     os.environ["NVP_CACHE_DIR"] = str(tmp_path_factory.mktemp("nvp-cache"))
     os.environ["NVP_RUNS_DIR"] = str(tmp_path_factory.mktemp("nvp-runs"))
@@ -22,15 +39,11 @@ def _isolated_dirs(tmp_path_factory):
 
 
 @pytest.fixture(scope="session")
-def small_objects(tmp_path_factory):
+def small_objects(tmp_path_factory: pytest.TempPathFactory) -> Callable[..., Path]:
     """A factory: a directory holding copies of a few shipped meshes (``--objects DIR``)."""
-    import shutil
+    made: dict[tuple[str, ...], Path] = {}
 
-    from nvp.paths import PACKAGE_ROOT
-
-    made = {}
-
-    def make(*names: str):
+    def make(*names: str) -> Path:
         if names not in made:
             d = tmp_path_factory.mktemp("objects")
             for m in names:
@@ -39,3 +52,21 @@ def small_objects(tmp_path_factory):
         return made[names]
 
     return make
+
+
+@pytest.fixture(scope="session")
+def tiny_cache(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Path]:
+    """The cache directory of the tiny perception training (NVP_CACHE_DIR for the session)."""
+    path = tmp_path_factory.mktemp("nvp-cache")
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("NVP_CACHE_DIR", str(path))
+        yield path
+
+
+@pytest.fixture(scope="session")
+def tiny_trained(tiny_cache: Path) -> TinyTrained:
+    """(db, config, VP-Tree, observation model, training info) of the tiny training."""
+    db = ObjectDatabase.default(("handlebottle",)).subset(TINY_MODELS)
+    cfg = PerceptionConfig.tiny()
+    tree, model, info = load_or_train(db, cfg, progress=False, workers=1, with_info=True)
+    return db, cfg, tree, model, info

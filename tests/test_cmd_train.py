@@ -12,7 +12,7 @@ def test_nvp_train_tiny_json(tmp_path, monkeypatch, capsys):
     for name in ("handlebottle", "mug", "cerealbox"):
         shutil.copy(DATA_DIR / f"{name}.ply", objects)
     args = ["train", "--tiny", "--objects", str(objects), "--interest", "handlebottle", "--workers", "1"]
-    code = main(args + ["--eval-views", "4", "--json"])
+    code = main(args + ["--eval-views", "16", "--json"])
     assert code == 0
     out = json.loads(capsys.readouterr().out)
     for key in ("templates", "novel_view_accuracy", "novel_view_accuracy_noisy", "accuracy_by_query_radius", "train_s"):
@@ -20,7 +20,14 @@ def test_nvp_train_tiny_json(tmp_path, monkeypatch, capsys):
     assert out["templates"] == 3 * 12
     assert out["database"]["models"][0] == "handlebottle"
     assert set(out["accuracy_by_query_radius"]) == {"0.3", "0.4", "0.5", "0.6", "0.8", "1"}
-    assert 0.0 <= out["novel_view_accuracy"] <= 1.0
+    # The quick models tell the three objects apart on clean novel views (fine viewpoints,
+    # none a template one) well above chance (1/3). Measured (seed 0, 3 × 16 queries): 0.85
+    # clean, 0.73 at σ = 0.5 cm, ≥ 0.85 at every query radius, worst object (mug) 0.69.
+    assert out["queries"] == 3 * 16
+    assert out["novel_view_accuracy"] >= 0.7
+    assert out["novel_view_accuracy_noisy"] >= 0.5
+    assert min(out["accuracy_by_query_radius"].values()) >= 0.65
+    assert min(out["per_model_accuracy"].values()) >= 0.5
     assert out["n_observations"] == 12 * 1 + 3 - 1
     # second run: both artefacts come from the cache
     assert main(args + ["--no-eval", "--json"]) == 0

@@ -1,15 +1,17 @@
 import numpy as np
 import pytest
-from perception_fixtures import tiny_cache, tiny_trained  # noqa: F401  (fixtures)
 
 from nvp.errors import InputError
 from nvp.geometry import look_at_transform
 from nvp.scene import PlacedObject, Scene, Table, resting_pose
+from nvp.sphere import fine_directions
 from perception.camera import CameraConfig, DepthCamera
 from perception.detector import Detector, Observation
 from perception.objects import ObjectDatabase
-from perception.observation_model import decode_observation
+from perception.observation_space import decode_observation
 from perception.occlusion import FULL, LEFT, NONE, occlude
+from perception.pipeline import PerceptionConfig
+from perception.training import class_accuracy, classify_renders, train_vptree
 
 
 @pytest.fixture(scope="module")
@@ -88,10 +90,6 @@ def test_occlusion_state_is_measured_in_the_frame_facing_the_object(detector):
 @pytest.mark.slow
 def test_default_database_quality_bar_and_noise_direction(tmp_path, monkeypatch):
     """≥ 90 % class accuracy on clean renders from the fine (non-template) viewpoints."""
-    from nvp.sphere import fine_directions
-    from perception.pipeline import PerceptionConfig
-    from perception.training import class_accuracy, classify_renders, train_vptree
-
     monkeypatch.setenv("NVP_CACHE_DIR", str(tmp_path))
     db = ObjectDatabase.default(("handlebottle", "watercan"))
     cfg = PerceptionConfig()

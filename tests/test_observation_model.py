@@ -1,14 +1,17 @@
 import warnings
 
+import matplotlib.image as mpimg
 import numpy as np
 import pytest
-from perception_fixtures import tiny_cache, tiny_trained, yaw  # noqa: F401  (fixtures)
 
 from nvp.errors import InputError
 from nvp.geometry import rotation_from_euler
 from nvp.sphere import planning_directions
-from perception.observation_model import ObservationModel, decode_observation, n_observations, observation_index
+from perception.observation_model import ObservationModel
+from perception.observation_space import decode_observation, n_observations, observation_index
 from perception.occlusion import BOTTOM, FULL, LEFT, NONE, TOP
+from perception.pipeline import load_or_train
+from perception.reports import plot_observation_model
 
 
 def test_z_index_follows_the_paper_formula():
@@ -52,7 +55,9 @@ def test_nominal_model_prefers_the_right_model(tiny_trained):
 
 
 def _hyps():
-    return [("handlebottle", yaw(a)) for a in np.linspace(0, 2 * np.pi, 6, endpoint=False)] + [(None, np.eye(3))]
+    return [("handlebottle", rotation_from_euler(a)) for a in np.linspace(0, 2 * np.pi, 6, endpoint=False)] + [
+        (None, np.eye(3))
+    ]
 
 
 @pytest.mark.parametrize("psi", [NONE, LEFT, LEFT | TOP, FULL])
@@ -74,7 +79,7 @@ def test_rotating_the_object_equals_rotating_the_viewpoint(tiny_trained):
         b = model.planning_model(x @ R, [("handlebottle", np.eye(3))])[:, 0]  # rows: Rᵀx
         np.testing.assert_allclose(a, b)
     # A yaw keeps image-up (world z): then even occluded rows agree.
-    Rz = yaw(1.1)
+    Rz = rotation_from_euler(1.1)
     for psi in (LEFT, TOP):
         a = model.planning_model(x @ Rz.T, [("mug", Rz)], psi=psi)
         b = model.planning_model(x, [("mug", np.eye(3))], psi=psi)
@@ -107,7 +112,7 @@ def test_null_hypothesis_is_the_clutter_mixture(tiny_trained):
     db, _cfg, _t, model, _ = tiny_trained
     x = planning_directions()[:5]
     null = model.planning_model(x, [(None, np.eye(3))])[:, 0]
-    yaws = [yaw(2 * np.pi * k / model.config.n_null_yaws) for k in range(model.config.n_null_yaws)]
+    yaws = [rotation_from_euler(2 * np.pi * k / model.config.n_null_yaws) for k in range(model.config.n_null_yaws)]
     parts = [model.planning_model(x, [(c, R)])[:, 0] for c in db.clutter for R in yaws]
     np.testing.assert_allclose(null, np.mean(parts, axis=0))
 
@@ -127,8 +132,6 @@ def test_likelihood_for_the_bayes_update(tiny_trained):
 
 
 def test_cache_is_reused_and_a_corrupt_file_rebuilt(tiny_trained, tiny_cache):
-    from perception.pipeline import load_or_train
-
     db, cfg, tree, model, info = tiny_trained
     _t, again, info2 = load_or_train(db, cfg, progress=False, workers=1, with_info=True)
     assert info2.tree_cached and info2.model_cached
@@ -144,10 +147,17 @@ def test_cache_is_reused_and_a_corrupt_file_rebuilt(tiny_trained, tiny_cache):
 
 
 def test_observation_model_figure(tiny_trained, tmp_path):
-    from perception.reports import plot_observation_model
-
     model = tiny_trained[3]
-    path = plot_observation_model(
-        model, planning_directions(), _hyps(), ["0°", "60°", "120°", "180°", "240°", "300°", "c∅"], tmp_path / "h.png"
-    )
+    labels = ["0°", "60°", "120°", "180°", "240°", "300°", "c∅"]
+    path = plot_observation_model(model, planning_directions(), _hyps(), labels, tmp_path / "h.png")
     assert path.stat().st_size > 1000
+    img = mpimg.imread(path)  # a PNG matplotlib can read back: (H, W, RGBA) floats in [0, 1]
+    assert img.ndim == 3 and img.shape[2] in (3, 4)
+    h, w = img.shape[:2]
+    assert 300 <= h <= 1500 and w >= 2 * h  # seven panels side by side
+    rgb = img[:, :, :3]
+    # Measured on the tiny model: about half the pixels are not background (the heat maps,
+    # mostly black = improbable) and about 5 % are coloured (probable observations, the
+    # colour bar, the cyan separators). Empty panels (NaN data) leave 6 % ink and 1 % colour.
+    assert np.any(rgb < 0.9, axis=2).mean() > 0.25
+    assert (rgb.max(axis=2) - rgb.min(axis=2) > 0.2).mean() > 0.03

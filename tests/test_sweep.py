@@ -1,15 +1,21 @@
 import json
+import os
 import signal
 import subprocess
 import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
+from sweep_workers import fail_on, scaled
 
-from nvp.errors import InputError
+from nvp.errors import InputError, NvpError
 from nvp.io import read_jsonl
-from nvp.sweep import Task, run_sweep
+from nvp.sweep import Task, TaskError, map_tasks, run_sweep
+from perception.objects import ObjectDatabase
+from perception.pipeline import PerceptionConfig
+from perception.training import train_vptree
 
 WORKER = "sweep_workers:square_noise"  # tests/ is on sys.path under pytest
 ROOT = Path(__file__).resolve().parent.parent
@@ -70,3 +76,66 @@ def test_ray_backend_matches_the_process_backend(tmp_path):
     a = run_sweep(tasks(4), WORKER, tmp_path / "p.jsonl", workers=2)
     b = run_sweep(tasks(4), WORKER, tmp_path / "ray.jsonl", workers=2, backend="ray")
     assert a == b
+
+
+# ---------------------------------------------------------------- in-memory maps (training's use)
+def test_map_tasks_returns_results_in_task_order_from_every_backend():
+    # The first tasks sleep longest, so with two workers they finish last.
+    tasks = [(i, 0.2 * (5 - i) / 5) for i in range(6)]
+    expected = [{"i": i, "value": 2.5 * i} for i in range(6)]
+    inline = map_tasks(scaled, tasks, {"scale": 2.5}, workers=1)
+    pooled = map_tasks(scaled, tasks, {"scale": 2.5}, workers=2, progress=True, desc="scaled")
+    assert [{k: r[k] for k in ("i", "value")} for r in inline] == expected
+    assert [{k: r[k] for k in ("i", "value")} for r in pooled] == expected
+    assert {r["pid"] for r in inline} == {os.getpid()}  # one worker: inline, in this process
+    assert os.getpid() not in {r["pid"] for r in pooled}
+    assert map_tasks(scaled, [], {"scale": 1.0}, workers=2) == []
+
+
+@pytest.mark.parametrize("workers", [1, 2])
+def test_map_tasks_names_the_failing_task(workers):
+    with pytest.raises(TaskError, match=r"^demo task 4 of 6 failed: ValueError: task value 3 is bad$") as err:
+        map_tasks(fail_on, list(range(6)), 3, workers=workers, desc="demo")
+    assert err.value.task == "demo task 4 of 6"
+    assert isinstance(err.value.__cause__, ValueError)
+    assert isinstance(err.value, NvpError)  # the CLI prints it as one line
+
+
+def test_map_tasks_bad_backend():
+    with pytest.raises(InputError, match="backend"):
+        map_tasks(fail_on, [1], 0, backend="slurm")
+
+
+def test_a_failing_sweep_task_is_named_and_what_finished_is_kept(tmp_path):
+    ts = tasks(4)
+    ts[2] = Task("t002", {**ts[2].payload, "fail": True})
+    out = tmp_path / "f.jsonl"
+    with pytest.raises(TaskError, match=r"sweep task 't002' failed: ValueError: x = 2 is not allowed"):
+        run_sweep(ts, WORKER, out, workers=1)
+    assert [r["key"] for r in read_jsonl(out)] == ["t000", "t001"]
+
+
+def test_training_gives_the_same_tree_inline_and_in_worker_processes(tmp_path):
+    db = ObjectDatabase.default(("handlebottle",)).subset(("handlebottle", "mug"))
+    cfg = PerceptionConfig.tiny()
+    saved = []
+    for w in (1, 2):
+        tree = train_vptree(db, cfg.templates, cfg.camera, cfg.features, cfg.vptree, seed=3, workers=w, progress=False)
+        tree.save(tmp_path / f"w{w}.npz")
+        saved.append(np.load(tmp_path / f"w{w}.npz"))
+    a, b = saved
+    assert a.files == b.files
+    for k in a.files:
+        np.testing.assert_array_equal(a[k], b[k], err_msg=k)
+
+
+@pytest.mark.ray
+@pytest.mark.slow
+def test_ray_map_matches_the_process_map():
+    pytest.importorskip("ray")
+    tasks = [(i, 0.0) for i in range(4)]
+    a = map_tasks(scaled, tasks, {"scale": 3.0}, workers=2)
+    b = map_tasks(scaled, tasks, {"scale": 3.0}, workers=2, backend="ray")
+    assert [r["value"] for r in a] == [r["value"] for r in b] == [0.0, 3.0, 6.0, 9.0]
+    with pytest.raises(TaskError, match="task 2 of 4 failed"):
+        map_tasks(fail_on, [0, 1, 2, 3], 1, workers=2, backend="ray")
