@@ -74,6 +74,7 @@ def _echo_latency(ctx, n: int) -> Timing:
 
     from robot.description import ARM_JOINTS
     from robot.ros import conversions as cv
+    from robot.ros import topics
     from robot.ros.ros_arm import BackgroundSpinner
     from robot.trajectory import Trajectory
 
@@ -88,8 +89,8 @@ def _echo_latency(ctx, n: int) -> Timing:
             state["t"] = time.perf_counter()
             arrived.set()
 
-    node.create_subscription(JointState, "/joint_states", on_state, 10)
-    pub = node.create_publisher(JointTrajectory, "/r_arm_controller/joint_trajectory", 10)
+    node.create_subscription(JointState, topics.JOINT_STATES, on_state, 10)
+    pub = node.create_publisher(JointTrajectory, topics.TRAJECTORY, 10)
     spinner = BackgroundSpinner(node)
     deadline = time.monotonic() + 120
     while (state["q"] is None or pub.get_subscription_count() == 0) and time.monotonic() < deadline:

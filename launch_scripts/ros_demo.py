@@ -5,7 +5,8 @@ Starts ``launch_scripts.ros_sim_arm`` and, once it is up, ``launch_scripts.ros_p
 in its own process group, with localhost-only discovery and one ROS_DOMAIN_ID. When the
 planner's runner finishes, the simulated arm is stopped too (``--keep-sim`` keeps it until
 Ctrl-C). Ctrl-C (SIGINT) or SIGTERM stops both cleanly (SIGINT to each process group, SIGKILL
-after a grace period); no process is left behind. Exit status: the planner's.
+after a grace period); no process is left behind. Exit status: the planner's, 130 if
+interrupted (each child then exits 130 too, without a traceback).
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ import subprocess
 import sys
 import time
 from pathlib import Path
+from types import FrameType
 
 from launch_scripts.ros_env import add_ros_arguments, configure_environment, forward_arguments
 
@@ -42,7 +44,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     add_ros_arguments(p)
 
 
-def _stop(proc: subprocess.Popen, sig: int = signal.SIGINT) -> None:
+def _stop(proc: subprocess.Popen[bytes], sig: int = signal.SIGINT) -> None:
     """Signals a child's process group, waits up to GRACE_S, then kills the group."""
     if proc.poll() is not None:
         return
@@ -56,7 +58,7 @@ def _stop(proc: subprocess.Popen, sig: int = signal.SIGINT) -> None:
         pass
 
 
-def _interrupt(signum, frame) -> None:
+def _interrupt(signum: int, frame: FrameType | None) -> None:
     raise KeyboardInterrupt
 
 
@@ -90,7 +92,7 @@ def run(args: argparse.Namespace) -> int:
         file=sys.stderr,
         flush=True,
     )
-    procs: list[subprocess.Popen] = []
+    procs: list[subprocess.Popen[bytes]] = []
     previous = signal.signal(signal.SIGTERM, _interrupt)
     previous_int = signal.signal(signal.SIGINT, signal.default_int_handler)  # even if started with SIGINT ignored
     code = 1
@@ -117,6 +119,9 @@ def run(args: argparse.Namespace) -> int:
         print("ros2 demo: interrupted, stopping both processes", file=sys.stderr)
         return 130
     finally:
+        # Stopping is already under way: a second Ctrl-C must not leave the children behind.
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)
         for proc in reversed(procs):
             _stop(proc)
         signal.signal(signal.SIGTERM, previous)
@@ -134,6 +139,8 @@ def main(argv: list[str] | None = None) -> int:
     except NvpError as exc:
         print(f"ros_demo: error: {exc}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:  # Ctrl-C before the children were started
+        return 130
 
 
 if __name__ == "__main__":

@@ -14,9 +14,14 @@ from __future__ import annotations
 
 import argparse
 import sys
+from collections.abc import Callable
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 from launch_scripts.ros_env import add_ros_arguments, configure_environment, ros_arguments
+
+if TYPE_CHECKING:
+    from robot.arm_interface import ArmInterface
 
 HELP = "the planner node: drives the arm on the wire, publishes decisions, status and markers"
 RUNNERS = ("probe", "episode")
@@ -37,7 +42,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     add_ros_arguments(p)
 
 
-def episode_runner(args: argparse.Namespace):
+def episode_runner(args: argparse.Namespace) -> Callable[[ArmInterface, Any], dict[str, Any]]:
     """The episode loop's runner ``(arm, reporter) -> result`` (``planning.episode.run.ros_runner``)."""
     import functools
 
@@ -63,17 +68,30 @@ def run(args: argparse.Namespace) -> int:
     env = configure_environment(args)
     rclpy.init(args=ros_arguments(args))
     planner = None
+    result: Any = None
+    interrupted = False
     try:
         planner = PlannerNode()
         planner.node.get_logger().info(f"runner '{args.runner}'; discovery: {env}")
         result = planner.run(runner)
     except KeyboardInterrupt:
+        interrupted = True
+    except Exception:
+        # rclpy's signal handler shuts the context down before Python raises KeyboardInterrupt,
+        # so a call on the wire in between fails with RCLError: that too is the interrupt.
+        if rclpy.ok():
+            raise
+        interrupted = True
+    finally:
+        try:
+            if planner is not None:
+                planner.close()
+        except KeyboardInterrupt:  # a second Ctrl-C while lingering
+            interrupted = True
+        rclpy.try_shutdown()
+    if interrupted:
         print("ros_planner: interrupted", file=sys.stderr)
         return 130
-    finally:
-        if planner is not None:
-            planner.close()
-        rclpy.try_shutdown()
     data = to_jsonable(result if isinstance(result, dict) else {"result": result})
     if args.result_json:
         atomic_write_json(args.result_json, data)
@@ -94,6 +112,9 @@ def main(argv: list[str] | None = None) -> int:
     except NvpError as exc:
         print(f"ros_planner: error: {exc}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:  # Ctrl-C before rclpy was up (while importing)
+        print("ros_planner: interrupted", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":

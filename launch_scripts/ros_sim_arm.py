@@ -106,6 +106,8 @@ def main(argv: list[str] | None = None) -> int:
     except NvpError as exc:
         print(f"ros_sim_arm: error: {exc}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:  # Ctrl-C before rclpy was up (while importing)
+        return 130
 
 
 if __name__ == "__main__":

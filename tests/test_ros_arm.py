@@ -13,6 +13,7 @@ pytest.importorskip("rclpy")
 from helpers_ros import RosContext, wait_until  # noqa: E402
 
 from robot.description import ARM_JOINTS  # noqa: E402
+from robot.ros import topics  # noqa: E402
 from robot.trajectory import Trajectory, time_parameterize  # noqa: E402
 
 pytestmark = pytest.mark.ros
@@ -38,10 +39,10 @@ class FakeArm:
         self.override_state = None  # a JointState to publish instead of the real one
         self.received: list = []
         self._traj = None
-        self.state_pub = n.create_publisher(JointState, "/joint_states", 10)
-        self.cloud_pub = n.create_publisher(PointCloud2, "/wrist_camera/depth/points", 5)
-        self.pose_pub = n.create_publisher(PoseStamped, "/wrist_camera/pose", 5)
-        n.create_subscription(JointTrajectory, "/r_arm_controller/joint_trajectory", self._on_traj, 10)
+        self.state_pub = n.create_publisher(JointState, topics.JOINT_STATES, 10)
+        self.cloud_pub = n.create_publisher(PointCloud2, topics.CLOUD, 5)
+        self.pose_pub = n.create_publisher(PoseStamped, topics.CAMERA_POSE, 5)
+        n.create_subscription(JointTrajectory, topics.TRAJECTORY, self._on_traj, 10)
         n.create_timer(0.02, self._tick)
         self.spinner = BackgroundSpinner(n)
 
@@ -158,7 +159,7 @@ def test_stop_halts_commanding_and_holds_position(rig):
 
     arm, fake, ctx = rig
     stopper = ctx.node("stopper")
-    pub = stopper.create_publisher(Empty, "/active_detection/stop", 10)
+    pub = stopper.create_publisher(Empty, topics.STOP, 10)
     assert wait_until(lambda: pub.get_subscription_count() > 0, 10.0)
     long = time_parameterize(
         np.vstack([Q0, Q0 + np.array([0, 0, 0, 0, 1.0, 0, 0])]), np.full(7, 0.2), np.full(7, 1.0)

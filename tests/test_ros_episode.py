@@ -11,6 +11,7 @@ pytest.importorskip("rclpy")
 from helpers_ros import RosContext, fresh_domain_id, ros_env, start, stop, wait_until  # noqa: E402
 
 from robot.description import READY_Q  # noqa: E402
+from robot.ros import topics  # noqa: E402
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
@@ -42,9 +43,7 @@ def test_a_short_episode_over_ros_ends_with_a_decision(small_objects, tmp_path, 
     decisions = []
     try:
         listener = ctx.node("decision_listener")
-        listener.create_subscription(
-            String, "/active_detection/decisions", lambda m: decisions.append(m.data), report_qos()
-        )
+        listener.create_subscription(String, topics.DECISIONS, lambda m: decisions.append(m.data), report_qos())
         spinner = BackgroundSpinner(listener)
         status = tmp_path / "sim.json"
         procs.append(

@@ -15,6 +15,7 @@ pytest.importorskip("rclpy")
 from helpers_ros import RosContext, fresh_domain_id, ros_env, start, stop, wait_until  # noqa: E402
 
 from robot.description import ARM_JOINTS, READY_Q  # noqa: E402
+from robot.ros import topics  # noqa: E402
 
 pytestmark = pytest.mark.ros
 
@@ -61,7 +62,7 @@ def test_planner_process_commands_the_sim_process_and_gets_a_decision(tmp_path, 
     decisions = tmp_path / "decisions.txt"
     procs.append(
         start(
-            [str(Path(__file__).with_name("ros_recorder.py")), "/active_detection/decisions", str(decisions)],
+            [str(Path(__file__).with_name("ros_recorder.py")), topics.DECISIONS, str(decisions)],
             env,
             tmp_path / "recorder.log",
         )
@@ -125,7 +126,7 @@ def test_sim_rejects_unsafe_commands_and_executes_safe_ones(tmp_path, procs):
         assert arm.wait_for_state(60.0), (tmp_path / "sim.log").read_text()
         q = arm.configuration()
         np.testing.assert_allclose(q, READY_Q, atol=1e-9)
-        raw = ctx.node("raw_commander").create_publisher(JointTrajectory, "/r_arm_controller/joint_trajectory", 10)
+        raw = ctx.node("raw_commander").create_publisher(JointTrajectory, topics.TRAJECTORY, 10)
         assert wait_until(lambda: raw.get_subscription_count() > 0, 10.0)
         # Bypassing RosArm: beyond the elbow's limit, then an unknown joint, then NaN.
         beyond = Trajectory(np.array([0.0, 2.0]), np.vstack([q, q + [0, 0, 0, 1.5, 0, 0, 0]]), np.zeros((2, 7)))

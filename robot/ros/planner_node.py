@@ -18,6 +18,7 @@ minimal one (capture, one small move, capture, one decision) for tests and the d
 from __future__ import annotations
 
 import json
+import time
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
@@ -27,29 +28,32 @@ from nvp.errors import InputError
 from nvp.io import to_jsonable
 from robot.arm_interface import ArmInterface
 from robot.description import ARM_JOINTS, CAMERA_FRAME
-from robot.ros import require_ros
+from robot.ros import require_ros, topics
+from robot.ros.conversions import pose_to_msg
 from robot.ros.ros_arm import BackgroundSpinner, RosArm, RosArmConfig
 from robot.ros.safety import SafetyConfig
 from robot.trajectory import time_parameterize
 
 require_ros()
 
+from builtin_interfaces.msg import Time  # noqa: E402
+from rclpy.duration import Duration  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from rclpy.qos import DurabilityPolicy, QoSProfile  # noqa: E402
 from std_msgs.msg import ColorRGBA, String  # noqa: E402
 from visualization_msgs.msg import Marker, MarkerArray  # noqa: E402
 
 PARAMETERS = {
-    "joint_states_topic": "/joint_states",
-    "trajectory_topic": "/r_arm_controller/joint_trajectory",
-    "cloud_topic": "/wrist_camera/depth/points",
-    "pose_topic": "/wrist_camera/pose",
-    "stop_topic": "/active_detection/stop",
-    "decisions_topic": "/active_detection/decisions",
-    "markers_topic": "/active_detection/markers",
-    "status_topic": "/active_detection/status",
+    "joint_states_topic": topics.JOINT_STATES,
+    "trajectory_topic": topics.TRAJECTORY,
+    "cloud_topic": topics.CLOUD,
+    "pose_topic": topics.CAMERA_POSE,
+    "stop_topic": topics.STOP,
+    "decisions_topic": topics.DECISIONS,
+    "markers_topic": topics.MARKERS,
+    "status_topic": topics.PLANNER_STATUS,
     "joint_names": list(ARM_JOINTS),
-    "world_frame": "world",
+    "world_frame": topics.WORLD_FRAME,
     "camera_frame": CAMERA_FRAME,
     "connect_timeout": 30.0,
     "shutdown_linger_s": 1.0,  # keep the latched reports up this long before exiting (late subscribers)
@@ -128,20 +132,38 @@ class RosReporter:
     def flush(self, timeout_s: float = 2.0) -> bool:
         """Waits until the subscribers matched so far acknowledged everything published (True if so).
 
-        Called before the node goes away, so the last decision is not lost with the process.
+        Called before the node goes away, so the last decision is not lost with the process. If
+        the rclpy context is shut down (Ctrl-C, SIGTERM) there is nothing left to wait for: False.
         """
-        from rclpy.duration import Duration
-
         ok = True
         for pub in (self._decisions, self._status, self._markers):
-            ok = pub.wait_for_all_acked(Duration(nanoseconds=int(timeout_s * 1e9))) and ok
+            if not self.node.context.ok():
+                return False
+            try:
+                ok = pub.wait_for_all_acked(Duration(nanoseconds=int(timeout_s * 1e9))) and ok
+            except Exception:  # rclpy's RCLError ("context is invalid"): shut down while waiting
+                if self.node.context.ok():
+                    raise
+                return False
         return ok
 
 
-def markers_message(objects: Sequence[Mapping[str, Any]], frame_id: str, stamp) -> MarkerArray:
-    """The MarkerArray of :meth:`RosReporter.markers` (a DELETEALL first, then 2-3 markers per object)."""
-    from robot.ros.conversions import pose_to_msg
+def _marker(
+    kind: int, ns: str, oid: int, rgb: tuple[float, float, float], at: np.ndarray, frame_id: str, stamp: Time
+) -> Marker:
+    """One marker of type ``kind`` in namespace ``ns`` for object ``oid``, coloured ``rgb``, at ``at`` (3,)."""
+    m = Marker()
+    m.header.frame_id, m.header.stamp = frame_id, stamp
+    m.ns, m.id, m.type, m.action = ns, oid, kind, Marker.ADD
+    r, g, b = rgb
+    m.color = ColorRGBA(r=r, g=g, b=b, a=1.0)
+    m.pose.orientation.w = 1.0
+    m.pose.position.x, m.pose.position.y, m.pose.position.z = (float(v) for v in at)
+    return m
 
+
+def markers_message(objects: Sequence[Mapping[str, Any]], frame_id: str, stamp: Time) -> MarkerArray:
+    """The MarkerArray of :meth:`RosReporter.markers` (a DELETEALL first, then 2-3 markers per object)."""
     out = MarkerArray()
     clear = Marker()
     clear.action = Marker.DELETEALL
@@ -151,27 +173,17 @@ def markers_message(objects: Sequence[Mapping[str, Any]], frame_id: str, stamp) 
         state = str(obj.get("state", "evaluating"))
         if state not in MARKER_COLORS:
             raise InputError(f"marker state must be one of {sorted(MARKER_COLORS)}, got '{state}'")
-        r, g, b = MARKER_COLORS[state]
+        rgb = MARKER_COLORS[state]
         c = np.asarray(obj["centroid"], dtype=float).reshape(3)
-
-        def marker(kind: int, ns: str) -> Marker:
-            m = Marker()
-            m.header.frame_id, m.header.stamp = frame_id, stamp
-            m.ns, m.id, m.type, m.action = ns, oid, kind, Marker.ADD
-            m.color = ColorRGBA(r=r, g=g, b=b, a=1.0)
-            m.pose.orientation.w = 1.0
-            m.pose.position.x, m.pose.position.y, m.pose.position.z = (float(v) for v in c)
-            return m
-
-        sphere = marker(Marker.SPHERE, "centroid")
+        sphere = _marker(Marker.SPHERE, "centroid", oid, rgb, c, frame_id, stamp)
         sphere.scale.x = sphere.scale.y = sphere.scale.z = 0.04
         out.markers.append(sphere)
         if obj.get("pose") is not None:
-            arrow = marker(Marker.ARROW, "pose")
+            arrow = _marker(Marker.ARROW, "pose", oid, rgb, c, frame_id, stamp)
             arrow.pose = pose_to_msg(np.asarray(obj["pose"], dtype=float), frame_id, 0.0).pose
             arrow.scale.x, arrow.scale.y, arrow.scale.z = 0.12, 0.012, 0.012
             out.markers.append(arrow)
-        text = marker(Marker.TEXT_VIEW_FACING, "label")
+        text = _marker(Marker.TEXT_VIEW_FACING, "label", oid, rgb, c, frame_id, stamp)
         text.pose.position.z += 0.08
         text.scale.z = 0.04
         text.text = str(obj.get("label", f"object {oid}: {state}"))
@@ -231,10 +243,11 @@ class PlannerNode:
         return episode_runner(self.arm, self.reporter)
 
     def close(self) -> None:
-        import time
-
-        time.sleep(max(0.0, float(self.params["shutdown_linger_s"])))  # the spinner keeps discovery going
-        self.reporter.flush()
+        """Lingers (``shutdown_linger_s``) and flushes the reports, then stops spinning and destroys
+        the node; after a Ctrl-C (the context already shut down) it skips straight to the end."""
+        if self.node.context.ok():
+            time.sleep(max(0.0, float(self.params["shutdown_linger_s"])))  # the spinner keeps discovery going
+            self.reporter.flush()
         self._spinner.stop()
         self.node.destroy_node()
 

@@ -34,7 +34,7 @@ import numpy as np
 
 from robot.arm_interface import Capture
 from robot.description import ARM_JOINTS, CAMERA_FRAME
-from robot.ros import ArmConnectionError, require_ros
+from robot.ros import ArmConnectionError, require_ros, topics
 from robot.ros import conversions as cv
 from robot.ros.safety import SafetyConfig, check_cloud, check_joint_state, check_pose, check_state_age, check_trajectory
 from robot.trajectory import Trajectory
@@ -68,13 +68,13 @@ class RosArmConfig:
             the sensor-data QoS); reliable otherwise.
     """
 
-    joint_states_topic: str = "/joint_states"
-    trajectory_topic: str = "/r_arm_controller/joint_trajectory"
-    cloud_topic: str = "/wrist_camera/depth/points"
-    pose_topic: str = "/wrist_camera/pose"
-    stop_topic: str = "/active_detection/stop"
+    joint_states_topic: str = topics.JOINT_STATES
+    trajectory_topic: str = topics.TRAJECTORY
+    cloud_topic: str = topics.CLOUD
+    pose_topic: str = topics.CAMERA_POSE
+    stop_topic: str = topics.STOP
     joint_names: tuple[str, ...] = ARM_JOINTS
-    world_frame: str = "world"
+    world_frame: str = topics.WORLD_FRAME
     camera_frame: str = CAMERA_FRAME
     state_timeout: float = 5.0
     goal_tolerance: float = 0.02
@@ -334,8 +334,8 @@ class RosArm:
             ):
                 raise ArmConnectionError(
                     f"no matching cloud and pose (same stamp) on {self.config.cloud_topic} and "
-                    f"{self.config.pose_topic} within {self.config.capture_timeout:g} s (dropped: {self.counts['bad_clouds']} clouds, "
-                    f"{self.counts['bad_poses']} poses)"
+                    f"{self.config.pose_topic} within {self.config.capture_timeout:g} s "
+                    f"(dropped: {self.counts['bad_clouds']} clouds, {self.counts['bad_poses']} poses)"
                 )
             return self._latest
 

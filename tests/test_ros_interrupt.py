@@ -1,0 +1,75 @@
+"""Ctrl-C (SIGINT) stops every ROS 2 process quietly with exit status 130: no traceback (the
+planner used to print rclpy's RCLError from flushing its reports after the context was shut
+down), and the demo leaves no child behind."""
+
+import os
+import signal
+import subprocess
+from pathlib import Path
+
+import pytest
+
+pytest.importorskip("rclpy")
+
+from helpers_ros import fresh_domain_id, ros_env, start, stop, wait_until  # noqa: E402
+
+pytestmark = pytest.mark.ros
+
+
+def _interrupt_when(proc: subprocess.Popen, log: Path, line: str, timeout: float = 60.0) -> str:
+    """Sends SIGINT to ``proc`` once ``line`` appears in its log; returns the whole log."""
+    try:
+        assert wait_until(lambda: line in log.read_text(), timeout), f"never printed {line!r}:\n{log.read_text()}"
+        assert proc.poll() is None, f"exited early ({proc.returncode}):\n{log.read_text()}"
+        os.kill(proc.pid, signal.SIGINT)  # the process only, as a terminal's Ctrl-C would
+        proc.wait(timeout=20)
+    finally:
+        stop(proc)
+    return log.read_text()
+
+
+def _assert_quiet(text: str) -> None:
+    assert "Traceback" not in text and "RCLError" not in text, text
+
+
+def test_planner_exits_130_without_a_traceback(tmp_path):
+    # No arm on this domain: the planner waits for joint states, where Ctrl-C used to end in RCLError.
+    log = tmp_path / "planner.log"
+    proc = start(["-m", "launch_scripts.ros_planner", "--runner", "probe"], ros_env(fresh_domain_id()), log)
+    text = _interrupt_when(proc, log, "waiting for joint states")
+    assert proc.returncode == 130, text
+    _assert_quiet(text)
+    assert "ros_planner: interrupted" in text
+
+
+def test_sim_exits_130_without_a_traceback(tmp_path):
+    log = tmp_path / "sim.log"
+    proc = start(["-m", "launch_scripts.ros_sim_arm"], ros_env(fresh_domain_id()), log)
+    text = _interrupt_when(proc, log, "start-up capture published")
+    assert proc.returncode == 130, text
+    _assert_quiet(text)
+
+
+def test_demo_exits_130_and_stops_both_processes(tmp_path):
+    log = tmp_path / "demo.log"
+    domain = fresh_domain_id()
+    proc = start(
+        ["-m", "launch_scripts.ros_demo", "--runner", "probe", "--domain-id", str(domain)], ros_env(domain), log
+    )
+    text = _interrupt_when(proc, log, "waiting for joint states")
+    assert proc.returncode == 130, text
+    _assert_quiet(text)
+    assert "ros2 demo: interrupted" in text
+    children = [
+        d.name
+        for d in Path("/proc").iterdir()
+        if d.name.isdigit() and f"--domain-id\x00{domain}".encode() in _cmdline(d)
+    ]
+    assert children == [], f"processes left behind: {children}"
+
+
+def _cmdline(d: Path) -> bytes:
+    try:
+        return (d / "cmdline").read_bytes()
+    except OSError:
+        return b""
