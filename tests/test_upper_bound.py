@@ -1,66 +1,16 @@
-"""planning.solver.upper_bound on a problem solved exactly: a two-state tiger whose "open" actions end
-the episode. V* is bracketed by two independent references: the best of a set of alpha vectors
-(each the value of a real plan, so ≤ V*) and value iteration on a belief grid with linear
-interpolation (≥ V*, the value function being convex). The bound must stay above V* everywhere,
-tighten where points are added, and never loosen when it learns more."""
+"""planning.solver.upper_bound on a problem solved exactly (tests/helpers_tiger.py): the bound must
+stay above V* everywhere, tighten where points are added, and never loosen when it learns more."""
 
 import numpy as np
 import pytest
+from helpers_tiger import DECIDE, GAMMA, GRID, LISTEN, RIGHT, X0, P, references, tiger
 
-from planning.model.pomdp import Momdp
 from planning.solver.upper_bound import UpperBound, fast_informed_bound
-
-GAMMA = 0.95
-ACCURACY = 0.85
-LISTEN = -1.0
-RIGHT, WRONG = 10.0, -100.0
-O_LISTEN = np.array([[ACCURACY, 1 - ACCURACY], [1 - ACCURACY, ACCURACY]])  # (Y, Z)
-DECIDE = np.array([[RIGHT, WRONG], [WRONG, RIGHT]])  # (decision, Y)
-P = np.linspace(0.0, 1.0, 2001)  # b(y = 0) on a grid
-GRID = np.c_[P, 1.0 - P]  # (N, Y)
-X0 = np.zeros(len(GRID), dtype=np.int64)
-
-
-def tiger() -> Momdp:
-    reward = np.array([[[LISTEN, LISTEN], DECIDE[0], DECIDE[1]]])
-    observation = np.stack([O_LISTEN, np.full((2, 2), 0.5), np.full((2, 2), 0.5)])
-    return Momdp(
-        reward, np.ones((1, 3), bool), np.array([[0, -1, -1]]), observation, None, GAMMA, np.ones(1), np.full(2, 0.5)
-    )
-
-
-def plan_vectors(iterations: int = 100) -> np.ndarray:
-    """Alpha vectors of plans "listen at most n times, then decide" (point-based backups on a grid)."""
-    grid = GRID[::5]
-    gam = DECIDE.copy()
-    for _ in range(iterations):
-        g = O_LISTEN.T[:, None, :] * gam[None, :, :]  # (Z, K, Y): O(y, z) α_k(y)
-        best = np.argmax(np.einsum("ny,zky->nzk", grid, g), axis=2)  # (N, Z)
-        listen = LISTEN + GAMMA * (g[0][best[:, 0]] + g[1][best[:, 1]])
-        cand = np.vstack([DECIDE, listen])
-        gam = np.unique(cand[np.argmax(grid @ cand.T, axis=1)], axis=0)
-    return gam
-
-
-def interpolated_value(iterations: int = 600) -> np.ndarray:
-    """V on GRID by value iteration with linear interpolation, started above V*: an upper bound of V*."""
-    v = np.full(len(P), RIGHT)
-    pz = GRID @ O_LISTEN  # (N, Z)
-    post = [P * O_LISTEN[0, z] / pz[:, z] for z in range(2)]
-    decide = (GRID @ DECIDE.T).max(axis=1)
-    for _ in range(iterations):
-        listen = LISTEN + GAMMA * sum(pz[:, z] * np.interp(post[z], P, v) for z in range(2))
-        v = np.maximum(decide, listen)
-    return v
 
 
 @pytest.fixture(scope="module")
 def refs() -> tuple[np.ndarray, np.ndarray]:
-    lower = (GRID @ plan_vectors().T).max(axis=1)
-    upper = interpolated_value()
-    assert np.all(lower <= upper + 1e-9)
-    assert (upper - lower).max() < 5e-3  # the two references pin V* down
-    return lower, upper
+    return references()
 
 
 def test_fib_is_qmdp_for_a_static_hidden_state() -> None:
