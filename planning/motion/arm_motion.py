@@ -109,7 +109,8 @@ class ArmMotionPlanner:
         config: :class:`MotionPlanConfig`.
     """
 
-    def __init__(self, world: PyBulletWorld, kinematics: ArmKinematics, config: MotionPlanConfig | None = None):
+    def __init__(self, world: PyBulletWorld, kinematics: ArmKinematics, config: MotionPlanConfig | None = None) -> None:
+        # OMPL (nanobind) prints leak warnings at exit once imported: only when an arm motion is planned.
         from ompl import base as ob
         from ompl import util
 
@@ -138,7 +139,7 @@ class ArmMotionPlanner:
 
     def plan(self, q_start: np.ndarray, q_goal: np.ndarray) -> MotionPlan:
         """Plans a collision-free motion from q_start (7,) to q_goal (7,)."""
-        from ompl import geometric as og
+        from ompl import geometric as og  # see __init__: OMPL only when an arm motion is planned
 
         t0 = time.perf_counter()
         cfg = self.config
