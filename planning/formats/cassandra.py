@@ -17,15 +17,20 @@ from __future__ import annotations
 import re
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TypeAlias
 
 import numpy as np
 
 from nvp.errors import ModelFileError
+from nvp.typing import FloatArray, IntArray
 from planning.model.pomdp import Momdp
 
 KEYWORDS = {"discount", "values", "states", "actions", "observations", "start", "T", "O", "R"}
 _FULL_R_LIMIT = 20_000_000
 _SUM_TOL = 1e-4
+
+# An R entry as read: actions, start states, end states (None: all), observations (None: all), values.
+_REntry: TypeAlias = tuple[list[int], list[int], list[int] | None, list[int] | None, FloatArray]
 
 
 @dataclass(frozen=True)
@@ -42,11 +47,11 @@ class FlatPomdp:
     states: tuple[str, ...]
     actions: tuple[str, ...]
     observations: tuple[str, ...]
-    transition: np.ndarray
-    observation: np.ndarray
-    reward: np.ndarray
+    transition: FloatArray
+    observation: FloatArray
+    reward: FloatArray
     discount: float
-    start: np.ndarray
+    start: FloatArray
     value_sign: float = 1.0
 
     def to_momdp(self) -> Momdp:
@@ -70,7 +75,7 @@ class FlatPomdp:
 
 
 class _Tokens:
-    def __init__(self, text: str, path: str | None):
+    def __init__(self, text: str, path: str | None) -> None:
         self.path = path
         self.toks: list[tuple[str, int]] = []
         for lineno, line in enumerate(text.splitlines(), start=1):
@@ -122,7 +127,7 @@ class _Tokens:
             raise self.error(f"number {tok!r} is not finite")
         return v
 
-    def numbers(self, n: int, what: str, line: int | None = None) -> np.ndarray:
+    def numbers(self, n: int, what: str, line: int | None = None) -> FloatArray:
         """n numbers; too few before the next entry is an error at the entry's line."""
         out = np.empty(n)
         for k in range(n):
@@ -172,14 +177,14 @@ def _matrix_keyword(tok: _Tokens) -> str | None:
 
 
 class _Parser:
-    def __init__(self, text: str, path: str | None):
+    def __init__(self, text: str, path: str | None) -> None:
         self.tok = _Tokens(text, path)
         self.discount: float | None = None
         self.sign = 1.0
         self.S: list[str] = []
         self.A: list[str] = []
         self.Z: list[str] = []
-        self.start_spec: tuple | None = None
+        self.start_spec: tuple[str, list[tuple[str, int]], int] | None = None  # (mode, (word, line)s, line)
 
     def parse(self) -> FlatPomdp:
         tok = self.tok
@@ -196,8 +201,8 @@ class _Parser:
         self.T_line = np.zeros((nA, nS), dtype=np.int64)
         self.O_line = np.zeros((nA, nS), dtype=np.int64)
         self.R_sa = np.zeros((nA, nS))
-        self.R_full: np.ndarray | None = None
-        self.R_entries: list[tuple] = []
+        self.R_full: FloatArray | None = None
+        self.R_entries: list[_REntry] = []
         while tok.peek() is not None:
             kind = tok.next()
             if kind not in ("T", "O", "R") or tok.peek() != ":":
@@ -256,7 +261,7 @@ class _Parser:
                 f"unknown preamble item {kw!r} (expected discount, values, states, actions, observations or start)"
             )
 
-    def _start(self) -> np.ndarray:
+    def _start(self) -> FloatArray:
         nS = len(self.S)
         if self.start_spec is None:
             return np.full(nS, 1.0 / nS)
@@ -278,7 +283,8 @@ class _Parser:
                 sel = ~sel
             if not sel.any():
                 raise ModelFileError("'start exclude:' leaves no state", self.tok.path, line)
-            return sel / sel.sum()
+            dist: FloatArray = sel / sel.sum()
+            return dist
         if words == ["uniform"]:
             return np.full(nS, 1.0 / nS)
         if len(words) == 1 and nS > 1:
@@ -295,7 +301,8 @@ class _Parser:
             raise ModelFileError(
                 f"'start:' distribution must be >= 0 and sum to 1 (sums to {p.sum():.6g})", self.tok.path, line
             )
-        return p / p.sum()
+        dist = p / p.sum()
+        return dist
 
     # -- entries --------------------------------------------------------------------------
     def _t(self) -> None:
@@ -391,7 +398,9 @@ class _Parser:
         v = tok.number()
         self._r_store(acts, ss, ee, zz, np.array([[v]]), line)
 
-    def _r_store(self, acts, ss, ee, zz, vals, line) -> None:
+    def _r_store(
+        self, acts: list[int], ss: list[int], ee: list[int] | None, zz: list[int] | None, vals: FloatArray, line: int
+    ) -> None:
         nS, nZ = len(self.S), len(self.Z)
         whole = (ee is None or len(ee) == nS) and (zz is None or len(zz) == nZ)
         constant = np.all(vals == vals.flat[0])
@@ -410,25 +419,35 @@ class _Parser:
                 )
             self.R_full = np.zeros((len(self.A), nS, nS, nZ))
             for entry in self.R_entries:
-                self._r_full(*entry)
-        self._r_full(acts, ss, ee, zz, vals)
+                self._r_full(self.R_full, *entry)
+        self._r_full(self.R_full, acts, ss, ee, zz, vals)
 
-    def _r_full(self, acts, ss, ee, zz, vals) -> None:
+    def _r_full(
+        self,
+        full: FloatArray,
+        acts: list[int],
+        ss: list[int],
+        ee: list[int] | None,
+        zz: list[int] | None,
+        vals: FloatArray,
+    ) -> None:
+        """Writes an R entry into the full R(a, s, s', z) table ``full`` (``self.R_full``)."""
         nS, nZ = len(self.S), len(self.Z)
         ee = list(range(nS)) if ee is None else ee
         zz = list(range(nZ)) if zz is None else zz
         block = np.broadcast_to(vals, (len(ee), len(zz))) if vals.shape != (len(ee), len(zz)) else vals
         for a in acts:
             for s in ss:
-                self.R_full[a, s][np.ix_(ee, zz)] = block
+                full[a, s][np.ix_(ee, zz)] = block
 
-    def _expected_reward(self) -> np.ndarray:
+    def _expected_reward(self) -> FloatArray:
         if self.R_full is None:
             return self.R_sa.copy()
         # R(s, a) = Σ_{s'} T(s'|s,a) Σ_z O(z|s',a) R(s,a,s',z)
-        return np.einsum("ase,aez,asez->as", self.T, self.O, self.R_full)
+        r: FloatArray = np.einsum("ase,aez,asez->as", self.T, self.O, self.R_full)
+        return r
 
-    def _check(self, mat: np.ndarray, lines: np.ndarray, name: str, what: str) -> None:
+    def _check(self, mat: FloatArray, lines: IntArray, name: str, what: str) -> None:
         sums = mat.sum(axis=2)
         for a, s in zip(*np.nonzero(np.abs(sums - 1.0) > _SUM_TOL)):
             a, s = int(a), int(s)

@@ -22,20 +22,22 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+import numpy.typing as npt
 
 from nvp.errors import ModelFileError
 from nvp.io import atomic_write_text
+from nvp.typing import FloatArray
 from planning.model.pomdp import TERMINAL, ActiveDetectionPomdp, Momdp
 
 MASK_PENALTY = 100.0
 VIEW, HYP, OBS, ACT, REW = "viewpoint", "hypothesis", "detection", "action", "reward"
 
 
-def _fmt(values) -> str:
+def _fmt(values: npt.ArrayLike) -> str:
     return " ".join(f"{float(v):.10g}" for v in np.ravel(values))
 
 
-def _sub(parent: ET.Element, tag: str, text: str | None = None, **attrib) -> ET.Element:
+def _sub(parent: ET.Element, tag: str, text: str | None = None, **attrib: str) -> ET.Element:
     e = ET.SubElement(parent, tag, attrib)
     if text is not None:
         e.text = text
@@ -174,7 +176,7 @@ def _table(
     names: dict[str, list[str]],
     path: str,
     value_tag: str = "ProbTable",
-) -> tuple[list[str], np.ndarray]:
+) -> tuple[list[str], FloatArray]:
     """A CondProb / Func element → (dimension order parents…var, dense array)."""
     v = (elem.findtext("Var") or "").strip()
     parents = (elem.findtext("Parent") or "").split()
@@ -193,7 +195,8 @@ def _table(
         text = (entry.findtext(value_tag) or "").split()
         if len(inst) != len(dims):
             raise ModelFileError(f"table of {var}: instance {' '.join(inst)!r} needs {len(dims)} values", path)
-        index, free = [], []
+        index: list[int | slice] = []
+        free: list[int] = []
         for k, (tok, d) in enumerate(zip(inst, dims)):
             if tok == "*":
                 index.append(slice(None))
@@ -232,7 +235,7 @@ def _table(
     return dims, arr
 
 
-def _canonical(dims: list[str], arr: np.ndarray, want: list[str], sizes: dict[str, int]) -> np.ndarray:
+def _canonical(dims: list[str], arr: FloatArray, want: list[str], sizes: dict[str, int]) -> FloatArray:
     """Reorders a table to ``want`` dimensions, broadcasting the ones it does not depend on."""
     for d in dims:
         if d not in want:
@@ -320,10 +323,13 @@ def read_pomdpx(path: str | Path) -> Momdp:
             elem = ET.Element("Func")
             _sub(elem, "Var", rv)
             _sub(elem, "Parent", " ".join(fn_parents))
-            elem.append(fn.find("Parameter"))
+            param = fn.find("Parameter")
+            if param is not None:  # without one, _table says what is missing
+                elem.append(param)
             for entry in elem.iter("Entry"):  # the reward variable itself takes no instance value
                 inst = entry.find("Instance")
-                inst.text = (inst.text or "") + " *"
+                if inst is not None:  # without one, _table says the instance is short
+                    inst.text = (inst.text or "") + " *"
             dims, arr = _table(elem, rv, sizes, names, p, value_tag="ValueTable")
             if rv not in rvars:
                 raise ModelFileError(f"reward function of undeclared variable {rv!r}", p)
@@ -333,7 +339,20 @@ def read_pomdpx(path: str | Path) -> Momdp:
     return _to_momdp(p, discount, xs, ys, zs, acts, init_x, init_y, tx, ty, obs, reward)
 
 
-def _to_momdp(p, discount, xs, ys, zs, acts, init_x, init_y, tx, ty, obs, reward) -> Momdp:
+def _to_momdp(
+    p: str,
+    discount: float,
+    xs: list[str],
+    ys: list[str],
+    zs: list[str],
+    acts: list[str],
+    init_x: FloatArray,
+    init_y: FloatArray,
+    tx: FloatArray,
+    ty: FloatArray,
+    obs: FloatArray,
+    reward: FloatArray,
+) -> Momdp:
     nx, na = len(xs), len(acts)
     if not np.allclose(tx.sum(axis=2), 1.0, atol=1e-6) or np.any(tx.max(axis=2) < 1.0 - 1e-9):
         raise ModelFileError("the fully observed variable must move deterministically (one 1.0 per row)", p)

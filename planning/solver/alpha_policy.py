@@ -14,11 +14,15 @@ from __future__ import annotations
 import json
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 
 from nvp.errors import CacheError, ModelFileError
 from nvp.io import load_npz, save_npz_atomic
+from nvp.typing import BoolArray, FloatArray, IntArray
+from planning.model.pomdp import Momdp
 
 FORMAT_VERSION = 1
 
@@ -35,18 +39,20 @@ class AlphaPolicy:
         meta: free JSON-able metadata (bounds, solver settings, problem source).
     """
 
-    vectors: np.ndarray
-    keys: np.ndarray
-    reward: np.ndarray
-    available: np.ndarray
-    key_of: np.ndarray
+    vectors: FloatArray
+    keys: IntArray
+    reward: FloatArray
+    available: BoolArray
+    key_of: IntArray
     discount: float
     a_names: tuple[str, ...] = ()
     y_names: tuple[str, ...] = ()
-    meta: dict | None = None
+    meta: dict[str, Any] | None = None
 
     @staticmethod
-    def from_model(model, vectors: np.ndarray, keys: np.ndarray, meta: dict | None = None) -> AlphaPolicy:
+    def from_model(
+        model: Momdp, vectors: npt.ArrayLike, keys: npt.ArrayLike, meta: dict[str, Any] | None = None
+    ) -> AlphaPolicy:
         return AlphaPolicy(
             np.asarray(vectors, float),
             np.asarray(keys, np.int64),
@@ -63,7 +69,7 @@ class AlphaPolicy:
     def n_vectors(self) -> int:
         return len(self.vectors)
 
-    def q_values(self, x: int, belief: np.ndarray, allowed: np.ndarray | None = None) -> np.ndarray:
+    def q_values(self, x: int, belief: npt.ArrayLike, allowed: npt.ArrayLike | None = None) -> FloatArray:
         """Q_L(x, b, a) for every action: (A,) float64, −inf for unavailable or disallowed ones."""
         b = np.asarray(belief, dtype=float)
         q = self.reward[x] @ b
@@ -79,14 +85,14 @@ class AlphaPolicy:
             ok &= np.asarray(allowed, dtype=bool)
         return np.where(ok, q, -np.inf)
 
-    def action(self, x: int, belief: np.ndarray, allowed: np.ndarray | None = None) -> int:
+    def action(self, x: int, belief: npt.ArrayLike, allowed: npt.ArrayLike | None = None) -> int:
         """μ(x, b): the action maximising the lower bound (among ``allowed`` ones if given)."""
         q = self.q_values(x, belief, allowed)
         if not np.isfinite(q).any():
             raise ValueError(f"no allowed action in observed state {x}")
         return int(np.argmax(q))
 
-    def value(self, x: int, belief: np.ndarray, allowed: np.ndarray | None = None) -> float:
+    def value(self, x: int, belief: npt.ArrayLike, allowed: npt.ArrayLike | None = None) -> float:
         """V_L(x, b) (reward convention)."""
         return float(self.q_values(x, belief, allowed).max())
 

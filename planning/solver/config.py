@@ -4,9 +4,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-import numpy as np
-
 from nvp.errors import ConfigError
+from nvp.typing import FloatArray
 from planning.solver.alpha_policy import AlphaPolicy
 
 
@@ -94,14 +93,14 @@ class SolveResult:
     trials: int
     backups: int
     upper_points: int
-    root_lower: np.ndarray = field(repr=False)
-    root_upper: np.ndarray = field(repr=False)
+    root_lower: FloatArray = field(repr=False)
+    root_upper: FloatArray = field(repr=False)
 
     @property
     def gap(self) -> float:
         return self.upper_bound - self.lower_bound
 
-    def summary(self, sign: float = 1.0) -> dict:
+    def summary(self, sign: float = 1.0) -> dict[str, float | str]:
         """JSON-ready summary; ``sign = -1`` reports costs (then lower/upper swap meaning)."""
         lo, up = (self.lower_bound, self.upper_bound) if sign > 0 else (-self.upper_bound, -self.lower_bound)
         return {

@@ -18,8 +18,12 @@ per key, the vectors that are best at some sampled belief.
 
 from __future__ import annotations
 
-import numpy as np
+from collections.abc import Iterator
 
+import numpy as np
+import numpy.typing as npt
+
+from nvp.typing import BoolArray, Float32Array, FloatArray, IntArray
 from planning.model.pomdp import Momdp
 
 _CHUNK = 4_000_000  # elements per temporary block
@@ -32,17 +36,19 @@ class LowerBound:
         self.model = model
         self.gamma = model.discount
         k = model.n_keys
-        self._sets: list[np.ndarray] = [np.empty((0, model.n_y)) for _ in range(k)]
+        self._sets: list[FloatArray] = [np.empty((0, model.n_y)) for _ in range(k)]
         self._dirty = True
-        self._flat = np.empty((0, model.n_y))
-        self._starts = np.zeros(max(k, 1), dtype=np.int64)
+        self._flat: FloatArray = np.empty((0, model.n_y))
+        self._flat32: Float32Array  # float32 copies, made with _flat by _flatten
+        self._sets32: list[Float32Array]
+        self._starts: IntArray = np.zeros(max(k, 1), dtype=np.int64)
         init = self._initial_vectors()
         self.init_vectors = init
         same = all(v.shape == init[0].shape and np.array_equal(v, init[0]) for v in init)
-        self._init_shared = init[0] if same else None
+        self._init_shared: FloatArray | None = init[0] if same else None
         uniform = bool(np.all(model.key_of == model.key_of[:1]) and np.all(model.available == model.available[:1]))
-        self._shared_keys = model.key_of[0].copy() if uniform else None
-        self._shared_avail = model.available[0].copy() if uniform else None
+        self._shared_keys: IntArray | None = model.key_of[0].copy() if uniform else None
+        self._shared_avail: BoolArray | None = model.available[0].copy() if uniform else None
         for key in range(k):
             a, xn = int(model.key_action[key]), int(model.key_next[key])
             # "take a, then follow a known plan of x' whatever is observed": c = γ T_a α.
@@ -50,7 +56,7 @@ class LowerBound:
             self._sets[key] = _prune_pointwise(vecs)
 
     # -- construction -------------------------------------------------------------------
-    def _initial_vectors(self) -> list[np.ndarray]:
+    def _initial_vectors(self) -> list[FloatArray]:
         """Per observed state, alpha vectors of plans known without search.
 
         Terminal actions (exact: R[x, a]), "repeat a forever" for self-loop actions
@@ -59,9 +65,9 @@ class LowerBound:
         m = self.model
         rmin, _ = m.reward_range()
         floor = (min(rmin, 0.0) if m.terminal.any() else rmin) / (1.0 - self.gamma)
-        out = []
+        out: list[FloatArray] = []
         for x in range(m.n_x):
-            vecs = [m.reward[x, a] for a in np.flatnonzero(m.terminal[x])]
+            vecs: list[FloatArray] = [m.reward[x, a] for a in np.flatnonzero(m.terminal[x])]
             for a in np.flatnonzero(m.available[x] & (m.next_x[x] == x)):
                 if m.transition is None or m.static_actions[a]:
                     vecs.append(m.reward[x, a] / (1.0 - self.gamma))
@@ -86,18 +92,18 @@ class LowerBound:
     def n_vectors(self) -> int:
         return int(sum(len(s) for s in self._sets))
 
-    def vectors(self) -> tuple[np.ndarray, np.ndarray]:
+    def vectors(self) -> tuple[FloatArray, IntArray]:
         """All continuation vectors (N, Y) and their keys (N,)."""
         self._flatten()
-        keys = np.repeat(np.arange(len(self._sets)), [len(s) for s in self._sets])
+        keys: IntArray = np.repeat(np.arange(len(self._sets)), [len(s) for s in self._sets])
         return self._flat, keys
 
-    def add(self, key: int, vector: np.ndarray) -> None:
+    def add(self, key: int, vector: FloatArray) -> None:
         self._sets[key] = np.vstack([self._sets[key], vector[None, :]])
         self._dirty = True
 
     # -- evaluation -----------------------------------------------------------------------
-    def continuation(self, beliefs: np.ndarray, exact: bool = True) -> np.ndarray:
+    def continuation(self, beliefs: FloatArray, exact: bool = True) -> FloatArray:
         """max_{c ∈ Γ_k} c·b for every belief and key: (N, K) (beliefs may be unnormalised).
 
         ``exact=False`` computes in float32 — for choosing vectors only (values are recomputed
@@ -106,17 +112,21 @@ class LowerBound:
         self._flatten()
         if not len(self._sets):
             return np.zeros((len(beliefs), 0))
+        best: FloatArray
         if exact:
-            return np.maximum.reduceat(beliefs @ self._flat.T, self._starts, axis=1)
+            best = np.maximum.reduceat(beliefs @ self._flat.T, self._starts, axis=1)
+            return best
         scores = beliefs.astype(np.float32) @ self._flat32.T
-        return np.maximum.reduceat(scores, self._starts, axis=1).astype(np.float64)
+        best = np.maximum.reduceat(scores, self._starts, axis=1).astype(np.float64)
+        return best
 
-    def best_vector(self, key: int, beliefs: np.ndarray) -> np.ndarray:
+    def best_vector(self, key: int, beliefs: FloatArray) -> FloatArray:
         """The maximising continuation vector of key k at each belief: (N, Y) (chosen in float32)."""
         self._flatten()
-        return self._sets[key][np.argmax(beliefs.astype(np.float32) @ self._sets32[key].T, axis=1)]
+        best: FloatArray = self._sets[key][np.argmax(beliefs.astype(np.float32) @ self._sets32[key].T, axis=1)]
+        return best
 
-    def action_values(self, xs: np.ndarray, beliefs: np.ndarray, cont: np.ndarray | None = None) -> np.ndarray:
+    def action_values(self, xs: npt.ArrayLike, beliefs: FloatArray, cont: FloatArray | None = None) -> FloatArray:
         """Q_L(x, b, a) for beliefs at observed states xs: (N, A), −inf where not available."""
         m = self.model
         xs = np.asarray(xs, dtype=np.int64)
@@ -138,11 +148,12 @@ class LowerBound:
             q[~m.available[xs]] = -np.inf
         return q
 
-    def values(self, xs: np.ndarray, beliefs: np.ndarray) -> np.ndarray:
+    def values(self, xs: npt.ArrayLike, beliefs: FloatArray) -> FloatArray:
         """V_L at beliefs (N, Y) (unnormalised allowed: the value scales) at observed states xs (N,)."""
-        return self.action_values(xs, beliefs).max(axis=1)
+        v: FloatArray = self.action_values(xs, beliefs).max(axis=1)
+        return v
 
-    def argmax_alpha(self, xs: np.ndarray, beliefs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def argmax_alpha(self, xs: IntArray, beliefs: FloatArray) -> tuple[FloatArray, FloatArray]:
         """The best alpha vector of Γ_x at each belief: (approximate values, (N, Y) exact vectors)."""
         m = self.model
         cont = self.continuation(beliefs, exact=False)
@@ -155,11 +166,12 @@ class LowerBound:
             alphas[sel] += self.best_vector(int(k), beliefs[sel])
         return q[np.arange(len(best)), best], alphas
 
-    def cheap_alpha(self, xs: np.ndarray, beliefs: np.ndarray) -> np.ndarray:
+    def cheap_alpha(self, xs: IntArray, beliefs: FloatArray) -> FloatArray:
         """The best of the initial (search-free) vectors of each x at each belief: (N, Y)."""
         if self._init_shared is not None:
             vecs = self._init_shared
-            return vecs[np.argmax(beliefs @ vecs.T, axis=1)]
+            best: FloatArray = vecs[np.argmax(beliefs @ vecs.T, axis=1)]
+            return best
         out = np.empty((len(beliefs), self.model.n_y))
         for x, sel in _groups(xs):
             vecs = self.init_vectors[int(x)]
@@ -167,7 +179,7 @@ class LowerBound:
         return out
 
     # -- pruning --------------------------------------------------------------------------
-    def relevant_keys(self, beliefs: np.ndarray, margin: float = 1e-3) -> np.ndarray:
+    def relevant_keys(self, beliefs: FloatArray, margin: float = 1e-3) -> BoolArray:
         """(N, K) bool: keys whose action is (nearly) best at the belief in *some* observed state.
 
         A key k = (a, x') can only matter at belief b if, for some observed state x with an action
@@ -185,7 +197,7 @@ class LowerBound:
                 out[:, keys[a]] |= near[:, a]
         return out
 
-    def prune(self, beliefs: np.ndarray, relevant: np.ndarray | None = None) -> int:
+    def prune(self, beliefs: FloatArray, relevant: BoolArray | None = None) -> int:
         """Keeps, per key, the vectors that are best at one of ``beliefs`` (N, Y) — only counting the
         beliefs where the key is relevant (``relevant`` (N, K) bool, default all). Returns how many went.
 
@@ -210,7 +222,7 @@ class LowerBound:
         return removed
 
 
-def _groups(xs: np.ndarray):
+def _groups(xs: IntArray) -> Iterator[tuple[int, slice | IntArray]]:
     """(value, indices) for each distinct value of xs, in order of first appearance of runs."""
     xs = np.asarray(xs)
     if len(xs) and np.all(xs == xs[0]):
@@ -223,14 +235,15 @@ def _groups(xs: np.ndarray):
         yield int(v), order[a:b]
 
 
-def _adjoint(model: Momdp, a: int, v: np.ndarray) -> np.ndarray:
+def _adjoint(model: Momdp, a: int, v: FloatArray) -> FloatArray:
     """Σ_{y'} T_a(y, y') v(y'): the expectation of v after the hidden transition, (Y,)."""
     if model.transition is None or model.static_actions[a]:
         return np.array(v, dtype=float)
-    return model.transition[a] @ v
+    after: FloatArray = model.transition[a] @ v
+    return after
 
 
-def _prune_pointwise(vecs: np.ndarray) -> np.ndarray:
+def _prune_pointwise(vecs: FloatArray) -> FloatArray:
     """Drops vectors that another one dominates (≤ everywhere)."""
     keep = []
     for i, v in enumerate(vecs):

@@ -30,10 +30,12 @@ bounds are the π-weighted sums and each trial starts at the root with the large
 from __future__ import annotations
 
 import time
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 
 import numpy as np
 
+from nvp.typing import BoolArray, FloatArray, IntArray
 from planning.model.pomdp import Momdp
 from planning.solver.alpha_policy import AlphaPolicy
 from planning.solver.config import SolverConfig, SolveResult, TracePoint
@@ -47,13 +49,13 @@ __all__ = ["Solver", "SolverConfig", "SolveResult", "TracePoint", "solve"]
 class _Expansion:
     """Everything one backup computed at a node (x, b)."""
 
-    q_lower: np.ndarray  # (A,)
-    q_upper: np.ndarray  # (A,)
-    acts: np.ndarray  # (n,) non-terminal actions evaluated
-    prob: np.ndarray  # (n, Z) P(z | b, a)
-    vl: np.ndarray  # (n, Z) P(z)·V_L(successor)
-    vu: np.ndarray  # (n, Z) P(z)·V_U(successor)
-    succ: np.ndarray  # (n, Z, Y) normalised successor beliefs
+    q_lower: FloatArray  # (A,)
+    q_upper: FloatArray  # (A,)
+    acts: IntArray  # (n,) non-terminal actions evaluated
+    prob: FloatArray  # (n, Z) P(z | b, a)
+    vl: FloatArray  # (n, Z) P(z)·V_L(successor)
+    vu: FloatArray  # (n, Z) P(z)·V_U(successor)
+    succ: FloatArray  # (n, Z, Y) normalised successor beliefs
     lower: float
     upper: float
 
@@ -61,7 +63,7 @@ class _Expansion:
 class Solver:
     """Point-based solver state for one model; call :meth:`solve` (resumable)."""
 
-    def __init__(self, model: Momdp, config: SolverConfig = SolverConfig()):
+    def __init__(self, model: Momdp, config: SolverConfig = SolverConfig()) -> None:
         self.model = model
         self.config = config
         self.gamma = model.discount
@@ -69,7 +71,7 @@ class Solver:
         self.upper = UpperBound(model)
         self.roots = np.flatnonzero(model.initial_x > 0)
         self.b0 = model.initial_belief
-        self._beliefs: list[np.ndarray] = []
+        self._beliefs: list[FloatArray] = []
         self._last_prune = self.lower.n_vectors
         self._last_upper_prune = 64
         self.backups = 0
@@ -84,7 +86,7 @@ class Solver:
         self._best_upper = np.inf
 
     # -- node evaluation ------------------------------------------------------------------
-    def expand(self, x: int, b: np.ndarray) -> _Expansion:
+    def expand(self, x: int, b: FloatArray) -> _Expansion:
         """Backs up node (x, b): computes Q bounds of every action and updates both bounds."""
         m, g = self.model, self.gamma
         avail = m.available[x]
@@ -95,6 +97,10 @@ class Solver:
         qu = np.full(m.n_a, -np.inf)
         ql[term] = qu[term] = rb[term]
         n, nz, ny = len(acts), m.n_z, m.n_y
+        prob: FloatArray  # (n, Z), and (n, Z) vl, vu, (n, Z, Y) succ once reshaped
+        vl: FloatArray
+        vu: FloatArray
+        succ: FloatArray
         if n:
             pred = np.stack([m.predict(int(a), b) for a in acts])  # (n, Y)
             joint = pred[:, :, None] * m.observation[acts]  # (n, Y, Z)
@@ -141,7 +147,7 @@ class Solver:
         self._beliefs.append(b)
         return _Expansion(ql, qu, acts, prob, vl, vu, succ, lower, max(upper, lower))
 
-    def _cheap(self, prob: np.ndarray) -> np.ndarray:
+    def _cheap(self, prob: FloatArray) -> BoolArray:
         """(n, Z) bool: per action, the least likely observations with total mass ≤ cheap_mass."""
         if self.config.cheap_mass <= 0:
             return np.zeros(prob.shape, dtype=bool)
@@ -151,12 +157,13 @@ class Solver:
         np.put_along_axis(cheap, order, csum <= self.config.cheap_mass, axis=1)
         return cheap
 
-    def _update_lower(self, x: int, b: np.ndarray, acts: np.ndarray, cvec: np.ndarray, ql: np.ndarray) -> None:
+    def _update_lower(self, x: int, b: FloatArray, acts: IntArray, cvec: FloatArray, ql: FloatArray) -> None:
         m = self.model
         keys = m.key_of[x, acts]
         current = self.lower.continuation(b[None])[0]  # (K,)
         gain = cvec @ b - current[keys]
         tol = 1e-9 * (1.0 + np.abs(current[keys]))
+        idx: Iterable[int]
         if self.config.broadcast == "best":
             best = int(np.argmax(ql))
             idx = [i for i, a in enumerate(acts) if a == best]
@@ -166,7 +173,7 @@ class Solver:
             if gain[i] > tol[i]:
                 self.lower.add(int(keys[i]), cvec[i])
 
-    def _update_upper(self, x: int, b: np.ndarray, acts: np.ndarray, uc: np.ndarray) -> float:
+    def _update_upper(self, x: int, b: FloatArray, acts: IntArray, uc: FloatArray) -> float:
         """Adds the backed-up point at b for every state sharing x's keys; returns V_U(x, b) before."""
         m = self.model
         uc_key = np.full(m.n_keys, np.nan)
@@ -186,7 +193,7 @@ class Solver:
         return here
 
     # -- root values ----------------------------------------------------------------------
-    def root_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+    def root_bounds(self) -> tuple[FloatArray, FloatArray]:
         """(X,) lower and upper bounds at (x, b₀) for the start states (nan elsewhere)."""
         lo = np.full(self.model.n_x, np.nan)
         up = np.full(self.model.n_x, np.nan)
@@ -233,7 +240,7 @@ class Solver:
         eps = max(cfg.target_gap, frac * (up - lo))
         b = self.b0
         target_l, target_u = lo, lo + eps
-        path: list[tuple[int, np.ndarray]] = []
+        path: list[tuple[int, FloatArray]] = []
         for t in range(cfg.max_depth):
             e = self.expand(x, b)
             scale = eps * g ** (-t)
@@ -246,10 +253,10 @@ class Solver:
             ):
                 break
             a = int(np.argmax(np.where(e.q_upper >= e.q_upper.max() - 1e-12, e.q_lower, -np.inf)))
-            i = np.flatnonzero(e.acts == a)
-            if i.size == 0:  # best by the upper bound is a terminal action
+            hits = np.flatnonzero(e.acts == a)
+            if hits.size == 0:  # best by the upper bound is a terminal action
                 break
-            i = int(i[0])
+            i = int(hits[0])
             excess = e.vu[i] - e.vl[i] - e.prob[i] * eps * g ** (-(t + 1))
             z = int(np.argmax(excess))
             if excess[z] <= 0 or e.prob[i, z] <= 0:
@@ -276,16 +283,16 @@ class Solver:
         b = self.b0
         lo, up = self.root_bounds()
         eps = max(cfg.target_gap, self._fraction.get(x, cfg.trial_gap_fraction) * (up[x] - lo[x]))
-        path: list[tuple[int, np.ndarray]] = []
+        path: list[tuple[int, FloatArray]] = []
         for t in range(cfg.max_depth):
             e = self.expand(x, b)
             if e.upper - e.lower <= eps * self.gamma ** (-t):
                 break
             a = int(np.argmax(e.q_lower))
-            i = np.flatnonzero(e.acts == a)
-            if i.size == 0:
+            hits = np.flatnonzero(e.acts == a)
+            if hits.size == 0:
                 break
-            i = int(i[0])
+            i = int(hits[0])
             pz = e.prob[i] / e.prob[i].sum()
             z = int(self._rng.choice(len(pz), p=pz))
             path.append((x, b))
@@ -300,7 +307,9 @@ class Solver:
         self.lower.prune(beliefs, self.lower.relevant_keys(beliefs))
         self._last_prune = self.lower.n_vectors
 
-    def solve(self, time_limit_s: float | None = None, progress=None) -> SolveResult:
+    def solve(
+        self, time_limit_s: float | None = None, progress: Callable[[TracePoint], object] | None = None
+    ) -> SolveResult:
         """Runs trials until the target gap, the time limit or ``max_trials``."""
         cfg = self.config
         limit = cfg.time_limit_s if time_limit_s is None else time_limit_s
@@ -353,12 +362,15 @@ class Solver:
         )
 
 
-def _adjoint(model: Momdp, a: int, v: np.ndarray) -> np.ndarray:
+def _adjoint(model: Momdp, a: int, v: FloatArray) -> FloatArray:
     if model.transition is None or model.static_actions[a]:
         return v
-    return model.transition[a] @ v
+    after: FloatArray = model.transition[a] @ v
+    return after
 
 
-def solve(model: Momdp, config: SolverConfig = SolverConfig(), progress=None) -> SolveResult:
+def solve(
+    model: Momdp, config: SolverConfig = SolverConfig(), progress: Callable[[TracePoint], object] | None = None
+) -> SolveResult:
     """Solves a :class:`Momdp` (see the module doc). ``progress(TracePoint)`` is called as it goes."""
     return Solver(model, config).solve(progress=progress)

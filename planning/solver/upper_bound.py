@@ -22,7 +22,9 @@ constant per state; the others are shared rows with a membership mask.
 from __future__ import annotations
 
 import numpy as np
+import numpy.typing as npt
 
+from nvp.typing import BoolArray, Float32Array, FloatArray
 from planning.model.pomdp import Momdp
 
 _CHUNK = 3_000_000  # elements per temporary block
@@ -34,27 +36,27 @@ _F32_MAX = float(np.finfo(np.float32).max)  # largest finite float32
 class UpperBound:
     """V_U(x, b) = min(FIB_x(b), corner interpolation, sawtooth points)."""
 
-    def __init__(self, model: Momdp, fib_tol: float = 1e-7, fib_max_iter: int = 20000):
+    def __init__(self, model: Momdp, fib_tol: float = 1e-7, fib_max_iter: int = 20000) -> None:
         self.model = model
         self.q_fib = fast_informed_bound(model, fib_tol, fib_max_iter)  # (X, A, Y)
         q = np.where(model.available[:, :, None], self.q_fib, -np.inf)
-        self.corners = q.max(axis=1)  # (X, Y)
+        self.corners: FloatArray = q.max(axis=1)  # (X, Y)
         self._const, self._rows, self._member = _split_fib(q, model.available)
         ny, nx = model.n_y, model.n_x
         self._n = 0
         cap = 64
-        self._points = np.empty((cap, ny))
-        self._vals = np.empty((cap, nx))
-        self._gains = np.empty((cap, nx))
-        self._qrows = np.empty((cap, len(self._rows)))  # rows·b_i
-        self._inv32 = np.empty((ny, cap), dtype=np.float32)  # 1/b_i(y), +inf where b_i(y) = 0
+        self._points: FloatArray = np.empty((cap, ny))
+        self._vals: FloatArray = np.empty((cap, nx))
+        self._gains: FloatArray = np.empty((cap, nx))
+        self._qrows: FloatArray = np.empty((cap, len(self._rows)))  # rows·b_i
+        self._inv32: Float32Array = np.empty((ny, cap), dtype=np.float32)  # 1/b_i(y), +inf where b_i(y) = 0
 
     @property
     def n_points(self) -> int:
         """Number of (belief, observed state) pairs in the sawtooth."""
         return int((self._gains[: self._n] < 0).sum())
 
-    def fib(self, xs: np.ndarray, beliefs: np.ndarray) -> np.ndarray:
+    def fib(self, xs: npt.ArrayLike, beliefs: FloatArray) -> FloatArray:
         """FIB_x(b) at normalised beliefs (N, Y): (N,)."""
         b = np.atleast_2d(beliefs)
         xs = np.broadcast_to(np.asarray(xs, dtype=np.int64), (len(b),))
@@ -62,9 +64,10 @@ class UpperBound:
         if len(self._rows):
             qb = np.where(self._member[xs], b @ self._rows.T, -_BIG)
             out = np.maximum(out, qb.max(axis=1))
-        return np.minimum(out, np.einsum("ny,ny->n", b, self.corners[xs]))
+        fib: FloatArray = np.minimum(out, np.einsum("ny,ny->n", b, self.corners[xs]))
+        return fib
 
-    def _phi(self, b32: np.ndarray, lo: int, hi: int) -> np.ndarray:
+    def _phi(self, b32: Float32Array, lo: int, hi: int) -> FloatArray:
         """φ_i(b) for beliefs (N, Y) float32 and points lo…hi: (N, c) float64, never above the exact φ.
 
         Computed in float32 one component at a time (fast, little memory), then shrunk by 1e-6
@@ -80,9 +83,10 @@ class UpperBound:
                 np.fmin(phi, tmp, out=phi)
         out = phi.astype(np.float64)
         out *= 1.0 - 1e-6
-        return np.clip(out, 0.0, 1.0, out=out)
+        clipped: FloatArray = np.clip(out, 0.0, 1.0, out=out)
+        return clipped
 
-    def values(self, xs: np.ndarray, beliefs: np.ndarray, top_k: int = 1) -> np.ndarray:
+    def values(self, xs: npt.ArrayLike, beliefs: FloatArray, top_k: int = 1) -> FloatArray:
         """V_U(x, b) for normalised beliefs (N, Y) at observed states xs (N,): (N,).
 
         All points are screened with conservative float32 ratios; the ``top_k`` best of each
@@ -95,7 +99,7 @@ class UpperBound:
         const = self._const[xs]
         nf = len(self._rows)
         qb = np.where(self._member[xs], b @ self._rows.T, -_BIG) if nf else np.zeros((len(b), 0))
-        out = np.minimum(base, np.maximum(const, qb.max(axis=1)) if nf else const)
+        out: FloatArray = np.minimum(base, np.maximum(const, qb.max(axis=1)) if nf else const)
         n_p = self._n
         if not n_p:
             return out
@@ -104,7 +108,7 @@ class UpperBound:
         step = n_p if small else max(1, _CHUNK // max(1, len(b)))
         for lo in range(0, n_p, step):
             hi = min(n_p, lo + step)
-            if small:  # few points: evaluate every one exactly
+            if b32 is None:  # few points (small): evaluate every one exactly
                 idx = np.broadcast_to(np.arange(hi - lo), (len(b), hi - lo))
             else:
                 saw = self._phi(b32, lo, hi) * self._gains[lo:hi][:, xs].T
@@ -126,7 +130,7 @@ class UpperBound:
             out = np.minimum(out, enh.min(axis=1))
         return out
 
-    def add(self, belief: np.ndarray, values: np.ndarray) -> None:
+    def add(self, belief: npt.ArrayLike, values: FloatArray) -> None:
         """Adds belief b with V_U(x, b) ≤ values[x] (nan: no value for x); a corner updates in place."""
         b = np.asarray(belief, dtype=float)
         v = np.where(np.isfinite(values), values, _BIG)
@@ -156,7 +160,7 @@ class UpperBound:
         self._qrows[i] = self._rows @ b
         self._n += 1
 
-    def prune(self, keep: np.ndarray | None = None) -> int:
+    def prune(self, keep: npt.ArrayLike | None = None) -> int:
         """Drops points that the newer points already bound as well (at their own belief).
 
         Args:
@@ -192,16 +196,16 @@ class UpperBound:
         return int(drop.sum())
 
     @property
-    def points(self) -> np.ndarray:
+    def points(self) -> FloatArray:
         """(n, Y) belief points of the sawtooth."""
         return self._points[: self._n]
 
 
-def _split_fib(q: np.ndarray, available: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _split_fib(q: FloatArray, available: BoolArray) -> tuple[FloatArray, FloatArray, BoolArray]:
     """FIB vectors → per-state best constant (X,), distinct non-constant rows (F, Y), membership (X, F)."""
     nx, _, ny = q.shape
     const = np.full(nx, -_BIG)
-    rows: dict[tuple, int] = {}
+    rows: dict[tuple[float, ...], int] = {}
     member: list[list[int]] = [[] for _ in range(nx)]
     for x in range(nx):
         for a in np.flatnonzero(available[x]):
@@ -218,7 +222,7 @@ def _split_fib(q: np.ndarray, available: np.ndarray) -> tuple[np.ndarray, np.nda
     return const, mat, mem
 
 
-def fast_informed_bound(model: Momdp, tol: float = 1e-7, max_iter: int = 20000) -> np.ndarray:
+def fast_informed_bound(model: Momdp, tol: float = 1e-7, max_iter: int = 20000) -> FloatArray:
     """The fast informed bound Q_FIB(x, a, y), (X, A, Y) float64.
 
     Q(x,a,y) = R[x,a,y] + γ Σ_z max_{a'} Σ_{y'} T_a(y,y') O_a(y',z) Q(x',a',y') for non-terminal
@@ -232,8 +236,11 @@ def fast_informed_bound(model: Momdp, tol: float = 1e-7, max_iter: int = 20000) 
     nonterm = m.available & (m.next_x >= 0)
     q = np.where(nonterm[:, :, None], vmax, m.reward)
     nxt = np.maximum(m.next_x, 0)
-    dynamic = [a for a in range(m.n_a) if m.transition is not None and not m.static_actions[a]]
-    mats = {a: m.transition[a][:, :, None] * m.observation[a][None, :, :] for a in dynamic}  # (Y, Y', Z)
+    mats: dict[int, FloatArray] = {}  # (Y, Y', Z) for the actions that move the hidden state
+    if m.transition is not None:
+        t = m.transition
+        mats = {a: t[a][:, :, None] * m.observation[a][None, :, :] for a in range(m.n_a) if not m.static_actions[a]}
+    dynamic = list(mats)
     scale = max(1.0, abs(vmax), float(np.abs(m.reward[m.available]).max()))
     for _ in range(max_iter):
         qa = np.where(m.available[:, :, None], q, -np.inf)
