@@ -6,13 +6,18 @@ import argparse
 import json
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 from nvp.defaults import WORKING_RADIUS
+
+if TYPE_CHECKING:
+    from nvp.scene import Scene
+    from perception.objects import ObjectDatabase
 
 POLICIES = ("static", "random", "gmi", "nvp")
 
 
-def register(sub: argparse._SubParsersAction) -> None:
+def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p = sub.add_parser(
         "episode",
         help="run a simulated PR2 episode (Algorithm 1) on a table-top scene",
@@ -56,7 +61,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
-def load_scene(spec: str, db):
+def load_scene(spec: str, db: ObjectDatabase) -> Scene:
     from nvp.errors import InputError
     from nvp.scene import Scene
     from planning.episode.scenes import default_scene, simulation_scenes, tabletop_scenes
@@ -83,13 +88,26 @@ def load_scene(spec: str, db):
     return scene
 
 
+def database_from_args(args: argparse.Namespace) -> ObjectDatabase:
+    """The object database of ``--objects`` / ``--interest``, its errors naming the flags."""
+    from nvp.errors import InputError
+    from planning.episode.detection_stack import open_database
+
+    if args.objects is not None and not args.interest:
+        raise InputError("--objects needs --interest NAME[,NAME] (which of its meshes are of interest)")
+    try:
+        return open_database(args.objects, args.interest)
+    except InputError as exc:
+        raise InputError(f"{'--objects' if args.objects is not None else '--interest'}: {exc}") from None
+
+
 def run(args: argparse.Namespace) -> int:
     import numpy as np
     from tqdm import tqdm
 
     from nvp.errors import InputError
     from nvp.paths import runs_dir
-    from planning.episode.detection_stack import detection_config, load_detection_stack, open_database
+    from planning.episode.detection_stack import detection_config, load_detection_stack
     from planning.episode.episode import EpisodeConfig
     from planning.episode.run import SimulationSetup, new_run_dir, simulate_episode, write_run
     from planning.motion.camera_motion import RadiusConfig
@@ -98,7 +116,7 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"unknown policy '{args.policy}'; choose one of {', '.join(POLICIES)}")
     if not np.isfinite(args.rho) or not 0.2 <= args.rho <= 1.5:
         raise InputError(f"--rho must be between 0.2 and 1.5 m, got {args.rho}")
-    db = open_database(args.objects, args.interest)
+    db = database_from_args(args)
     scene = load_scene(args.scene, db)
     stack = load_detection_stack(db, detection_config(args.quick), progress=True)
     if args.policy == "nvp":
@@ -108,7 +126,7 @@ def run(args: argparse.Namespace) -> int:
     config = EpisodeConfig(policy=args.policy, rho=args.rho)
     bar = tqdm(desc=f"episode ({args.policy})", unit=" step", file=sys.stderr, disable=None)
 
-    def on_step(rec: dict) -> None:
+    def on_step(rec: dict[str, Any]) -> None:
         bar.update(1)
         if rec["kind"] == "decide":
             bar.set_postfix_str(f"object {rec['object']}: {rec['decision']}")

@@ -12,11 +12,16 @@ from __future__ import annotations
 
 import sys
 from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
 
 import numpy as np
 
+from nvp.errors import InputError
 from nvp.sphere import planning_directions
 from perception.detector import Detector
+from perception.objects import ObjectDatabase
+from perception.observation_model import ObservationModel
 from perception.pipeline import PerceptionConfig, load_or_train
 from planning.model.hypotheses import (
     DecisionCostConfig,
@@ -72,16 +77,16 @@ class DetectionStack:
         alpha: the solved NVP policy (None until :meth:`policy` asks for ``nvp``).
     """
 
-    db: object
+    db: ObjectDatabase
     detector: Detector
-    observation_model: object
+    observation_model: ObservationModel
     hypotheses: HypothesisSet
     directions: np.ndarray
     problem: ActiveDetectionPomdp
     decision_cost: np.ndarray
     config: DetectionConfig
     alpha: AlphaPolicy | None = None
-    solve_info: dict = field(default_factory=dict)
+    solve_info: dict[str, Any] = field(default_factory=dict)
 
     @property
     def hypothesis_tuples(self) -> list[tuple[str | None, np.ndarray]]:
@@ -117,7 +122,7 @@ class DetectionStack:
 
 
 def load_detection_stack(
-    db, config: DetectionConfig | None = None, progress: bool = True, workers: int = 0
+    db: ObjectDatabase, config: DetectionConfig | None = None, progress: bool = True, workers: int = 0
 ) -> DetectionStack:
     """Trains or loads everything for ``db`` (the NVP policy is solved lazily, on first use)."""
     config = config or DetectionConfig()
@@ -143,18 +148,24 @@ def load_detection_stack(
     return DetectionStack(db, detector, model, hyps, dirs, problem, decision_cost_matrix(hyps, config.costs), config)
 
 
-def open_database(objects: str | None, interest: str | tuple[str, ...] | None):
-    """The object database: the shipped one, or a directory of meshes (clear errors for bad input)."""
-    from pathlib import Path
+def open_database(objects: str | Path | None, interest: str | tuple[str, ...] | None) -> ObjectDatabase:
+    """The object database: the shipped one, or a directory of meshes (clear errors for bad input).
 
-    from nvp.errors import InputError
-    from perception.objects import ObjectDatabase
+    Args:
+        objects: a directory of object meshes (None: the shipped database).
+        interest: the objects of interest I, by name (comma-separated or a tuple); required with
+            a directory (default for the shipped database: handlebottle).
 
+    Raises:
+        InputError: the directory does not exist, or no object of interest is named for it.
+    """
     if objects is not None:
         if not Path(objects).is_dir():
-            raise InputError(f"--objects {objects}: no such directory")
+            raise InputError(f"object meshes {objects}: no such directory")
         if not interest:
-            raise InputError("--objects needs --interest NAME[,NAME] (which of its meshes are of interest)")
+            raise InputError(
+                f"object meshes {objects}: name the objects of interest among them (NAME[,NAME], file stems)"
+            )
         return ObjectDatabase.from_directory(objects, interest)
     return ObjectDatabase.default(interest or ("handlebottle",))
 
@@ -166,5 +177,8 @@ def detection_config(quick: bool = False, n_roll: int = 1) -> DetectionConfig:
     return DetectionConfig(perception=PerceptionConfig.tiny(), n_roll=n_roll, solver_time_s=10.0)
 
 
-def database_and_config(objects: str | None, interest, quick: bool, n_roll: int = 1):
+def database_and_config(
+    objects: str | Path | None, interest: str | tuple[str, ...] | None, quick: bool, n_roll: int = 1
+) -> tuple[ObjectDatabase, DetectionConfig]:
+    """The object database (:func:`open_database`) and the detection configuration (:func:`detection_config`)."""
     return open_database(objects, interest), detection_config(quick, n_roll)

@@ -1,24 +1,28 @@
-"""Algorithm 1 of the paper: view planning for active object detection on a whole table.
+"""Algorithm 1 of the paper: view planning for active object detection, as one loop.
 
-Loop (one iteration per capture):
+Loop (one iteration t per capture), with :class:`Episode`'s methods named after its steps:
 
-1. Obtain a point cloud from the current sensor pose; cluster it (table-plane removal +
-   Euclidean clustering) and update the table occupancy grid (data association).
-2. For every undecided object j seen: turn the sensor to face its centroid (a separate
-   capture, as the observation model was trained facing centroids), ρ ← distance,
-   v^j ← nearest planning viewpoint, VP-Tree observation z^j and occlusion state ψ^j,
-   Bayes update p^j ← T(p^j, v^j, z^j, ψ^j); insert j into the priority queue by
-   P(j ∈ I) = 1 − p^j(c∅).
-3. If no object is being worked on, pop the most promising one; with an empty queue, move
-   to an unexplored part of the table, or stop when the table is explored.
-4. x_{t+1} ← μ̂(v^i, p^i): decide (then the next object, without a new capture), or move
-   the sensor there (an unreachable viewpoint is masked for this object and the policy asked
-   again).
+1. :meth:`~Episode.sense` (lines 7–18): obtain observations from the current sensor pose; for
+   every undecided object j seen, measure it — v^j and (z^j, ψ^j) — and
+   :meth:`~Episode.update_belief`: p^j ← T(p^j, v^j, z^j, ψ^j), and insert j into the priority
+   queue by P(j ∈ I) = 1 − p^j(c∅).
+2. :meth:`~Episode.select_object` (lines 19–21): with no current object i, pop the most
+   promising one; with an empty queue, :meth:`~Episode.explore` an unexplored part of the
+   scene, or stop when it is explored (lines 23–27).
+3. :meth:`~Episode.act` (lines 29–32): x_{t+1} ← μ̂(v^i, p^i); :meth:`~Episode.decide` (then
+   the next object, without a new capture) or :meth:`~Episode.move` the sensor there (an
+   unreachable viewpoint is masked for this object and the policy asked again).
 
-After a decision of an object of interest, its accumulated surfaces are aligned with the
-decided model by ICP (``perception.refine``). Costs per object follow the paper: g₀ per
-measurement incorporated into its belief, the great-circle length of the policy's moves for
-it, and λ·J_D of its decision against the truth when the truth is known.
+Where observations come from is an :class:`ObservationSource`: rendered clouds through
+segmentation, the occupancy grid and the VP-Tree on a whole table
+(``planning.episode.table``), the cluster at a known centre (the single-object protocol,
+``planning.episode.single_object``), or z ~ h (``planning.episode.simulate``, model-sampled).
+How the camera moves is a :class:`~planning.motion.rig.Rig` (a free camera or an arm), or
+nothing at all in the model-sampled mode (the sensor is wherever the policy says).
+
+Costs per object follow the paper: g₀ per measurement incorporated into its belief, the
+length of the policy's moves for it (``movement``: great-circle on the unit sphere), and λ·J_D
+of its decision against the truth when the truth is known.
 """
 
 from __future__ import annotations
@@ -26,26 +30,25 @@ from __future__ import annotations
 import heapq
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
-from typing import Any
+from dataclasses import dataclass
+from typing import Any, Protocol
 
 import numpy as np
 
 from nvp.defaults import WORKING_RADIUS
-from nvp.scene import Table
-from nvp.sphere import great_circle_distances, nearest_direction
-from perception.refine import model_surface, refine_pose
-from perception.segmentation import TableOccupancyGrid, segment
-from planning.episode.detection_stack import DetectionStack
-from planning.model.belief import update_checked
-from planning.model.hypotheses import best_decision
+from perception.segmentation import TableOccupancyGrid
+from planning.episode.evaluation import ObjectEvaluation
+from planning.model.hypotheses import HypothesisSet, best_decision
+from planning.model.pomdp import ActiveDetectionPomdp
+from planning.motion.rig import Rig
+from planning.policies.base import Policy
 
-EXPLORE_DIRECTIONS = np.array([[-0.5, 0.0, 0.866], [0.0, 0.0, 1.0], [-0.64, -0.35, 0.68], [-0.64, 0.35, 0.68]])
+NULL = -1  # H(c∅) is the last hypothesis of every hypothesis set
 
 
 @dataclass(frozen=True)
 class EpisodeConfig:
-    """Configuration of an episode.
+    """Configuration of a table episode.
 
     Attributes:
         policy: view-selection policy: static, random, gmi or nvp.
@@ -75,42 +78,22 @@ class EpisodeConfig:
     camera_far: float = 1.6
 
 
-@dataclass
-class Track:
-    """What the episode knows about one object."""
-
-    oid: int
-    belief: np.ndarray
-    mask: np.ndarray
-    visited: list[int] = field(default_factory=list)
-    viewpoint: int | None = None
-    measurements: int = 0
-    movement: float = 0.0
-    decided: int | None = None
-    beliefs: list[list[float]] = field(default_factory=list)
-    path: list[int] = field(default_factory=list)
-    unreachable: list[int] = field(default_factory=list)
-    pose: np.ndarray | None = None
-    refine_info: dict = field(default_factory=dict)
-    policy: Any = None
-
-
-class Reporter:
+class Reporter(Protocol):
     """Receives progress: status updates, decisions and marker states (the ROS node publishes them)."""
 
-    def status(self, info: dict) -> None: ...
+    def status(self, info: dict[str, Any]) -> None: ...
 
-    def decision(self, info: dict) -> None: ...
+    def decision(self, info: dict[str, Any]) -> None: ...
 
-    def markers(self, objects: list[dict]) -> None: ...
+    def markers(self, objects: list[dict[str, Any]]) -> None: ...
 
 
 @dataclass
 class EpisodeLog:
-    """Raw output of :func:`run_episode` (``planning.episode.report`` turns it into JSON)."""
+    """Raw output of a table episode (``planning.episode.report`` turns it into JSON)."""
 
-    steps: list[dict]
-    tracks: dict[int, Track]
+    steps: list[dict[str, Any]]
+    tracks: dict[int, ObjectEvaluation]
     grid: TableOccupancyGrid
     wall_s: float
     joint_path_length: float
@@ -118,298 +101,287 @@ class EpisodeLog:
     stop_reason: str
 
 
-def _step_record(t: int, kind: str, rig, **kw) -> dict:
-    rec = {"t": t, "kind": kind, "camera_pose": rig.camera_pose.round(6).tolist()}
-    q = getattr(getattr(rig, "arm", None), "configuration", None)
-    if q is not None:
-        rec["q"] = np.round(q(), 6).tolist()
-    rec.update(kw)
-    return rec
+class ObservationSource(Protocol):
+    """Where an episode's observations come from, and what it knows of where its objects are."""
+
+    def sense(self, episode: Episode) -> None:
+        """Lines 7–18: observes from the current sensor pose and folds every measurement of an
+        undecided object into its belief with :meth:`Episode.update_belief`."""
+        ...
+
+    def centroid(self, oid: int) -> np.ndarray:
+        """(3,) the centre of object ``oid``'s viewsphere."""
+        ...
+
+    def explore(self, episode: Episode) -> str | None:
+        """Lines 23–27: moves the sensor over an unexplored part of the scene; returns None after
+        a move, or why the episode stops (nothing left to explore)."""
+        ...
+
+    def conclude(self, episode: Episode, evaluation: ObjectEvaluation) -> None:
+        """Adds what the source knows to a decision just made (e.g. an ICP-refined pose)."""
+        ...
 
 
-def run_episode(
-    rig,
-    stack: DetectionStack,
-    table: Table,
-    config: EpisodeConfig = EpisodeConfig(),
-    rng: np.random.Generator | None = None,
-    reporter: Reporter | None = None,
-    on_step: Callable[[dict], None] | None = None,
-) -> EpisodeLog:
-    """Runs Algorithm 1 until the table is explored and every object seen is decided.
+class Episode:
+    """Algorithm 1; its state is its fields.
 
     Args:
-        rig: a camera rig (``planning.motion.rig.FreeCameraRig`` or ``ArmRig``).
-        stack: the trained detection models and the POMDP.
-        table: the table (segmentation, occupancy grid).
-        config: :class:`EpisodeConfig`.
-        rng: randomness of the policies (the random walk).
+        source: where observations come from.
+        problem: the POMDP (p₀ and λ·J_D are read from it).
+        make_policy: a fresh policy μ̂ for each object assigned.
+        rng: the policies' randomness (``reset`` with it when an object is assigned).
+        movement: (X, X) the distance charged for a move between two viewpoints.
+        rig: how the sensor moves (None: the model-sampled mode, the sensor is wherever the
+            policy says and moves always succeed).
+        directions: (X, 3) planning viewpoint directions (needed with a rig).
+        rho: preferred viewsphere radius of the rig's moves, m.
+        max_iterations: captures per episode (a safety bound).
+        max_measurements: measurements of one object before its decision is forced.
+        mask: (X,) bool viewpoints offered to the policies at the start of every object
+            (None: all, and the policy is given None).
+        hypotheses: the hypothesis set, for decisions' labels and the reporter.
         reporter: optional progress sink.
+        log_steps: keep a record of every step (needs a rig: its pose goes into each record).
         on_step: called with every step record as it is made (progress bars).
+
+    Attributes:
+        tracks: every object seen, by id.
+        queue: the priority queue pq of (−P(j ∈ I), j, j).
+        queued: objects ever inserted into pq (each is inserted once).
+        current: i, the object being evaluated (None: unassigned).
+        t: the iteration.
+        steps: the step records.
+        joint_path_length: Σ‖Δq‖ of every rig motion, rad.
+        explore_moves: exploration moves tried.
+        stop_reason: why the loop ended.
     """
-    t_start = time.perf_counter()
-    rng = rng or np.random.default_rng(0)
-    reporter = reporter or Reporter()
-    dirs = stack.directions
-    gcd = great_circle_distances(dirs)
-    n_x = len(dirs)
-    grid = TableOccupancyGrid(table)
-    tracks: dict[int, Track] = {}
-    queue: list[tuple[float, int, int]] = []
-    queued: set[int] = set()
-    steps: list[dict] = []
-    surfaces: dict[str, Any] = {}
-    state = {"joint": 0.0, "explore": 0, "t": 0}
-    cam = stack.config.perception.camera
 
-    def emit(rec: dict) -> None:
-        steps.append(rec)
-        if on_step is not None:
-            on_step(rec)
+    def __init__(
+        self,
+        source: ObservationSource,
+        problem: ActiveDetectionPomdp,
+        make_policy: Callable[[], Policy],
+        rng: np.random.Generator,
+        movement: np.ndarray,
+        rig: Rig | None = None,
+        directions: np.ndarray | None = None,
+        rho: float = WORKING_RADIUS,
+        max_iterations: int = 120,
+        max_measurements: int = 12,
+        mask: np.ndarray | None = None,
+        hypotheses: HypothesisSet | None = None,
+        reporter: Reporter | None = None,
+        log_steps: bool = True,
+        on_step: Callable[[dict[str, Any]], None] | None = None,
+    ) -> None:
+        self.source, self.problem, self.make_policy, self.rng = source, problem, make_policy, rng
+        self.movement, self.rig, self.directions, self.rho = movement, rig, directions, rho
+        self.max_iterations, self.max_measurements = max_iterations, max_measurements
+        self.mask, self.hypotheses, self.reporter = mask, hypotheses, reporter
+        self.log_steps = log_steps and rig is not None
+        self.on_step = on_step
+        self.tracks: dict[int, ObjectEvaluation] = {}
+        self.queue: list[tuple[float, int, int]] = []
+        self.queued: set[int] = set()
+        self.current: int | None = None
+        self.t = 0
+        self.steps: list[dict[str, Any]] = []
+        self.joint_path_length = 0.0
+        self.explore_moves = 0
+        self.stop_reason = "iteration limit"
 
-    def markers(current: int | None) -> None:
-        out = []
-        for tr in tracks.values():
-            state_name = (
-                "evaluating"
-                if tr.oid == current
-                else (
-                    "undecided"
-                    if tr.decided is None
-                    else ("interest" if not stack.hypotheses[tr.decided].is_null else "not_interest")
-                )
-            )
-            label = f"object {tr.oid}: " + ("?" if tr.decided is None else stack.hypotheses[tr.decided].label)
-            out.append(
-                {
-                    "id": tr.oid,
-                    "centroid": grid.object_centroid(tr.oid).tolist(),
-                    "state": state_name,
-                    "label": label,
-                    "pose": None if tr.pose is None else tr.pose.tolist(),
-                }
-            )
-        reporter.markers(out)
+    # ------------------------------------------------------------------------------ the loop
 
-    def track(oid: int) -> Track:
-        if oid not in tracks:
-            tracks[oid] = Track(oid, stack.problem.prior.copy(), np.ones(n_x, dtype=bool))
-        return tracks[oid]
+    def run(self) -> None:
+        """Iterates until every object is decided and the scene explored (or the iteration limit);
+        objects still undecided at the end get the decision of least expected cost."""
+        for t in range(self.max_iterations):
+            self.t = t
+            self.sense()
+            if not self.act():
+                break
+        for ev in self.tracks.values():
+            if ev.decided is None and ev.measurements > 0:
+                self.decide(ev, best_decision(ev.belief, self.problem.decision_cost)[0], "episode end")
+        self.report_markers(None)
 
-    def clusters_of(capture) -> list[tuple[int, Any]]:
-        clusters = [c for c in segment(capture.points_world, table) if c.size >= config.min_cluster_points]
-        ids = grid.associate(clusters)
-        grid.mark_seen(capture.camera_pose, cam.fov_x_deg, cam.fov_y_deg, config.camera_far)
-        rig.perceive(grid)
-        return [(i, c) for i, c in zip(ids, clusters) if i >= 0]
+    def sense(self) -> None:
+        """Lines 7–18: the observation source measures every undecided object it sees."""
+        self.source.sense(self)
 
-    def measure(tr: Track, points: np.ndarray, camera_pose: np.ndarray, kind: str) -> None:
-        t0 = time.perf_counter()
-        centroid = grid.object_centroid(tr.oid)
-        offset = camera_pose[:3, 3] - centroid
-        rho = float(np.linalg.norm(offset))
-        direction = offset / rho
-        v = nearest_direction(dirs, direction)
-        obs = stack.detector.observe(points, camera_pose, centroid)
-        lik = stack.likelihood(direction, obs.z, obs.psi)
-        tr.belief, informative = update_checked(tr.belief, lik)
-        tr.viewpoint = v
-        tr.measurements += 1
-        if v not in tr.visited:
-            tr.visited.append(v)
-        tr.path.append(v)
-        tr.beliefs.append(tr.belief.round(6).tolist())
-        emit(
-            _step_record(
-                state["t"],
-                kind,
-                rig,
-                object=tr.oid,
-                rho=rho,
-                viewpoint=v,
-                z=obs.z,
-                psi=int(obs.psi),
-                model=obs.model,
-                template_view=obs.template_view,
-                score=round(float(obs.score), 5),
-                points=int(obs.n_points),
-                informative=bool(informative),
-                belief=tr.belief.round(6).tolist(),
-                measurements=tr.measurements,
-                movement=round(tr.movement, 6),
-                measure_s=round(time.perf_counter() - t0, 4),
-            )
-        )
-        if tr.oid not in queued and tr.decided is None:
-            queued.add(tr.oid)
-            heapq.heappush(queue, (-(1.0 - tr.belief[stack.hypotheses.null_index]), tr.oid, tr.oid))
+    def evaluation(self, oid: int) -> ObjectEvaluation:
+        """The evaluation of object ``oid`` (a new one, at the prior p₀, when first seen)."""
+        if oid not in self.tracks:
+            mask = None if self.mask is None else self.mask.copy()
+            self.tracks[oid] = ObjectEvaluation(oid, self.problem.prior.copy(), mask)
+        return self.tracks[oid]
 
-    def process(capture, facing: int | None) -> None:
-        """Step 2 of the loop for one capture; ``facing`` is the object the sensor faces."""
-        seen = clusters_of(capture)
-        by_id: dict[int, list] = {}
-        for oid, c in seen:
-            by_id.setdefault(oid, []).append(c)
-        for oid in sorted(by_id, key=lambda k: (k != facing, k)):
-            tr = track(oid)
-            if tr.decided is not None:
+    def update_belief(self, ev: ObjectEvaluation, viewpoint: int, likelihood: np.ndarray) -> bool:
+        """Lines 15–18: p^j ← T(p^j, v^j, z^j, ψ^j); j enters pq by 1 − p^j(c∅) if it never did.
+
+        Args:
+            ev: the object's evaluation.
+            viewpoint: v^j.
+            likelihood: (M,) h_z(v^j, c, r, ψ^j) of the observation.
+
+        Returns:
+            False when the observation carried no usable evidence.
+        """
+        informative = ev.incorporate(viewpoint, likelihood)
+        if ev.oid not in self.queued and ev.decided is None:
+            self.queued.add(ev.oid)
+            heapq.heappush(self.queue, (-(1.0 - ev.belief[NULL]), ev.oid, ev.oid))
+        return informative
+
+    def assign(self, oid: int) -> ObjectEvaluation:
+        """i ← ``oid`` with a fresh policy (reset with the episode's rng).
+
+        The single-object protocols assign their object before the first capture; the table
+        episode assigns what :meth:`select_object` pops.
+        """
+        ev = self.evaluation(oid)
+        self.queued.add(oid)
+        self.current = oid
+        ev.policy = self.make_policy()
+        ev.policy.reset(self.rng)
+        return ev
+
+    def select_object(self) -> ObjectEvaluation | None:
+        """Lines 20–21: i ← pq.pop() (skipping objects decided meanwhile); None when pq is empty."""
+        while self.queue:
+            _, _, oid = heapq.heappop(self.queue)
+            if self.tracks[oid].decided is None:
+                return self.assign(oid)
+        return None
+
+    def explore(self) -> bool:
+        """Lines 23–27: move to an unexplored area (True), or stop: the scene is explored (False)."""
+        reason = self.source.explore(self)
+        if reason is None:
+            return True
+        self.stop_reason = reason
+        return False
+
+    def act(self) -> bool:
+        """Lines 19–32 for one iteration; True when the sensor moved (a new capture is due)."""
+        while True:
+            if self.current is None and self.select_object() is None:
+                return self.explore()
+            assert self.current is not None
+            ev = self.tracks[self.current]
+            self.report_status(ev)
+            action, forced = ev.next_action(self.problem.decision_cost, self.max_measurements)
+            if action.kind == "decide":
+                self.decide(ev, action.index, forced)
                 continue
-            pts = np.concatenate([c.points_world for c in by_id[oid]])
-            if oid == facing or not config.turn_to_objects:
-                measure(tr, pts, capture.camera_pose, "measure")
-                continue
-            turn = rig.look_at(grid.object_centroid(oid))
-            state["joint"] += turn.joint_path_length
-            if not turn.success:
-                emit(_step_record(state["t"], "turn_failed", rig, object=oid, reason=turn.reason))
-                continue
-            cap = rig.capture()
-            sub = [c for i, c in clusters_of(cap) if i == oid]
-            if sub:
-                measure(tr, np.concatenate([c.points_world for c in sub]), cap.camera_pose, "measure_turned")
+            if self.move(ev, action.index):
+                return True
 
-    def decide(tr: Track, index: int, forced: str = "") -> None:
-        tr.decided = int(index)
-        hyp = stack.hypotheses[tr.decided]
-        if config.refine and not hyp.is_null:
-            if hyp.cls not in surfaces:
-                surfaces[hyp.cls] = model_surface(stack.db.mesh(hyp.cls))
-            try:
-                res = refine_pose(grid.object_points(tr.oid), surfaces[hyp.cls], hyp.rotation)
-                tr.pose = res.pose
-                tr.refine_info = {
-                    "fitness": res.fitness,
-                    "rmse": res.inlier_rmse,
-                    "converged": res.converged,
-                    "reason": getattr(res, "reason", ""),
-                }
-            except Exception as exc:  # refinement must never lose the episode
-                tr.refine_info = {"converged": False, "reason": f"{type(exc).__name__}: {exc}"}
+    def decide(self, ev: ObjectEvaluation, hypothesis: int, forced: str = "") -> None:
+        """Line 30: (ĉ^i, r̂^i) ← the hypothesis; i ← unassigned."""
+        ev.decide(hypothesis, forced)
+        self.source.conclude(self, ev)
+        if self.current == ev.oid:
+            self.current = None
+        if self.hypotheses is None or (not self.log_steps and self.reporter is None):
+            return
+        hyp = self.hypotheses[int(hypothesis)]
         info = {
-            "object": tr.oid,
+            "object": ev.oid,
             "decision": hyp.label,
             "interest": not hyp.is_null,
             "forced": forced,
-            "measurements": tr.measurements,
-            "movement": tr.movement,
-            "centroid": grid.object_centroid(tr.oid).tolist(),
-            "pose": None if tr.pose is None else tr.pose.tolist(),
+            "measurements": ev.measurements,
+            "movement": ev.movement,
+            "centroid": self.source.centroid(ev.oid).tolist(),
+            "pose": None if ev.pose is None else ev.pose.tolist(),
         }
-        emit(_step_record(state["t"], "decide", rig, **info))
-        reporter.decision(info)
+        self.record("decide", **info)
+        if self.reporter is not None:
+            self.reporter.decision(info)
 
-    def next_object() -> int | None:
-        while queue:
-            _, _, oid = heapq.heappop(queue)
-            if tracks[oid].decided is None:
-                return oid
-        return None
+    def move(self, ev: ObjectEvaluation, target: int) -> bool:
+        """Line 32: moves the sensor to viewpoint ``target`` of object i; False (and the viewpoint
+        masked for this object) when the rig cannot reach it."""
+        assert ev.viewpoint is not None
+        distance = float(self.movement[ev.viewpoint, target])
+        if self.rig is None or self.directions is None:  # model-sampled: the sensor is where the policy says
+            ev.moved(target, distance)
+            return True
+        t_move = time.perf_counter()
+        move = self.rig.move_to_viewpoint(self.source.centroid(ev.oid), self.directions[target], self.rho)
+        move_s = round(time.perf_counter() - t_move, 4)
+        self.joint_path_length += move.joint_path_length
+        if not move.success:
+            ev.mark_unreachable(target)
+            self.record("unreachable", object=ev.oid, viewpoint=int(target), reason=move.reason, move_s=move_s)
+            return False
+        ev.moved(target, distance)
+        self.record(
+            "move",
+            object=ev.oid,
+            action=f"move to viewpoint {target}",
+            viewpoint=int(target),
+            rho=move.radius,
+            joint_path_length=move.joint_path_length,
+            radii_tried=list(move.radii_tried),
+            movement=round(ev.movement, 6),
+            move_s=move_s,
+        )
+        return True
 
-    def explore() -> bool:
-        """Moves the sensor over an unexplored part of the table; False when there is none."""
-        while config.explore and state["explore"] < config.max_explore_moves:
-            target = grid.unexplored_target()
-            if target is None:
-                return False
-            state["explore"] += 1
-            for d in EXPLORE_DIRECTIONS:
-                move = rig.move_to_viewpoint(target, d / np.linalg.norm(d), config.explore_radius)
-                state["joint"] += move.joint_path_length
-                if move.success:
-                    emit(_step_record(state["t"], "explore", rig, target=target.round(4).tolist()))
-                    return True
-            # Nothing reaches it: give the area up so the next target is elsewhere.
-            centers = grid.cell_centers()
-            grid.explored[np.linalg.norm(centers - target[:2], axis=-1) < 0.15] = True
-            emit(_step_record(state["t"], "explore_unreachable", rig, target=target.round(4).tolist()))
-        return False
+    # ------------------------------------------------------------------------- records, reports
 
-    current: int | None = None
-    stop = "iteration limit"
-    capture = rig.capture()
-    for it in range(config.max_iterations):
-        state["t"] = it
-        process(capture, current)
-        moved = False
-        while not moved:
-            if current is None:
-                current = next_object()
-                if current is not None:
-                    tracks[current].policy = stack.policy(config.policy)
-                    tracks[current].policy.reset(rng)
-            if current is None:
-                if explore():
-                    moved = True
-                    break
-                stop = "table explored" if grid.is_explored() else "exploration limit"
-                break
-            tr = tracks[current]
-            reporter.status(
+    def record(self, kind: str, **fields: Any) -> None:
+        """Appends a step record: t, kind, the rig's camera pose (and joints), then ``fields``."""
+        if not self.log_steps or self.rig is None:
+            return
+        rec: dict[str, Any] = {"t": self.t, "kind": kind, "camera_pose": self.rig.camera_pose.round(6).tolist()}
+        q = self.rig.configuration()
+        if q is not None:
+            rec["q"] = np.round(q, 6).tolist()
+        rec.update(fields)
+        self.steps.append(rec)
+        if self.on_step is not None:
+            self.on_step(rec)
+
+    def report_status(self, ev: ObjectEvaluation) -> None:
+        """The reporter's status of object i, and every object's marker."""
+        if self.reporter is None or self.hypotheses is None:
+            return
+        self.reporter.status(
+            {
+                "object": ev.oid,
+                "belief": ev.belief.tolist(),
+                "labels": self.hypotheses.labels,
+                "viewpoint": ev.viewpoint,
+                "measurements": ev.measurements,
+            }
+        )
+        self.report_markers(ev.oid)
+
+    def report_markers(self, current: int | None) -> None:
+        """Every object's marker: evaluating, undecided, interest or not_interest."""
+        if self.reporter is None or self.hypotheses is None:
+            return
+        hyps = self.hypotheses
+        out = []
+        for ev in self.tracks.values():
+            if ev.oid == current:
+                state = "evaluating"
+            elif ev.decided is None:
+                state = "undecided"
+            else:
+                state = "not_interest" if hyps[ev.decided].is_null else "interest"
+            label = f"object {ev.oid}: " + ("?" if ev.decided is None else hyps[ev.decided].label)
+            out.append(
                 {
-                    "object": current,
-                    "belief": tr.belief.tolist(),
-                    "labels": stack.hypotheses.labels,
-                    "viewpoint": tr.viewpoint,
-                    "measurements": tr.measurements,
+                    "id": ev.oid,
+                    "centroid": self.source.centroid(ev.oid).tolist(),
+                    "state": state,
+                    "label": label,
+                    "pose": None if ev.pose is None else ev.pose.tolist(),
                 }
             )
-            markers(current)
-            if tr.viewpoint is None:  # never measured (e.g. lost from view): decide from the prior
-                decide(tr, best_decision(tr.belief, stack.problem.decision_cost)[0], "no measurement")
-                current = None
-                continue
-            if tr.measurements >= config.max_measurements:
-                decide(tr, best_decision(tr.belief, stack.problem.decision_cost)[0], "measurement limit")
-                current = None
-                continue
-            action = tr.policy.act(tr.viewpoint, tr.belief, set(tr.visited), tr.mask)
-            if action.kind == "decide":
-                decide(tr, action.index)
-                current = None
-                continue
-            centroid = grid.object_centroid(current)
-            t_move = time.perf_counter()
-            move = rig.move_to_viewpoint(centroid, dirs[action.index], config.rho)
-            move_s = round(time.perf_counter() - t_move, 4)
-            state["joint"] += move.joint_path_length
-            if not move.success:
-                tr.mask[action.index] = False
-                tr.unreachable.append(int(action.index))
-                emit(
-                    _step_record(
-                        it,
-                        "unreachable",
-                        rig,
-                        object=current,
-                        viewpoint=int(action.index),
-                        reason=move.reason,
-                        move_s=move_s,
-                    )
-                )
-                continue
-            tr.movement += float(gcd[tr.viewpoint, action.index])
-            emit(
-                _step_record(
-                    it,
-                    "move",
-                    rig,
-                    object=current,
-                    action=f"move to viewpoint {action.index}",
-                    viewpoint=int(action.index),
-                    rho=move.radius,
-                    joint_path_length=move.joint_path_length,
-                    radii_tried=list(move.radii_tried),
-                    movement=round(tr.movement, 6),
-                    move_s=move_s,
-                )
-            )
-            moved = True
-        if not moved:
-            break
-        capture = rig.capture()
-    # Objects still undecided at the end (iteration limit) get the least-cost decision.
-    for tr in tracks.values():
-        if tr.decided is None and tr.measurements > 0:
-            decide(tr, best_decision(tr.belief, stack.problem.decision_cost)[0], "episode end")
-    markers(None)
-    return EpisodeLog(steps, tracks, grid, time.perf_counter() - t_start, state["joint"], state["explore"], stop)
+        self.reporter.markers(out)

@@ -8,13 +8,18 @@ its belief, movement = great-circle length of the policy's moves for it, decisio
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from nvp.geometry import matrix_to_quaternion, quaternion_distance, rotation_angle
 from nvp.scene import Scene
+from perception.objects import ObjectDatabase
 from planning.episode.detection_stack import DetectionStack
 from planning.episode.episode import EpisodeLog
+from robot._quiet import import_pybullet, quiet_c_output
+from robot.description import RobotConfig
+from robot.world import PyBulletWorld
 
 MATCH_RADIUS = 0.08  # m, a track matches the true object whose centre is nearest within this (x, y)
 
@@ -38,15 +43,16 @@ def match_truth(log: EpisodeLog, scene: Scene) -> dict[int, int]:
             d = float(np.linalg.norm(obj.position[:2] - c))
             if d <= MATCH_RADIUS:
                 pairs.append((d, oid, k))
-    out, used = {}, set()
-    for d, oid, k in sorted(pairs):
+    out: dict[int, int] = {}
+    used: set[int] = set()
+    for _, oid, k in sorted(pairs):
         if oid not in out and k not in used:
             out[oid] = k
             used.add(k)
     return out
 
 
-def episode_results(log: EpisodeLog, stack: DetectionStack, scene: Scene | None = None) -> dict:
+def episode_results(log: EpisodeLog, stack: DetectionStack, scene: Scene | None = None) -> dict[str, Any]:
     """JSON-ready results: per-object costs and decisions, totals, the truth when known."""
     g0 = float(stack.problem.g0)
     hyps = stack.hypotheses
@@ -64,13 +70,13 @@ def episode_results(log: EpisodeLog, stack: DetectionStack, scene: Scene | None 
             "movement": round(tr.movement, 6),
             "path": tr.path,
             "unreachable_viewpoints": tr.unreachable,
-            "beliefs": tr.beliefs,
+            "beliefs": [b.round(6).tolist() for b in tr.beliefs],
             "pose": None if tr.pose is None else np.round(tr.pose, 6).tolist(),
             "refine": tr.refine_info,
             "truth": None,
             "decision_cost": None,
         }
-        if oid in matched:
+        if scene is not None and oid in matched:
             obj = scene.objects[matched[oid]]
             t = true_hypothesis(stack, obj.name, obj.pose)
             rec["truth"] = {"object_index": matched[oid], "name": obj.name, "hypothesis": hyps[t].label, "index": t}
@@ -118,8 +124,9 @@ def episode_results(log: EpisodeLog, stack: DetectionStack, scene: Scene | None 
 
 
 # ----------------------------------------------------------------------------------- figures
-def _mpl():
-    import matplotlib
+def _mpl() -> Any:
+    """matplotlib's pyplot on the Agg backend."""
+    import matplotlib  # heavy: only when a figure is made
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -127,7 +134,7 @@ def _mpl():
     return plt
 
 
-def plot_beliefs(results: dict, labels: list[str], path: Path) -> None:
+def plot_beliefs(results: dict[str, Any], labels: list[str], path: Path) -> None:
     """Belief over measurements, one panel per object."""
     plt = _mpl()
     objs = [o for o in results["objects"] if o["beliefs"]]
@@ -154,7 +161,7 @@ def plot_beliefs(results: dict, labels: list[str], path: Path) -> None:
     plt.close(fig)
 
 
-def plot_paths(results: dict, directions: np.ndarray, path: Path) -> None:
+def plot_paths(results: dict[str, Any], directions: np.ndarray, path: Path) -> None:
     """Each object's sequence of viewpoints on the viewsphere (azimuth around, 90° − elevation out)."""
     plt = _mpl()
     objs = [o for o in results["objects"] if o["path"]]
@@ -186,13 +193,11 @@ def plot_paths(results: dict, directions: np.ndarray, path: Path) -> None:
     plt.close(fig)
 
 
-def render_scene_picture(results: dict, scene: Scene | None, db, path: Path, robot_q: np.ndarray | None = None) -> None:
+def render_scene_picture(
+    results: dict[str, Any], scene: Scene | None, db: ObjectDatabase, path: Path, robot_q: np.ndarray | None = None
+) -> None:
     """A picture like the paper's Fig. 7: decided objects of interest green (drawn at their
     estimated pose), others red, undecided grey; rendered with pybullet's CPU renderer."""
-    from robot._quiet import import_pybullet, quiet_c_output
-    from robot.description import RobotConfig
-    from robot.world import PyBulletWorld
-
     plt = _mpl()
     p = import_pybullet()
     world = PyBulletWorld(RobotConfig())
@@ -214,12 +219,13 @@ def render_scene_picture(results: dict, scene: Scene | None, db, path: Path, rob
         if scene is not None:
             for k, obj in enumerate(scene.objects):
                 o = matched.get(k)
+                color: tuple[float, float, float, float]
                 if o is None or o["decision"] is None:
-                    color = (0.6, 0.6, 0.6, 1)
+                    color = (0.6, 0.6, 0.6, 1.0)
                 elif o["interest"]:
                     color = (0.55, 0.85, 0.55, 0.35)  # the true object, faint; the estimate drawn below
                 else:
-                    color = (0.85, 0.15, 0.15, 1)
+                    color = (0.85, 0.15, 0.15, 1.0)
                 v, f = db.mesh(obj.name)
                 world.add_mesh(obj.name, v, f, np.asarray(obj.pose), color)
         for o in results["objects"]:

@@ -3,22 +3,27 @@
 from __future__ import annotations
 
 import datetime as dt
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from nvp.defaults import WORKING_RADIUS
 from nvp.io import atomic_write_json, to_jsonable
-from nvp.scene import Scene
+from nvp.scene import Scene, Table
 from perception.camera import DepthCamera
-from planning.episode.detection_stack import DetectionStack
-from planning.episode.episode import EpisodeConfig, Reporter, run_episode
+from planning.episode.detection_stack import DetectionStack, database_and_config, load_detection_stack
+from planning.episode.episode import EpisodeConfig, EpisodeLog, Reporter
 from planning.episode.report import episode_results, plot_beliefs, plot_paths, render_scene_picture
+from planning.episode.table import run_episode
 from planning.motion.arm_stack import build_arm_stack
 from planning.motion.camera_motion import RadiusConfig
 from planning.motion.rig import ArmRig, FreeCameraRig
+from robot.arm_interface import ArmInterface
 from robot.description import READY_Q
+from robot.kinematics import ArmKinematics
 from robot.sim_arm import SimulatedArm
 
 
@@ -41,12 +46,13 @@ class SimulationSetup:
     radii: RadiusConfig = field(default_factory=RadiusConfig)
 
 
-def make_rig(scene: Scene, stack: DetectionStack, setup: SimulationSetup, rng: np.random.Generator):
-    """The rig and (for the arm) the simulated arm holding the truth."""
+def make_rig(
+    scene: Scene, stack: DetectionStack, setup: SimulationSetup, rng: np.random.Generator
+) -> tuple[FreeCameraRig | ArmRig, SimulatedArm | None]:
+    """The rig and (for the arm) the simulated arm holding the truth (``rng``: the sensor noise,
+    the IK's restarts)."""
     camera = DepthCamera(stack.config.perception.camera)
     if not setup.use_arm:
-        from robot.kinematics import ArmKinematics
-
         pose = ArmKinematics().camera_pose(np.asarray(setup.start_q))
         return FreeCameraRig(scene, stack.db, camera, rng, pose), None
     arm = SimulatedArm(scene, stack.db, camera, rng, np.asarray(setup.start_q), gui=setup.gui)
@@ -61,9 +67,19 @@ def simulate_episode(
     setup: SimulationSetup,
     seed: int,
     reporter: Reporter | None = None,
-    on_step=None,
-) -> tuple[dict, object]:
-    """Runs one episode on a simulated scene; returns (results JSON, the episode log)."""
+    on_step: Callable[[dict[str, Any]], None] | None = None,
+) -> tuple[dict[str, Any], EpisodeLog]:
+    """Runs one episode on a simulated scene; returns (results JSON, the episode log).
+
+    Args:
+        scene: the true scene.
+        stack: the trained detection models and the POMDP.
+        config: the episode's configuration.
+        setup: the arm or a free camera.
+        seed: seeds the sensor noise, the IK and the policies (one generator).
+        reporter: optional progress sink.
+        on_step: called with every step record as it is made (progress bars).
+    """
     rng = np.random.default_rng(seed)
     rig, arm = make_rig(scene, stack, setup, rng)
     try:
@@ -78,10 +94,11 @@ def simulate_episode(
     finally:
         if arm is not None:
             arm.close()
+        if isinstance(rig, ArmRig):
             rig.stack.close()
 
 
-def write_run(out: Path, results: dict, scene: Scene, stack: DetectionStack, meta: dict) -> None:
+def write_run(out: Path, results: dict[str, Any], scene: Scene, stack: DetectionStack, meta: dict[str, Any]) -> None:
     """``episode.json`` and the PNG figures of one run."""
     out.mkdir(parents=True, exist_ok=True)
     doc = {
@@ -100,6 +117,7 @@ def write_run(out: Path, results: dict, scene: Scene, stack: DetectionStack, met
 
 
 def new_run_dir(root: Path, prefix: str = "episode") -> Path:
+    """A fresh ``<root>/<prefix>-<time>`` directory name (not created)."""
     stamp = dt.datetime.now().strftime("%Y%m%d-%H%M%S")
     out = root / f"{prefix}-{stamp}"
     k = 1
@@ -110,24 +128,21 @@ def new_run_dir(root: Path, prefix: str = "episode") -> Path:
 
 
 def ros_runner(
-    arm,
-    reporter,
+    arm: ArmInterface,
+    reporter: Reporter,
     policy: str = "nvp",
     quick: bool = False,
     objects: str | None = None,
     interest: str | None = None,
     seed: int = 0,
     rho: float = WORKING_RADIUS,
-) -> dict:
+) -> dict[str, Any]:
     """Algorithm 1 against an arm on the ROS 2 wire (``robot.ros.ros_arm.RosArm``).
 
     The planner knows the default table (its collision model plans around it and around the
     objects it perceives); the truth is unknown, so the result has decisions but no costs of
     decisions. Returns a JSON-ready dict (``executed``: every commanded motion completed).
     """
-    from nvp.scene import Table
-    from planning.episode.detection_stack import database_and_config, load_detection_stack
-
     db, config = database_and_config(objects, interest, quick)
     stack = load_detection_stack(db, config, progress=False)
     if policy == "nvp":

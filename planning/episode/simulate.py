@@ -7,7 +7,9 @@ evaluated on). Every result carries ``label = "model-sampled"``; the paper-table
 with rendered clouds lives in the experiments layer.
 
 One episode follows the paper's protocol for one object: measure at the start viewpoint x₁,
-update the belief, then ask the policy until it decides. Reported per episode (the paper's
+update the belief, then ask the policy until it decides — the
+:class:`~planning.episode.episode.Episode` loop with :class:`ModelSampledObservations` as its
+observation source and no rig (the sensor is wherever the policy says). Reported per episode (the paper's
 Table I columns): measurements Σ g₀, movement Σ g_M(x_{t−1}, x_t) (great-circle on the unit
 sphere by default), decision cost λJ_D, their total, and the decided hypothesis; also the
 cost the POMDP itself charges (``model_cost``: Σ g including the stay surcharge, + λJ_D).
@@ -16,16 +18,18 @@ cost the POMDP itself charges (``model_cost``: Σ g including the stay surcharge
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
 from nvp.errors import InputError
-from planning.model.belief import update
-from planning.model.hypotheses import best_decision
+from planning.episode.episode import Episode
+from planning.episode.evaluation import ObjectEvaluation
 from planning.model.pomdp import ActiveDetectionPomdp
 from planning.policies.base import Policy
 
 LABEL = "model-sampled"
+OBJECT = 0  # the id of the one object
 
 
 @dataclass(frozen=True)
@@ -43,6 +47,46 @@ class EpisodeResult:
     path: tuple[int, ...]
     forced: bool = False
     label: str = LABEL
+
+
+class ModelSampledObservations:
+    """Observations drawn from the observation model: z ~ h[x, true hypothesis, ·] (model-sampled).
+
+    The viewpoint of a measurement is the one the policy moved to.
+
+    Args:
+        problem: the model (h).
+        true_hypothesis: index of the true H(c, r).
+        rng: the source of the observations.
+    """
+
+    label = LABEL
+
+    def __init__(self, problem: ActiveDetectionPomdp, true_hypothesis: int, rng: np.random.Generator) -> None:
+        self.h, self.rng = problem.h, rng
+        self.cdf = np.cumsum(problem.h[:, true_hypothesis, :], axis=1)
+
+    def draw(self, x: int) -> int:
+        """z ~ h[x, true hypothesis, ·] (inverse-CDF sampling, one uniform draw)."""
+        nz = self.cdf.shape[1]
+        return int(min(np.searchsorted(self.cdf[x], self.rng.random() * self.cdf[x, -1], side="right"), nz - 1))
+
+    def sense(self, episode: Episode) -> None:
+        ev = episode.evaluation(OBJECT)
+        if ev.decided is not None or ev.target is None:
+            return
+        x = ev.target
+        episode.update_belief(ev, x, self.h[x, :, self.draw(x)])
+
+    def centroid(self, oid: int) -> np.ndarray:
+        """The model has no geometry: the origin."""
+        return np.zeros(3)
+
+    def explore(self, episode: Episode) -> str | None:
+        return "object decided"
+
+    def conclude(self, episode: Episode, evaluation: ObjectEvaluation) -> None:
+        """Nothing to add to a model-sampled decision."""
 
 
 def simulate_episode(
@@ -64,41 +108,47 @@ def simulate_episode(
         rng: Source of the observations (and of the policy's own randomness).
         max_steps: After this many measurements the least-expected-cost decision is forced.
         mask: (X,) reachable viewpoints passed to the policy (None: all).
+
+    Raises:
+        InputError: a bad hypothesis or start index, or a policy moving to a masked viewpoint.
     """
-    nx, m, nz = problem.h.shape
+    nx, m, _ = problem.h.shape
     if not 0 <= true_hypothesis < m or not 0 <= start < nx:
         raise InputError(f"true hypothesis must be in [0, {m}) and start in [0, {nx})")
-    policy.reset(rng)
-    cdf = np.cumsum(problem.h[:, true_hypothesis, :], axis=1)
-
-    def observe(x: int) -> int:
-        return int(min(np.searchsorted(cdf[x], rng.random() * cdf[x, -1], side="right"), nz - 1))
-
-    x = int(start)
-    belief = update(problem.prior, problem.h[x, :, observe(x)])
-    path, visited = [x], {x}
-    movement, model_cost, forced = 0.0, float(problem.g0), False
-    while True:
-        if len(path) >= max_steps:
-            decided, forced = best_decision(belief, problem.decision_cost)[0], True
-            break
-        action = policy.act(x, belief, frozenset(visited), mask)
-        if action.kind == "decide":
-            decided = int(action.index)
-            break
-        x_next = int(action.index)
-        if mask is not None and not mask[x_next]:
-            raise InputError(f"policy {policy.name} moved to masked viewpoint {x_next}")
-        movement += float(problem.movement[x, x_next])
-        model_cost += float(problem.move_cost[x, x_next])
-        x = x_next
-        belief = update(belief, problem.h[x, :, observe(x)])
-        path.append(x)
-        visited.add(x)
-    dcost = float(problem.decision_cost[decided, true_hypothesis])
-    total = len(path) * problem.g0 + movement + dcost
+    movement = problem.movement
+    assert movement is not None  # filled in by ActiveDetectionPomdp
+    episode = Episode(
+        ModelSampledObservations(problem, true_hypothesis, rng),
+        problem,
+        lambda: policy,
+        rng,
+        movement,
+        max_iterations=max(max_steps, 1),
+        max_measurements=max_steps,
+        mask=mask,
+        log_steps=False,
+    )
+    ev = episode.assign(OBJECT)
+    ev.target = int(start)
+    episode.run()
+    assert ev.decided is not None
+    path = tuple(ev.path)
+    model_cost = float(problem.g0)  # Σ g including the stay surcharge
+    for a, b in zip(path[:-1], path[1:]):
+        model_cost += float(problem.move_cost[a, b])
+    dcost = float(problem.decision_cost[ev.decided, true_hypothesis])
+    total = len(path) * problem.g0 + ev.movement + dcost
     return EpisodeResult(
-        true_hypothesis, int(start), decided, len(path), movement, dcost, total, model_cost + dcost, tuple(path), forced
+        true_hypothesis,
+        int(start),
+        ev.decided,
+        len(path),
+        ev.movement,
+        dcost,
+        total,
+        model_cost + dcost,
+        path,
+        bool(ev.forced),
     )
 
 
@@ -147,7 +197,7 @@ class SweepResult:
             )
         return "\n".join(rows) + "\n"
 
-    def to_json(self) -> dict:
+    def to_json(self) -> dict[str, Any]:
         return {
             "label": LABEL,
             "hypotheses": list(self.labels),
@@ -168,6 +218,7 @@ class SweepResult:
 
 
 def summarize(name: str, results: list[EpisodeResult], n_hypotheses: int) -> PolicySummary:
+    """Averages and the confusion matrix of one policy's episodes."""
     tot = np.array([r.total for r in results])
     conf = np.zeros((n_hypotheses, n_hypotheses))
     for r in results:
@@ -208,6 +259,7 @@ def sweep(
     if not isinstance(policies, dict):
         policies = {p.name: p for p in policies}
     master = np.random.default_rng(seed)
+    assert problem.start is not None  # filled in by ActiveDetectionPomdp
     cand = np.flatnonzero(problem.start > 0) if starts is None else np.asarray(starts, dtype=int)
     m = problem.n_hypotheses
     plan = [

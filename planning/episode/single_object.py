@@ -1,10 +1,12 @@
 """The paper's single-object protocol (simulation study, orientation study).
 
 One object under test at a known position c (the paper assumes segmentation gives accurate
-object positions). From a start viewpoint the sensor measures — a rendered noisy cloud,
-segmented, the cluster at c through the VP-Tree: z and ψ — updates the belief, and asks the
-policy to move or decide. Observations always come from rendered clouds through the real
-detector, never from the observation model.
+object positions). The sensor is brought to a start viewpoint x₁; then the
+:class:`~planning.episode.episode.Episode` loop runs on that one object with
+:class:`KnownObject` as its observation source: a rendered noisy cloud, segmented, the cluster
+at c through the VP-Tree (z and ψ), the belief updated, the policy asked to move or decide.
+Observations always come from rendered clouds through the real detector, never from the
+observation model.
 """
 
 from __future__ import annotations
@@ -15,13 +17,18 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from nvp.defaults import WORKING_RADIUS
+from nvp.scene import Table
 from nvp.sphere import great_circle_distances
 from perception.segmentation import segment
 from planning.episode.detection_stack import DetectionStack
-from planning.model.belief import update_checked
+from planning.episode.episode import Episode
+from planning.episode.evaluation import ObjectEvaluation
 from planning.model.hypotheses import best_decision
+from planning.motion.rig import Rig
+from planning.policies.base import Policy
 
 ASSOCIATION_RADIUS = 0.08  # m: the cluster whose centroid is nearest c within this is the object
+OBJECT = 0  # the id of the one object
 
 
 @dataclass
@@ -34,6 +41,9 @@ class SingleObjectResult:
         unreachable: viewpoints the rig could not reach (arm only).
         joint_path_length: Σ‖Δq‖ of the arm's motions (arm only), rad.
         beliefs: the belief after each measurement.
+        forced: why the decision was not the policy's ("" when it was).
+        wall_s: wall time of the run, s.
+        points: (N, 3) every measured cloud (with ``keep_points``).
     """
 
     decided: int
@@ -50,8 +60,8 @@ class SingleObjectResult:
     points: list[np.ndarray] = field(default_factory=list, repr=False)
 
 
-def object_cloud(points_world: np.ndarray, center: np.ndarray, table) -> np.ndarray:
-    """The segmented cluster whose centroid is nearest ``center`` in (x, y) (empty if none)."""
+def object_cloud(points_world: np.ndarray, center: np.ndarray, table: Table) -> np.ndarray:
+    """(N, 3) the segmented cluster whose centroid is nearest ``center`` in (x, y) (empty if none)."""
     best, best_d = None, ASSOCIATION_RADIUS
     for c in segment(points_world, table):
         d = float(np.linalg.norm(c.centroid[:2] - center[:2]))
@@ -60,13 +70,79 @@ def object_cloud(points_world: np.ndarray, center: np.ndarray, table) -> np.ndar
     return np.zeros((0, 3)) if best is None else best.points_world
 
 
+class KnownObject:
+    """Observations of one object at a known centre c: the cluster at c through the VP-Tree.
+
+    The viewpoint of a measurement is the one the sensor was sent to.
+
+    Args:
+        rig: the sensor.
+        stack: the detector and the observation model.
+        table: the table (segmentation).
+        center: (3,) the object's centroid c.
+        keep_points: keep every measured cloud (for ICP refinement afterwards).
+
+    Attributes:
+        zs, psis: every observation (z, ψ), in order.
+        points: the measured clouds (with ``keep_points``; empty ones are left out).
+    """
+
+    def __init__(
+        self, rig: Rig, stack: DetectionStack, table: Table, center: np.ndarray, keep_points: bool = False
+    ) -> None:
+        self.rig, self.stack, self.table = rig, stack, table
+        self.center = np.asarray(center, dtype=float)
+        self.keep_points = keep_points
+        self.zs: list[int | None] = []
+        self.psis: list[int] = []
+        self.points: list[np.ndarray] = []
+
+    def centroid(self, oid: int) -> np.ndarray:
+        return self.center
+
+    def sense(self, episode: Episode) -> None:
+        ev = episode.evaluation(OBJECT)
+        if ev.decided is not None or ev.target is None:
+            return
+        cap = self.rig.capture()
+        pts = object_cloud(cap.points_world, self.center, self.table)
+        offset = cap.camera_pose[:3, 3] - self.center
+        direction = offset / np.linalg.norm(offset)
+        obs = self.stack.detector.observe(pts, cap.camera_pose, self.center)
+        episode.update_belief(ev, ev.target, self.stack.likelihood(direction, obs.z, obs.psi))
+        self.zs.append(obs.z)
+        self.psis.append(int(obs.psi))
+        if self.keep_points and len(pts):
+            self.points.append(pts)
+
+    def explore(self, episode: Episode) -> str | None:
+        return "object decided"
+
+    def conclude(self, episode: Episode, evaluation: ObjectEvaluation) -> None:
+        """The study refines poses itself (from ``points``)."""
+
+    def approach(self, episode: Episode, ev: ObjectEvaluation, start: int, rho: float) -> bool:
+        """Brings the sensor to the start viewpoint x₁ (not part of the costs), or to the nearest
+        reachable one; False when none is reachable (each unreachable one is masked)."""
+        dirs = self.stack.directions
+        order = [int(start)] + [int(i) for i in np.argsort(great_circle_distances(dirs)[start])[1:]]
+        for cand in order:
+            move = self.rig.move_to_viewpoint(self.center, dirs[cand], rho)
+            episode.joint_path_length += move.joint_path_length
+            if move.success:
+                ev.target = cand
+                return True
+            ev.mark_unreachable(cand)
+        return False
+
+
 def run_single_object(
-    rig,
+    rig: Rig,
     stack: DetectionStack,
-    table,
+    table: Table,
     center: np.ndarray,
     start: int,
-    policy,
+    policy: Policy,
     rng: np.random.Generator,
     rho: float = WORKING_RADIUS,
     max_measurements: int = 15,
@@ -87,60 +163,37 @@ def run_single_object(
         keep_points: keep every measured cloud (for ICP refinement afterwards).
     """
     t0 = time.perf_counter()
-    dirs = stack.directions
-    gcd = great_circle_distances(dirs)
-    policy.reset(rng)
-    mask = np.ones(len(dirs), dtype=bool)
-    belief = stack.problem.prior.copy()
-    res = SingleObjectResult(-1, 0, 0.0)
-    x = int(start)
-    # Reach the start viewpoint (not part of the costs); try others if it is unreachable.
-    order = [x] + [int(i) for i in np.argsort(gcd[x])[1:]]
-    for cand in order:
-        move = rig.move_to_viewpoint(center, dirs[cand], rho)
-        res.joint_path_length += move.joint_path_length
-        if move.success:
-            x = cand
-            break
-        mask[cand] = False
-        res.unreachable.append(cand)
+    source = KnownObject(rig, stack, table, center, keep_points)
+    episode = Episode(
+        source,
+        stack.problem,
+        lambda: policy,
+        rng,
+        great_circle_distances(stack.directions),
+        rig=rig,
+        directions=stack.directions,
+        rho=rho,
+        max_iterations=max_measurements + 1,
+        max_measurements=max_measurements,
+        mask=np.ones(len(stack.directions), dtype=bool),
+        log_steps=False,
+    )
+    ev = episode.assign(OBJECT)
+    if source.approach(episode, ev, start, rho):
+        episode.run()
     else:
-        res.decided, res.forced = best_decision(belief, stack.problem.decision_cost)[0], "no reachable viewpoint"
-        return res
-    visited: list[int] = []
-    while True:
-        cap = rig.capture()
-        pts = object_cloud(cap.points_world, center, table)
-        offset = cap.camera_pose[:3, 3] - center
-        direction = offset / np.linalg.norm(offset)
-        obs = stack.detector.observe(pts, cap.camera_pose, center)
-        belief, _ = update_checked(belief, stack.likelihood(direction, obs.z, obs.psi))
-        res.measurements += 1
-        res.path.append(x)
-        res.zs.append(obs.z)
-        res.psis.append(int(obs.psi))
-        res.beliefs.append(belief.copy())
-        if keep_points and len(pts):
-            res.points.append(pts)
-        if x not in visited:
-            visited.append(x)
-        if res.measurements >= max_measurements:
-            res.decided, res.forced = best_decision(belief, stack.problem.decision_cost)[0], "measurement limit"
-            break
-        while True:
-            action = policy.act(x, belief, set(visited), mask)
-            if action.kind == "decide":
-                res.decided = int(action.index)
-                break
-            move = rig.move_to_viewpoint(center, dirs[action.index], rho)
-            res.joint_path_length += move.joint_path_length
-            if move.success:
-                res.movement += float(gcd[x, action.index])
-                x = int(action.index)
-                break
-            mask[action.index] = False
-            res.unreachable.append(int(action.index))
-        if res.decided >= 0:
-            break
-    res.wall_s = time.perf_counter() - t0
-    return res
+        ev.decide(best_decision(ev.belief, stack.problem.decision_cost)[0], "no reachable viewpoint")
+    return SingleObjectResult(
+        decided=-1 if ev.decided is None else ev.decided,
+        measurements=ev.measurements,
+        movement=ev.movement,
+        path=ev.path,
+        zs=source.zs,
+        psis=source.psis,
+        unreachable=ev.unreachable,
+        joint_path_length=episode.joint_path_length,
+        beliefs=ev.beliefs,
+        forced=ev.forced,
+        wall_s=time.perf_counter() - t0,
+        points=source.points,
+    )

@@ -1,5 +1,6 @@
 """Camera rigs: how the episode loop moves the sensor and takes a capture.
 
+* :class:`Rig` is what the episode loop (``planning.episode.episode.Episode``) needs from one.
 * :class:`FreeCameraRig` moves the camera exactly to a viewpoint, as the paper's simulation
   did (no arm; every viewpoint reachable at the requested radius).
 * :class:`ArmRig` moves the wrist camera with an arm behind the
@@ -11,14 +12,20 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Generic, Protocol, runtime_checkable
 
 import numpy as np
 
 from nvp.geometry import look_at_transform
-from nvp.scene import Scene
+from nvp.scene import Scene, Table
+from planning.motion.arm_motion import MotionPlan
 from planning.motion.arm_stack import ArmStack
 from robot.arm_interface import ArmInterface, Capture
 from robot.ik import camera_pose_for
+from robot.obstacles import BoxObstacle
+from robot.sim_arm import DepthRenderer, M
+
+PERCEIVED_BOX_TOLERANCE = 0.02  # m: perceived boxes that moved or grew less than this keep the IK model
 
 
 @dataclass(frozen=True)
@@ -31,6 +38,7 @@ class RigMove:
         radius: the viewsphere radius reached (NaN for look-at turns and failures).
         joint_path_length: Σ‖Δq‖ of the executed arm motion, rad (0 without an arm).
         reason: empty on success.
+        radii_tried: every radius tried, in order (viewpoint moves).
     """
 
     success: bool
@@ -41,10 +49,73 @@ class RigMove:
     radii_tried: tuple[float, ...] = field(default_factory=tuple)
 
 
-class FreeCameraRig:
-    """A free-flying depth camera rendering the true scene (the paper's simulation)."""
+class PerceivedObjects(Protocol):
+    """What a rig reads of the objects perceived so far (``perception.segmentation.TableOccupancyGrid`` is one)."""
 
-    def __init__(self, scene: Scene, db, camera, rng: np.random.Generator, pose: np.ndarray):
+    @property
+    def table(self) -> Table:
+        """The table the objects stand on."""
+        ...
+
+    def object_ids(self) -> list[int]:
+        """The ids of the objects perceived."""
+        ...
+
+    def object_points(self, oid: int) -> np.ndarray:
+        """(N, 3) float64 the points accumulated for object ``oid``, world frame."""
+        ...
+
+
+@runtime_checkable
+class Rig(Protocol):
+    """A depth sensor the episode loop can move and read."""
+
+    @property
+    def camera_pose(self) -> np.ndarray:
+        """(4, 4) world pose of the optical frame now."""
+        ...
+
+    def configuration(self) -> np.ndarray | None:
+        """(7,) the arm's joint positions now; None for a rig without an arm."""
+        ...
+
+    def capture(self) -> Capture:
+        """A depth capture from the current pose."""
+        ...
+
+    def move_to_viewpoint(self, center: np.ndarray, direction: np.ndarray, rho: float) -> RigMove:
+        """Moves the sensor to the viewpoint c + ρ·d facing c (an arm may adapt ρ).
+
+        Args:
+            center: (3,) the viewsphere centre c (an object's centroid).
+            direction: (3,) unit viewpoint direction d from c.
+            rho: the preferred radius ρ, m.
+        """
+        ...
+
+    def look_at(self, point: np.ndarray) -> RigMove:
+        """Turns the sensor in place to face ``point`` (3,)."""
+        ...
+
+    def perceive(self, grid: PerceivedObjects) -> None:
+        """Takes note of the objects perceived so far (an arm plans around them)."""
+        ...
+
+
+class FreeCameraRig(Generic[M]):
+    """A free-flying depth camera rendering the true scene (the paper's simulation).
+
+    Args:
+        scene: the true scene the camera renders.
+        db: the object meshes (e.g. ``perception.objects.ObjectDatabase``).
+        camera: the depth renderer (e.g. ``perception.camera.DepthCamera``: intrinsics, noise).
+        rng: the sensor noise.
+        pose: (4, 4) the start pose of the optical frame.
+    """
+
+    def __init__(
+        self, scene: Scene, db: M, camera: DepthRenderer[M], rng: np.random.Generator, pose: np.ndarray
+    ) -> None:
         self.scene, self.db, self.camera, self.rng = scene, db, camera, rng
         self.pose = np.asarray(pose, dtype=float)
         self._clock = 0.0
@@ -52,6 +123,10 @@ class FreeCameraRig:
     @property
     def camera_pose(self) -> np.ndarray:
         return self.pose.copy()
+
+    def configuration(self) -> np.ndarray | None:
+        """A free camera has no joints."""
+        return None
 
     def move_to_viewpoint(self, center: np.ndarray, direction: np.ndarray, rho: float) -> RigMove:
         self.pose = camera_pose_for(center, direction, rho)
@@ -61,7 +136,7 @@ class FreeCameraRig:
         self.pose = look_at_transform(self.pose[:3, 3], np.asarray(point, dtype=float))
         return RigMove(True, self.pose.copy())
 
-    def perceive(self, grid) -> None:
+    def perceive(self, grid: PerceivedObjects) -> None:
         """A free camera needs no obstacle model."""
 
     def capture(self) -> Capture:
@@ -71,18 +146,30 @@ class FreeCameraRig:
 
 
 class ArmRig:
-    """The wrist camera on an arm: plans with ``stack``, executes on ``arm``."""
+    """The wrist camera on an arm: plans with ``stack``, executes on ``arm``.
 
-    def __init__(self, arm: ArmInterface, stack: ArmStack, rng: np.random.Generator | None = None):
+    Args:
+        arm: the arm that executes the motions and takes the captures.
+        stack: the planner's own model of the robot (IK, OMPL, collision world).
+        rng: random restarts of the IK.
+    """
+
+    def __init__(self, arm: ArmInterface, stack: ArmStack, rng: np.random.Generator | None = None) -> None:
         self.arm, self.stack = arm, stack
         self.rng = rng or np.random.default_rng(0)
         self.stack.world.set_configuration(arm.configuration())
+        self._perceived: list[tuple[str, np.ndarray, np.ndarray]] | None = None
 
     @property
     def camera_pose(self) -> np.ndarray:
         return self.stack.kinematics.camera_pose(self.arm.configuration())
 
-    def _execute(self, plan) -> tuple[bool, str]:
+    def configuration(self) -> np.ndarray | None:
+        return self.arm.configuration()
+
+    def _execute(self, plan: MotionPlan) -> tuple[bool, str]:
+        if plan.trajectory is None:
+            return False, "the motion plan has no trajectory"
         ok = self.arm.execute(plan.trajectory)
         self.stack.world.set_configuration(self.arm.configuration())
         return ok, "" if ok else "the arm did not complete the trajectory"
@@ -91,7 +178,7 @@ class ArmRig:
         q = self.arm.configuration()
         move = self.stack.mover.move_camera_to(center, direction, q, rho=rho, execute=False, rng=self.rng)
         tried = tuple(a.radius for a in move.attempts)
-        if not move.success:
+        if not move.success or move.plan is None:
             return RigMove(False, self.camera_pose, reason=move.reason, radii_tried=tried)
         ok, why = self._execute(move.plan)
         return RigMove(
@@ -118,29 +205,30 @@ class ArmRig:
     def capture(self) -> Capture:
         return self.arm.capture()
 
-    def perceive(self, grid) -> None:
+    def perceive(self, grid: PerceivedObjects) -> None:
         """Plans around the objects perceived so far (boxes around their accumulated points);
-        the IK's MuJoCo model is rebuilt only when an object appears or grows by > 2 cm."""
+        the IK's MuJoCo model is rebuilt only when an object appears or moves or grows by more
+        than ``PERCEIVED_BOX_TOLERANCE``."""
         boxes = perceived_boxes(grid)
         sig = [(b.name, b.center, b.half_extents) for b in boxes]
-        old = getattr(self, "_sig", None)
+        old = self._perceived
+        tol = PERCEIVED_BOX_TOLERANCE
         if (
             old is not None
             and len(old) == len(sig)
             and all(
-                a[0] == b[0] and np.all(np.abs(a[1] - b[1]) < 0.02) and np.all(np.abs(a[2] - b[2]) < 0.02)
+                a[0] == b[0] and np.all(np.abs(a[1] - b[1]) < tol) and np.all(np.abs(a[2] - b[2]) < tol)
                 for a, b in zip(old, sig)
             )
         ):
             return
-        self._sig = sig
+        self._perceived = sig
         self.stack.set_perceived_obstacles(boxes)
 
 
-def perceived_boxes(grid, inflate: float = 0.02, min_points: int = 30) -> list:
-    """Axis-aligned boxes (inflated) around every object the occupancy grid holds."""
-    from robot.obstacles import BoxObstacle
-
+def perceived_boxes(grid: PerceivedObjects, inflate: float = 0.02, min_points: int = 30) -> list[BoxObstacle]:
+    """Axis-aligned boxes (inflated by ``inflate``, m) around every object the occupancy grid
+    holds with at least ``min_points`` points."""
     boxes = []
     for oid in grid.object_ids():
         pts = grid.object_points(oid)

@@ -10,13 +10,20 @@ simulation); ``robot=True`` moves the simulated PR2 (IK + OMPL + adaptive radius
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from functools import lru_cache
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from nvp.defaults import WORKING_RADIUS
 from nvp.sweep import Task
+
+if TYPE_CHECKING:
+    from nvp.scene import Scene
+    from planning.episode.detection_stack import DetectionStack
+    from planning.motion.rig import Rig
 
 METHODS = ("static", "random", "gmi", "nvp")
 
@@ -66,7 +73,9 @@ def episode_rng(seed: int, scene: int, rep: int) -> np.random.Generator:
     return np.random.default_rng([seed, scene, rep])
 
 
-def make_single_rig(stack, scene, rng, robot: bool, rho: float):
+def make_single_rig(
+    stack: DetectionStack, scene: Scene, rng: np.random.Generator, robot: bool, rho: float
+) -> tuple[Rig, Callable[[], None]]:
     """A free camera or the simulated PR2 for one scene; returns (rig, closer)."""
     from perception.camera import DepthCamera
     from planning.motion.arm_stack import build_arm_stack
@@ -84,7 +93,7 @@ def make_single_rig(stack, scene, rng, robot: bool, rho: float):
     planner = build_arm_stack(scene, meshes, radii=RadiusConfig(rho=rho))
     rig = ArmRig(arm, planner, rng)
 
-    def close():
+    def close() -> None:
         arm.close()
         planner.close()
 
