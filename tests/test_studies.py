@@ -7,6 +7,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
+from nvp.io import read_jsonl
 from planning.model.hypotheses import HypothesisConfig, HypothesisSet
 from planning.studies.orientation import OrientationConfig, grid, orientation_tasks, summarize
 from planning.studies.report import aggregate, markdown_table, mean_ci, plot_study, true_index
@@ -222,3 +223,25 @@ def test_tabletop_tasks_and_aggregate() -> None:
     assert agg["missed_objects"] == 2 and agg["missed_objects_of_interest"] == 1
     assert agg["episodes"] == 2
     assert agg["mean_episode_wall_s"] == pytest.approx(15.0) and agg["mean_explored_fraction"] == pytest.approx(0.75)
+
+
+def echo_worker(payload: dict) -> dict:
+    """A stand-in for simulation_worker: a result determined by the task (scene, rep, method)."""
+    rng = episode_rng(payload["seed"], payload["scene"], payload["rep"])
+    return {k: payload[k] for k in ("scene", "rep", "method")} | {"total_cost": float(rng.random())}
+
+
+def test_a_resumed_study_redoes_nothing_and_gives_the_same_records(tmp_path: Path) -> None:
+    from nvp.sweep import run_sweep
+
+    cfg = StudyConfig(reps=2, methods=("static", "nvp"), seed=7)
+    tasks = study_tasks(cfg, n_scenes=2)
+    fresh = run_sweep(tasks, "test_studies:echo_worker", tmp_path / "fresh.jsonl", workers=1)
+    out = tmp_path / "resumed.jsonl"
+    run_sweep(tasks[:3], "test_studies:echo_worker", out, workers=1)  # a run killed after three tasks ...
+    with open(out, "a", encoding="utf-8") as f:
+        f.write('{"key": "001-00-static", "sce')  # ... in the middle of writing the fourth
+    resumed = run_sweep(tasks, "test_studies:echo_worker", out, workers=1, resume=True)
+    assert resumed == fresh
+    keys = [r["key"] for r in read_jsonl(out)]
+    assert sorted(keys) == sorted(t.key for t in tasks)  # every task once: the first three were not redone
