@@ -53,7 +53,23 @@ def _finish(code: int) -> None:
     os._exit(code)
 
 
+def raised_by_interrupt(exc: BaseException) -> bool:
+    """Whether ``exc`` was raised while a Ctrl-C was being handled.
+
+    Clean-up after a KeyboardInterrupt can fail in its turn (e.g. flushing a ROS 2 publisher after
+    rclpy has shut its context down raises ``RCLError``); the user pressed Ctrl-C, so that is an
+    interruption, not a crash.
+    """
+    seen: BaseException | None = exc.__context__
+    while seen is not None:
+        if isinstance(seen, KeyboardInterrupt):
+            return True
+        seen = seen.__context__
+    return False
+
+
 def main(argv: Sequence[str] | None = None) -> int:
+    """Parses ``argv``, runs the subcommand; one-line errors (status 2), Ctrl-C (status 130)."""
     parser = build_parser()
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):
@@ -69,6 +85,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         code = 130
     except BrokenPipeError:
         code = 0
+    except Exception as exc:
+        if not raised_by_interrupt(exc):
+            raise
+        print(f"nvp {args.command}: interrupted; everything finished so far has been written", file=sys.stderr)
+        code = 130
     if argv is None:
         _finish(code)
     return code

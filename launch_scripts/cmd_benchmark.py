@@ -107,6 +107,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=lambda a: (p.print_help(), 2)[1])
 
 
+def _check_objects(args: argparse.Namespace) -> None:
+    """CLI words for a bad ``--objects`` (the library's own message names no flag)."""
+    if args.objects is not None and not args.objects.is_dir():
+        raise InputError(f"--objects {args.objects}: no such directory (a directory of object meshes)")
+
+
 def _out_dir(args: argparse.Namespace, study: str) -> Path:
     out: Path = args.out or runs_dir() / f"benchmark-{study}"
     return out
@@ -159,6 +165,8 @@ def run_simulation(args: argparse.Namespace) -> int:
     from planning.studies.report import aggregate, markdown_table, plot_study
     from planning.studies.simulation import METHODS, StudyConfig, study_tasks
 
+    _check_objects(args)
+
     methods = tuple(m.strip() for m in args.methods.split(",") if m.strip())
     bad = [m for m in methods if m not in METHODS]
     if bad or not methods:
@@ -210,6 +218,8 @@ def run_orientation(args: argparse.Namespace) -> int:
     from planning.episode.detection_stack import database_and_config, load_detection_stack
     from planning.studies.orientation import OrientationConfig, orientation_tasks, plot_orientation, summarize
 
+    _check_objects(args)
+
     if not 0 < args.step <= 180 or args.reps < 1 or args.workers < 1:
         raise InputError("--step must be in (0, 180] degrees and --reps, --workers positive")
     cfg = OrientationConfig(
@@ -253,6 +263,8 @@ def run_tabletop(args: argparse.Namespace) -> int:
     from planning.studies.report import markdown_table, plot_study
     from planning.studies.simulation import METHODS
     from planning.studies.tabletop import TabletopConfig, aggregate_tabletop, tabletop_tasks
+
+    _check_objects(args)
 
     if args.policy not in METHODS:
         raise InputError(f"unknown policy '{args.policy}'; choose one of {', '.join(METHODS)}")
