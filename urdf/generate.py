@@ -1,5 +1,5 @@
 #!/usr/bin/env python
-"""Regenerates ``urdf/pr2_wrist_camera.urdf`` from the PR2 of the installed example-robot-data.
+"""Regenerates ``robot/data/pr2_wrist_camera.urdf`` (package data of ``robot``) from the PR2 of the installed example-robot-data.
 
 What it does to example-robot-data's ``pr2_description/urdf/pr2.urdf``:
 
@@ -36,7 +36,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 HERE = Path(__file__).resolve().parent
-OUTPUT = HERE / "pr2_wrist_camera.urdf"
+OUTPUT = HERE.parent / "robot" / "data" / "pr2_wrist_camera.urdf"
 
 ARM_JOINTS = (
     "r_shoulder_pan_joint",
