@@ -32,6 +32,7 @@ TIGER_LOWER = 19.3  # lower bound to reach on Tiger ...
 TIGER_SECONDS = 1.0  # ... within this wall time (p95 over the repeats)
 GAP_GOAL = 0.05  # gap / |lower| ...
 GAP_SECONDS = 60.0  # ... within this wall time, on the default problem
+EARLY_SECONDS, SARSOP_SECONDS = 10.0, 60.0  # our lower bound then vs the C++ SARSOP's at SARSOP_SECONDS
 
 
 @dataclass(frozen=True)
@@ -191,14 +192,14 @@ def default_text(
         "--export-pomdpx default.pomdpx` (same discount and costs).\n\n"
         f'Goal "gap within {100 * GAP_GOAL:g} % of the value in ≤ {GAP_SECONDS:g} s": '
         f"**{_verdict(gap <= 100 * GAP_GOAL)}** (gap {gap:.0f} % at {t_goal:g} s). Whether the lower bound "
-        f"at 10 s beats the C++ SARSOP at {GAP_SECONDS:g} s on our POMDPX {compare}.\n"
+        f"at {EARLY_SECONDS:g} s beats the C++ SARSOP at {SARSOP_SECONDS:g} s on our POMDPX {compare}.\n"
     )
 
 
 def default_section() -> tuple[str, ActiveDetectionPomdp, SolveResult]:
     problem = _problem()
     res = _solve(problem, GAP_SECONDS)
-    marks = [(t, *_at(res.trace, t)) for t in (1.0, 10.0, GAP_SECONDS)]
+    marks = [(t, *_at(res.trace, t)) for t in (*(t for t in (1.0, EARLY_SECONDS) if t < GAP_SECONDS), GAP_SECONDS)]
     g = problem.move_cost
     description = (
         f"### Default active-detection problem ({_sizes(problem)})\n\n"
