@@ -65,6 +65,9 @@ def test_episode_cli_decides_and_writes_every_file(objects_dir, stack, tmp_path,
     assert len(doc["objects"]) == 1
     obj = doc["objects"][0]
     assert obj["decision"] is not None and obj["truth"]["name"] == "handlebottle"
+    # The quick models tell the object of interest from the rest reliably (its orientation less so).
+    assert obj["interest"] is True and obj["decision"].split("@")[0] == obj["truth"]["name"]
+    assert doc["summary"]["decided_interest"] == 1 and doc["summary"]["missed"] == 0
     g0 = 1.0
     assert obj["total_cost"] == pytest.approx(obj["measurements"] * g0 + obj["movement"] + obj["decision_cost"])
     assert obj["measurements"] == len(obj["path"]) == len(obj["beliefs"])
@@ -87,9 +90,43 @@ def test_same_seed_same_result(stack):
         simulate_episode(scene, stack, EpisodeConfig(policy="gmi"), SimulationSetup(use_arm=False), seed=5)[0]
         for _ in range(2)
     ]
-    strip = lambda r: [(s["kind"], s.get("z"), s.get("viewpoint")) for s in r["steps"]]
+
+    def strip(r):
+        return [(s["kind"], s.get("z"), s.get("viewpoint")) for s in r["steps"]]
+
     assert strip(runs[0]) == strip(runs[1])
     assert runs[0]["totals"] == runs[1]["totals"]
+    (obj,) = runs[0]["objects"]
+    assert obj["interest"] is True and obj["decision"].split("@")[0] == "handlebottle" == obj["truth"]["name"]
+
+
+@pytest.mark.parametrize("name", ["mug", "cerealbox"])
+def test_an_object_not_of_interest_is_decided_null(stack, name):
+    from planning.episode.episode import EpisodeConfig
+    from planning.episode.run import SimulationSetup, simulate_episode
+
+    table = Table()
+    scene = Scene(table, (PlacedObject(name, resting_pose(stack.db.mesh(name)[0], table, 0.55, -0.30)),), name)
+    results, _ = simulate_episode(scene, stack, EpisodeConfig(policy="nvp"), SimulationSetup(use_arm=False), seed=5)
+    (obj,) = results["objects"]
+    assert obj["truth"]["name"] == name and obj["truth"]["hypothesis"] == "null"
+    assert obj["decision"] == "null" and obj["interest"] is False
+    assert obj["decision_cost"] == 0.0 and obj["pose"] is None  # no false alarm, nothing to refine
+    assert results["summary"]["correct"] == 1 and results["summary"]["decided_interest"] == 0
+
+
+def test_measurement_limit_forces_the_least_cost_decision(stack):
+    from planning.episode.episode import EpisodeConfig
+    from planning.episode.run import SimulationSetup, simulate_episode
+
+    config = EpisodeConfig(policy="nvp", max_measurements=1)
+    results, log = simulate_episode(one_object_scene(stack.db), stack, config, SimulationSetup(use_arm=False), seed=5)
+    (obj,) = results["objects"]
+    assert obj["measurements"] == 1 and obj["movement"] == 0.0 and len(obj["path"]) == 1
+    (decide,) = [s for s in results["steps"] if s["kind"] == "decide"]
+    assert decide["forced"] == "measurement limit" and decide["decision"] == obj["decision"]
+    (track,) = log.tracks.values()
+    assert track.forced == "measurement limit" and track.decided == obj["decided_index"]
 
 
 @pytest.mark.parametrize(

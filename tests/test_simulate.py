@@ -1,9 +1,12 @@
 import numpy as np
 import pytest
 
+from nvp.errors import InputError
 from planning.episode.simulate import LABEL, simulate_episode, sweep
-from planning.model.hypotheses import HypothesisConfig
+from planning.model.belief import update
+from planning.model.hypotheses import HypothesisConfig, best_decision
 from planning.model.problem import ProblemConfig, default_problem
+from planning.policies.base import Action
 from planning.policies.factory import make_policy
 from planning.solver.point_based import SolverConfig, solve
 
@@ -27,6 +30,43 @@ def test_episode_accounting(setup):
     assert ep.total == pytest.approx(ep.measurements * problem.g0 + ep.movement + ep.decision_cost)
     static = simulate_episode(problem, make_policy("static", problem), 1, 3, np.random.default_rng(0))
     assert static.measurements == 1 and static.movement == 0.0
+
+
+class Stubborn:
+    """Moves to viewpoint 1 whatever the mask says, and never decides."""
+
+    name = "stubborn"
+
+    def reset(self, rng):
+        pass
+
+    def act(self, x, belief, visited, mask):
+        return Action("move", 1)
+
+
+def test_max_steps_forces_the_least_cost_decision_and_charges_every_move(setup):
+    problem, _ = setup
+    ep = simulate_episode(problem, Stubborn(), 2, 0, np.random.default_rng(3), max_steps=4)
+    assert ep.forced and ep.measurements == 4 and ep.path == (0, 1, 1, 1)
+    assert ep.movement == pytest.approx(problem.movement[0, 1])  # staying in place moves nowhere
+    stays = problem.move_cost[0, 1] + 2 * problem.move_cost[1, 1]  # the POMDP charges staying (g₀ surcharge)
+    assert ep.model_cost == pytest.approx(problem.g0 + stays + ep.decision_cost)
+    # The forced decision is the least-cost one for the belief after the four observations.
+    rng = np.random.default_rng(3)
+    cdf = np.cumsum(problem.h[:, 2, :], axis=1)
+    p = problem.prior
+    for x in ep.path:
+        z = min(int(np.searchsorted(cdf[x], rng.random() * cdf[x, -1], side="right")), problem.h.shape[2] - 1)
+        p = update(p, problem.h[x, :, z])
+    assert ep.decided == best_decision(p, problem.decision_cost)[0]
+
+
+def test_a_policy_moving_to_a_masked_viewpoint_is_an_error(setup):
+    problem, _ = setup
+    mask = np.ones(problem.n_viewpoints, bool)
+    mask[1] = False
+    with pytest.raises(InputError, match="masked viewpoint 1"):
+        simulate_episode(problem, Stubborn(), 0, 0, np.random.default_rng(0), mask=mask)
 
 
 def test_same_seed_same_episode(setup):
