@@ -2,12 +2,19 @@
 
 from __future__ import annotations
 
+import argparse
 import json
 import sys
 import time
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+from nvp.errors import InputError
+from nvp.paths import cache_dir
 
 
-def register(subparsers) -> None:
+def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p = subparsers.add_parser(
         "train",
         help="train the VP-Tree detector and the observation model (cached), report accuracies",
@@ -66,13 +73,12 @@ def register(subparsers) -> None:
     p.set_defaults(func=run)
 
 
-def run(args) -> int:
-    from pathlib import Path
-
-    from nvp.errors import InputError
-    from nvp.paths import cache_dir
+def run(args: argparse.Namespace) -> int:
+    # heavy: the perception stack (scipy, about a second) loads only when the command runs,
+    # so that `nvp --help` stays fast
     from perception.objects import ObjectDatabase
     from perception.pipeline import PerceptionConfig, load_or_train, model_key, tree_key
+    from perception.reports import evaluate, write_report
 
     if args.objects:
         if not args.interest:
@@ -83,8 +89,6 @@ def run(args) -> int:
     if args.eval_views < 1:
         raise InputError("--eval-views must be ≥ 1")
     cfg = PerceptionConfig.tiny() if args.tiny else PerceptionConfig()
-    from dataclasses import replace
-
     cfg = replace(cfg, seed=args.seed)
     if args.branching is not None or args.levels is not None:
         cfg = replace(
@@ -115,7 +119,7 @@ def run(args) -> int:
         db, cfg, progress=progress, workers=args.workers, with_info=True, vptree_only=args.vptree_only
     )
     train_s = time.perf_counter() - t0
-    out = {
+    out: dict[str, Any] = {
         "database": {"source": db.source, "models": list(db.names), "interest": list(db.interest)},
         "templates": len(db.names) * tree.n_views,
         "template_entries": tree.n_entries,
@@ -134,14 +138,11 @@ def run(args) -> int:
         "artefacts": {"vptree": info.tree_path, "observation_model": info.model_path},
     }
     if not args.no_eval:
-        from perception.reports import evaluate
-
         t1 = time.perf_counter()
         out.update(evaluate(tree, db, cfg, views=args.eval_views, workers=args.workers, progress=progress))
         out["eval_s"] = round(time.perf_counter() - t1, 2)
     if args.report:
-        from perception.reports import write_report
-
+        assert model is not None  # --report with --vptree-only was refused above
         out["report"] = write_report(
             tree, model, db, cfg, Path(args.report), out, workers=args.workers, progress=progress
         )
@@ -152,7 +153,7 @@ def run(args) -> int:
     return 0
 
 
-def _summary(out: dict) -> str:
+def _summary(out: dict[str, Any]) -> str:
     lines = [
         f"database: {len(out['database']['models'])} models ({out['database']['source']}), "
         f"interest {', '.join(out['database']['interest'])}",

@@ -20,13 +20,15 @@ scene from different poses cost only the ray cast.
 from __future__ import annotations
 
 from collections import OrderedDict
-from collections.abc import Sequence
+from collections.abc import Callable, Hashable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
 from nvp.errors import ConfigError, InputError
 from nvp.scene import Scene
+from perception.objects import ObjectDatabase
+from perception.shapes import box
 
 
 @dataclass(frozen=True)
@@ -123,20 +125,23 @@ def _check_pose(camera_pose: np.ndarray) -> np.ndarray:
 class MeshRenderer:
     """Ray-casts a fixed set of posed meshes (one Open3D RaycastingScene)."""
 
-    def __init__(self, meshes: Sequence[tuple[np.ndarray, np.ndarray, np.ndarray, int]]):
+    def __init__(self, meshes: Sequence[tuple[np.ndarray, np.ndarray, np.ndarray, int]]) -> None:
         """Args:
         meshes: [(vertices (V, 3), triangles (T, 3), pose (4, 4), label), ...].
         """
-        import open3d as o3d
+        import open3d as o3d  # heavy (seconds to import): only once something is rendered
 
         self._o3d = o3d
+        self._cpu = o3d.core.Device("CPU:0")
         self._refs = list(meshes)  # keeps the arrays alive: caches key renderers by their id()
+        self.db_ref: object = None  # keeps a database alive while a cache key holds its id()
         self.scene = o3d.t.geometry.RaycastingScene()
         labels = {}
         for v, t, pose, label in meshes:
             vw = np.asarray(v, float) @ np.asarray(pose)[:3, :3].T + np.asarray(pose)[:3, 3]
             gid = self.scene.add_triangles(
-                o3d.core.Tensor(vw.astype(np.float32)), o3d.core.Tensor(np.asarray(t, dtype=np.uint32))
+                o3d.core.Tensor(vw.astype(np.float32), o3d.core.float32, self._cpu),
+                o3d.core.Tensor(np.asarray(t, dtype=np.uint32), o3d.core.uint32, self._cpu),
             )
             labels[int(gid)] = int(label)
         size = max(labels) + 2 if labels else 1
@@ -159,7 +164,7 @@ class MeshRenderer:
         rays = np.empty((len(dirs_cam), 6), dtype=np.float32)
         rays[:, :3] = p
         rays[:, 3:] = dirs_world
-        ans = self.scene.cast_rays(self._o3d.core.Tensor(rays))
+        ans = self.scene.cast_rays(self._o3d.core.Tensor(rays, self._o3d.core.float32, self._cpu))
         t = ans["t_hit"].numpy().astype(np.float64)
         gid = ans["geometry_ids"].numpy().astype(np.int64)
         depth = t * dirs_cam[:, 2]
@@ -182,13 +187,13 @@ class MeshRenderer:
 class DepthCamera:
     """The simulated depth camera. Thread-compatible (one instance per thread or process)."""
 
-    def __init__(self, config: CameraConfig | None = None, cache_size: int = 4):
+    def __init__(self, config: CameraConfig | None = None, cache_size: int = 4) -> None:
         self.config = config or CameraConfig()
         self._dirs = self.config.ray_directions()
-        self._cache: OrderedDict = OrderedDict()
+        self._cache: OrderedDict[Hashable, MeshRenderer] = OrderedDict()
         self._cache_size = cache_size
 
-    def _renderer(self, key, build) -> MeshRenderer:
+    def _renderer(self, key: Hashable, build: Callable[[], MeshRenderer]) -> MeshRenderer:
         r = self._cache.get(key)
         if r is None:
             r = build()
@@ -202,7 +207,7 @@ class DepthCamera:
     def render(
         self,
         scene: Scene,
-        db,
+        db: ObjectDatabase,
         camera_pose: np.ndarray,
         rng: np.random.Generator | None = None,
         noise_sigma: float | None = None,
@@ -233,8 +238,6 @@ class DepthCamera:
         def build() -> MeshRenderer:
             meshes = []
             if include_table:
-                from perception.shapes import box
-
                 tb = scene.table
                 v, t = box(
                     (tb.size_xy[0], tb.size_xy[1], tb.thickness),

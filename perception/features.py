@@ -146,7 +146,7 @@ def extract_features(
         :class:`Features`; empty (K = 0) when the cloud has fewer than ``min_points`` points
         after downsampling or no keypoint passes the filters. Never raises on bad clouds.
     """
-    import open3d as o3d
+    import open3d as o3d  # heavy (seconds to import): only when features are computed
 
     cfg = config or FeatureConfig()
     p = voxel_downsample(clean_points(points), cfg.voxel_size)

@@ -21,6 +21,7 @@ import json
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -46,19 +47,22 @@ def surface_centroid(vertices: np.ndarray, triangles: np.ndarray) -> np.ndarray:
 def _read_mesh(path: Path) -> tuple[np.ndarray, np.ndarray]:
     """Reads a mesh file into (V, 3) float64, (T, 3) int64, raising InputError naming the file."""
     suffix = path.suffix.lower()
-    v = t = None
+    v: np.ndarray | None = None
+    t: np.ndarray | None = None
     errors = []
     if suffix in (".ply", ".obj", ".stl"):
         try:
-            import open3d as o3d
+            import open3d as o3d  # heavy (seconds to import): only when a mesh file is read
 
-            m = o3d.io.read_triangle_mesh(str(path), enable_post_processing=False, print_progress=False)
+            # str: Open3D 0.18 takes only str (its ≥ 0.19 stubs ask for a PathLike)
+            name: Any = str(path)
+            m = o3d.io.read_triangle_mesh(name, enable_post_processing=False, print_progress=False)
             v, t = np.asarray(m.vertices, dtype=float), np.asarray(m.triangles, dtype=np.int64)
         except Exception as exc:  # Open3D raises RuntimeError on some files
             errors.append(f"open3d: {exc}")
-    if (v is None or len(t) == 0) and suffix in (".dae", ".obj", ".stl", ".ply"):
+    if (v is None or t is None or len(t) == 0) and suffix in (".dae", ".obj", ".stl", ".ply"):
         try:  # assimp (shipped with coal, the collision library pinocchio uses) reads COLLADA
-            import coal
+            import coal  # heavy, and only for the files Open3D cannot read (COLLADA)
 
             model = coal.MeshLoader().load(str(path), np.ones(3))
             v = np.asarray(model.vertices(), dtype=float).reshape(-1, 3)
@@ -66,7 +70,7 @@ def _read_mesh(path: Path) -> tuple[np.ndarray, np.ndarray]:
             t = np.array([[tr[0], tr[1], tr[2]] for tr in tris], dtype=np.int64).reshape(-1, 3)
         except Exception as exc:
             errors.append(f"assimp: {exc}")
-    if v is None:
+    if v is None or t is None:
         raise InputError(f"cannot read mesh file {path}: {'; '.join(errors) or 'unsupported format'}")
     if len(t) == 0:
         raise InputError(f"mesh file {path} has no triangles (a point cloud or an empty file?); give a triangle mesh")
@@ -95,7 +99,7 @@ class ObjectDatabase:
 
     names: tuple[str, ...]
     interest: tuple[str, ...]
-    _meshes: dict = field(repr=False, compare=False)
+    _meshes: dict[str, tuple[np.ndarray, np.ndarray]] = field(repr=False, compare=False)
     source: str = "default"
 
     def __post_init__(self) -> None:

@@ -16,8 +16,10 @@ finest correspondence distance) is refined to the end.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 
 from nvp.errors import ConfigError, PerceptionError
 from nvp.geometry import invert_transform, make_transform, matrix_to_quaternion, quaternion_distance
@@ -93,7 +95,7 @@ class RefinedPose:
     reason: str = ""
 
 
-def _mesh_arrays(mesh) -> tuple[np.ndarray, np.ndarray]:
+def _mesh_arrays(mesh: Any) -> tuple[np.ndarray, np.ndarray]:
     if isinstance(mesh, tuple) and len(mesh) == 2:
         vertices, triangles = mesh
     elif hasattr(mesh, "vertices") and hasattr(mesh, "triangles"):
@@ -107,7 +109,9 @@ def _mesh_arrays(mesh) -> tuple[np.ndarray, np.ndarray]:
     return np.asarray(vertices, dtype=float), np.asarray(triangles, dtype=np.int64)
 
 
-def model_surface(mesh, n_points: int = RefineConfig.model_points, rng: np.random.Generator | int = 0) -> ModelSurface:
+def model_surface(
+    mesh: Any, n_points: int = RefineConfig.model_points, rng: np.random.Generator | int = 0
+) -> ModelSurface:
     """Samples a model mesh's surface uniformly by area, with the triangles' normals.
 
     Args:
@@ -143,7 +147,7 @@ def orientation_error(R1: np.ndarray, R2: np.ndarray) -> float:
     return quaternion_distance(matrix_to_quaternion(np.asarray(R1, float)), matrix_to_quaternion(np.asarray(R2, float)))
 
 
-def _check_rotation(R) -> np.ndarray:
+def _check_rotation(R: npt.ArrayLike) -> np.ndarray:
     R = np.asarray(R, dtype=float)
     if (
         R.shape != (3, 3)
@@ -203,7 +207,7 @@ def refine_pose(
             a rotation, ``position`` is not finite, or there are no finite points and no
             ``position`` (no pose at all to return).
     """
-    import open3d as o3d
+    import open3d as o3d  # heavy (seconds to import): only when a pose is refined
 
     reg = o3d.pipelines.registration
     try:

@@ -9,27 +9,41 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from nvp.sphere import fine_directions, template_directions
+from nvp.geometry import look_at_transform, rotation_from_euler
+from nvp.io import atomic_write_json
+from nvp.scene import PlacedObject, Scene, Table, resting_pose
+from nvp.sphere import fine_directions, planning_directions, template_directions
+from perception.camera import DepthCamera
+from perception.detector import Detector
+from perception.objects import ObjectDatabase
+from perception.observation_model import Hypothesis, ObservationModel
+from perception.pipeline import PerceptionConfig
+from perception.segmentation import segment
 from perception.training import class_accuracy, classify_renders, confusion_matrix
+from perception.vptree import VPTree
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 
 QUERY_RADII = (0.3, 0.4, 0.5, 0.6, 0.8, 1.0)
 NOISE_SIGMAS = tuple(float(s) for s in np.logspace(np.log10(0.0005), np.log10(0.05), 9))  # 0.05–5 cm
 
 
 def evaluate(
-    tree,
-    db,
-    cfg,
+    tree: VPTree,
+    db: ObjectDatabase,
+    cfg: PerceptionConfig,
     views: int = 128,
     radii: Sequence[float] = QUERY_RADII,
     noisy_sigma: float = 0.005,
     seed: int = 1,
     workers: int = 0,
     progress: bool = True,
-) -> dict:
+) -> dict[str, Any]:
     """The accuracies ``nvp train`` reports.
 
     Args:
@@ -41,9 +55,12 @@ def evaluate(
         "per_model_accuracy", "eval_views", "queries"}.
     """
     dirs = _subsample(fine_directions(), views)
-    run = lambda r, s, d, k: classify_renders(
-        tree, db, cfg.camera, cfg.features, dirs, r, s, seed + k, workers, progress, d
-    )
+
+    def run(radius: float, sigma: float, desc: str, k: int) -> np.ndarray:
+        return classify_renders(
+            tree, db, cfg.camera, cfg.features, dirs, radius, sigma, seed + k, workers, progress, desc
+        )
+
     clean = run(1.0, 0.0, "clean queries", 0)
     noisy = run(1.0, noisy_sigma, "noisy queries", 1)
     by_radius = {}
@@ -69,15 +86,15 @@ def _subsample(dirs: np.ndarray, n: int) -> np.ndarray:
 
 
 def confusion_and_noise(
-    tree,
-    db,
-    cfg,
+    tree: VPTree,
+    db: ObjectDatabase,
+    cfg: PerceptionConfig,
     sigmas: Sequence[float] = NOISE_SIGMAS,
     views: int = 64,
     seed: int = 11,
     workers: int = 0,
     progress: bool = True,
-) -> dict:
+) -> dict[str, Any]:
     """Confusion matrix (camera-default noise; template and fine viewpoints) and accuracy vs σ."""
     dirs = np.vstack([template_directions(tree.n_views), _subsample(fine_directions(), views)])
     top = classify_renders(
@@ -112,11 +129,12 @@ def confusion_and_noise(
 
 
 # ---------------------------------------------------------------- figures
-def _plt():
-    import matplotlib
+def _plt() -> Any:
+    """matplotlib.pyplot on the file-only Agg backend."""
+    import matplotlib  # heavy (over a second to import): only when a figure is made
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # heavy, as above
 
     return plt
 
@@ -150,7 +168,7 @@ def plot_confusion(confusion: np.ndarray, names: Sequence[str], path: str | Path
 
 
 def plot_accuracy_vs_noise(
-    sigmas: Sequence[float], accuracy: Sequence[float], path: str | Path, baseline: dict | None = None
+    sigmas: Sequence[float], accuracy: Sequence[float], path: str | Path, baseline: dict[float, float] | None = None
 ) -> Path:
     """Fig. 4-like class accuracy vs σ (log scale)."""
     plt = _plt()
@@ -187,7 +205,12 @@ def plot_accuracy_vs_radius(radii: Sequence[float], accuracy: Sequence[float], p
 
 
 def plot_observation_model(
-    model, directions: np.ndarray, hypotheses, labels: Sequence[str], path: str | Path, psi: int = 0
+    model: ObservationModel,
+    directions: np.ndarray,
+    hypotheses: Sequence[Hypothesis],
+    labels: Sequence[str],
+    path: str | Path,
+    psi: int = 0,
 ) -> Path:
     """Fig. 5-like: h_z(x, c, r, ψ) for each hypothesis as a (viewpoint × observation) image."""
     plt = _plt()
@@ -210,19 +233,23 @@ def plot_observation_model(
     return _save(fig, path)
 
 
-def _save(fig, path) -> Path:
+def _save(fig: Figure, path: str | Path) -> Path:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=110)
-    import matplotlib.pyplot as plt
-
-    plt.close(fig)
+    _plt().close(fig)
     return path
 
 
 def scene_check(
-    tree, db, cfg, radii: Sequence[float] = (0.4, 0.6, 1.0), scenes: int = 6, views: int = 4, seed: int = 21
-) -> dict:
+    tree: VPTree,
+    db: ObjectDatabase,
+    cfg: PerceptionConfig,
+    radii: Sequence[float] = (0.4, 0.6, 1.0),
+    scenes: int = 6,
+    views: int = 4,
+    seed: int = 21,
+) -> dict[str, Any]:
     """Class accuracy on table scenes: five objects (both objects of interest + three random
     clutter models, random yaws), the camera at ρ from random upper-hemisphere viewpoints
     (elevation > 17°) aimed at each object in turn, RANSAC/Euclidean segmentation
@@ -233,13 +260,6 @@ def scene_check(
     Returns:
         {"scene_accuracy_by_radius": {ρ: accuracy}, "scene_measurements": per radius count}.
     """
-    from nvp.geometry import look_at_transform
-    from nvp.scene import PlacedObject, Scene, Table, resting_pose
-    from nvp.sphere import planning_directions
-    from perception.camera import DepthCamera
-    from perception.detector import Detector
-    from perception.segmentation import segment
-
     rng = np.random.default_rng(seed)
     det = Detector(tree, db, cfg.features, cfg.observation.occlusion)
     cam = DepthCamera(cfg.camera)
@@ -277,17 +297,20 @@ BASELINE_NOISE = {0.0005: 0.97, 0.005: 0.65, 0.01: 0.23}
 
 
 def write_report(
-    tree, model, db, cfg, folder: Path, summary: dict, workers: int = 0, progress: bool = True
+    tree: VPTree,
+    model: ObservationModel,
+    db: ObjectDatabase,
+    cfg: PerceptionConfig,
+    folder: Path,
+    summary: dict[str, Any],
+    workers: int = 0,
+    progress: bool = True,
 ) -> list[str]:
     """Writes the detector report: figures under ``folder/figures`` and ``perception_report.json``.
 
     Returns:
         The written paths.
     """
-    from nvp.geometry import rotation_from_euler
-    from nvp.io import atomic_write_json
-    from nvp.sphere import planning_directions
-
     folder = Path(folder)
     fig = folder / "figures"
     extra = confusion_and_noise(tree, db, cfg, workers=workers, progress=progress)

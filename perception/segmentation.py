@@ -14,6 +14,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy import ndimage
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
@@ -147,7 +148,7 @@ def validate_cloud(points: np.ndarray, name: str = "cloud") -> np.ndarray:
 
 def _plane_ransac(points: np.ndarray, table: Table, config: SegmentationConfig) -> np.ndarray | None:
     """(4,) plane (a, b, c, d), normal up, fitted near the table height; None if none found."""
-    import open3d as o3d
+    import open3d as o3d  # heavy (seconds to import): only when a cloud is segmented
 
     band = np.abs(points[:, 2] - table.height) <= config.ransac_band
     if band.sum() < 50:
@@ -174,7 +175,7 @@ def _euclidean_labels(points: np.ndarray, config: SegmentationConfig) -> np.ndar
     """(N,) int64 cluster label of every point (single linkage at ``cluster_tolerance``)."""
     n = len(points)
     if config.cluster_method == "dbscan":
-        import open3d as o3d
+        import open3d as o3d  # heavy (seconds to import): only for the DBSCAN clustering
 
         pc = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points))
         return np.asarray(pc.cluster_dbscan(config.cluster_tolerance, 1), dtype=np.int64)
@@ -511,8 +512,6 @@ class TableOccupancyGrid:
             The point, or None when every unexplored region is smaller than
             ``min_unexplored_area`` (the table counts as explored).
         """
-        from scipy import ndimage
-
         labels, n = ndimage.label(~self.explored)
         if n == 0:
             return None

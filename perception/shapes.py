@@ -12,7 +12,9 @@ view down to a 0.3 m viewing radius.
 from __future__ import annotations
 
 import json
+from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -60,7 +62,7 @@ def lathe(profile: list[tuple[float, float]], segments: int = 32) -> Mesh:
     return np.vstack(verts), np.vstack(tris).astype(np.int64)
 
 
-def box(size: tuple[float, float, float], center=(0.0, 0.0, 0.0)) -> Mesh:
+def box(size: tuple[float, float, float], center: Sequence[float] = (0.0, 0.0, 0.0)) -> Mesh:
     """An axis-aligned box (12 triangles) of the given extents centred at ``center``."""
     sx, sy, sz = (s / 2.0 for s in size)
     v = np.array([[x, y, z] for x in (-sx, sx) for y in (-sy, sy) for z in (-sz, sz)]) + np.asarray(center)
@@ -83,9 +85,11 @@ def box(size: tuple[float, float, float], center=(0.0, 0.0, 0.0)) -> Mesh:
     return v, t
 
 
-def subdivided_box(size: tuple[float, float, float], center=(0.0, 0.0, 0.0), step: float = 0.02) -> Mesh:
+def subdivided_box(
+    size: tuple[float, float, float], center: Sequence[float] = (0.0, 0.0, 0.0), step: float = 0.02
+) -> Mesh:
     """A box whose faces are split into a grid (cell ≈ ``step``), for even area sampling."""
-    import open3d as o3d
+    import open3d as o3d  # heavy (seconds to import): only when the meshes are (re)built
 
     m = o3d.geometry.TriangleMesh.create_box(*size)
     m.translate(-np.asarray(size) / 2.0 + np.asarray(center))
@@ -96,10 +100,16 @@ def subdivided_box(size: tuple[float, float, float], center=(0.0, 0.0, 0.0), ste
 
 
 def torus(
-    ring_radius: float, tube_radius: float, center, axis: str = "y", keep=None, radial: int = 40, tubular: int = 12
+    ring_radius: float,
+    tube_radius: float,
+    center: Sequence[float],
+    axis: str = "y",
+    keep: Callable[[np.ndarray], np.ndarray] | None = None,
+    radial: int = 40,
+    tubular: int = 12,
 ) -> Mesh:
     """A torus (a handle), ring in the plane normal to ``axis``; ``keep(centroids)`` drops triangles."""
-    import open3d as o3d
+    import open3d as o3d  # heavy (seconds to import): only when the meshes are (re)built
 
     m = o3d.geometry.TriangleMesh.create_torus(ring_radius, tube_radius, radial, tubular)
     v = np.asarray(m.vertices).copy()
@@ -114,17 +124,17 @@ def torus(
     return v, t
 
 
-def cylinder_between(p0, p1, radius: float, segments: int = 16) -> Mesh:
+def cylinder_between(p0: Sequence[float], p1: Sequence[float], radius: float, segments: int = 16) -> Mesh:
     """A closed cylinder (a spout or a nozzle) from point p0 to point p1."""
-    p0, p1 = np.asarray(p0, float), np.asarray(p1, float)
-    length = float(np.linalg.norm(p1 - p0))
+    a0, a1 = np.asarray(p0, float), np.asarray(p1, float)
+    length = float(np.linalg.norm(a1 - a0))
     v, t = lathe([(0.0, 0.0), (radius, 0.0), (radius, length), (0.0, length)], segments)
-    z = (p1 - p0) / length
+    z = (a1 - a0) / length
     a = np.array([1.0, 0.0, 0.0]) if abs(z[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
     x = np.cross(a, z)
     x /= np.linalg.norm(x)
     y = np.cross(z, x)
-    return v @ np.column_stack([x, y, z]).T + p0, t
+    return v @ np.column_stack([x, y, z]).T + a0, t
 
 
 def merge(*meshes: Mesh) -> Mesh:
@@ -269,7 +279,7 @@ DEFAULT_BUILDERS = {
 
 def write_default_database(directory: Path = DATA_DIR) -> None:
     """Writes every default model as a binary PLY plus ``database.json`` (the model order)."""
-    import open3d as o3d
+    import open3d as o3d  # heavy (seconds to import): only when the meshes are (re)built
 
     directory.mkdir(parents=True, exist_ok=True)
     for name, build in DEFAULT_BUILDERS.items():
@@ -278,9 +288,8 @@ def write_default_database(directory: Path = DATA_DIR) -> None:
         m.remove_duplicated_vertices()
         m.remove_degenerate_triangles()
         m.remove_unreferenced_vertices()
-        o3d.io.write_triangle_mesh(
-            str(directory / f"{name}.ply"), m, write_ascii=False, write_vertex_normals=False, write_vertex_colors=False
-        )
+        path: Any = str(directory / f"{name}.ply")  # str: Open3D 0.18 takes only str (≥ 0.19 stubs: PathLike)
+        o3d.io.write_triangle_mesh(path, m, write_ascii=False, write_vertex_normals=False, write_vertex_colors=False)
     manifest = {
         "models": list(DEFAULT_BUILDERS),
         "interest": ["handlebottle", "watercan"],

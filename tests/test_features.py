@@ -1,4 +1,5 @@
 import numpy as np
+import open3d as o3d
 import pytest
 
 from nvp.geometry import look_at_transform
@@ -29,8 +30,6 @@ def test_fpfh_features_of_a_render(db):
 
 
 def test_matches_open3d_on_the_same_keypoints(db):
-    import open3d as o3d
-
     cfg = FeatureConfig(min_fpfh_neighbors=0, min_normal_neighbors=0)
     pts = _render(db, "mug", 0.6)
     f = extract_features(pts, cfg)
@@ -82,5 +81,8 @@ def test_downsampling_makes_density_independent_of_distance(db):
     assert fn.n_points < 2.0 * ff.n_points
     # and the mean descriptor is closer to the same object's far view than to another object's
     other = extract_features(_render(db, "cerealbox", 1.0), cfg)
-    mean = lambda f: f.descriptors.mean(axis=0) / 600.0
+
+    def mean(f):
+        return f.descriptors.mean(axis=0) / 600.0
+
     assert np.abs(mean(fn) - mean(ff)).sum() < np.abs(mean(fn) - mean(other)).sum()

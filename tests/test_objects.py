@@ -1,4 +1,5 @@
 import numpy as np
+import open3d as o3d
 import pytest
 
 from nvp.errors import InputError
@@ -67,8 +68,6 @@ def test_from_directory_loads_meshes_and_names_bad_files(tmp_path):
 
 
 def test_from_directory_reads_stl_and_ply(tmp_path):
-    import open3d as o3d
-
     for name, build in (("cup", DEFAULT_BUILDERS["cup"]), ("ball", DEFAULT_BUILDERS["ball"])):
         v, t = build()
         m = o3d.geometry.TriangleMesh(o3d.utility.Vector3dVector(v), o3d.utility.Vector3iVector(t))
