@@ -22,7 +22,9 @@ Interface::
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import Final
 
 import numpy as np
 
@@ -30,7 +32,7 @@ LEFT, RIGHT, TOP, BOTTOM = 1, 2, 4, 8
 NONE = 0
 FULL = 15
 N_STATES = 16
-SIDE_NAMES = {LEFT: "left", RIGHT: "right", TOP: "top", BOTTOM: "bottom"}
+SIDE_NAMES: Final[Mapping[int, str]] = {LEFT: "left", RIGHT: "right", TOP: "top", BOTTOM: "bottom"}
 
 
 def state_name(psi: int) -> str:

@@ -7,9 +7,9 @@ which is a template viewpoint), never a stored template.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Final
 
 import numpy as np
 
@@ -168,7 +168,7 @@ def plot_confusion(confusion: np.ndarray, names: Sequence[str], path: str | Path
 
 
 def plot_accuracy_vs_noise(
-    sigmas: Sequence[float], accuracy: Sequence[float], path: str | Path, baseline: dict[float, float] | None = None
+    sigmas: Sequence[float], accuracy: Sequence[float], path: str | Path, baseline: Mapping[float, float] | None = None
 ) -> Path:
     """Fig. 4-like class accuracy vs σ (log scale)."""
     plt = _plt()
@@ -293,7 +293,7 @@ def scene_check(
 
 
 # The flat bag-of-FPFH-words baseline quoted in the issue (19-object household database).
-BASELINE_NOISE = {0.0005: 0.97, 0.005: 0.65, 0.01: 0.23}
+BASELINE_NOISE: Final[Mapping[float, float]] = {0.0005: 0.97, 0.005: 0.65, 0.01: 0.23}
 
 
 def write_report(

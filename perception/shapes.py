@@ -12,9 +12,9 @@ view down to a 0.3 m viewing radius.
 from __future__ import annotations
 
 import json
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, Final
 
 import numpy as np
 
@@ -261,7 +261,7 @@ def pitcher() -> Mesh:
     return merge(body, lip, handle)
 
 
-DEFAULT_BUILDERS = {
+DEFAULT_BUILDERS: Final[Mapping[str, Callable[[], Mesh]]] = {
     "handlebottle": handlebottle,
     "watercan": watercan,
     "mug": mug,

@@ -25,6 +25,7 @@ from nvp.sweep import map_tasks
 from perception.camera import CameraConfig, DepthCamera
 from perception.features import FeatureConfig, extract_features
 from perception.objects import ObjectDatabase
+from perception.shapes import Mesh
 from perception.vptree import VPTree, VPTreeConfig
 
 
@@ -52,9 +53,6 @@ def view_pose(direction: np.ndarray, radius: float, target: np.ndarray | None = 
 
 
 # ---------------------------------------------------------------- render tasks (run by nvp.sweep)
-Mesh = tuple[np.ndarray, np.ndarray]  # (V, 3) float64 vertices, (T, 3) int64 triangles, model frame
-
-
 @dataclass(frozen=True)
 class RenderSetup:
     """What every render task shares: the meshes of D, the camera and the features.
