@@ -144,3 +144,47 @@ def test_bad_options_are_one_clear_line(argv, message, capsys):
     assert main(argv) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and message in err[0]
+
+
+class Recorder:
+    """A policy that records what it is asked and moves to viewpoint 2 (or decides 0 with 2 masked)."""
+
+    name = "recorder"
+
+    def __init__(self):
+        self.calls = []
+
+    def reset(self, rng):
+        pass
+
+    def act(self, x, belief, visited, mask):
+        from planning.policies.base import Action
+
+        self.calls.append((x, sorted(visited), mask.copy()))
+        return Action("move", 2) if mask[2] else Action("decide", 0)
+
+
+def test_object_evaluation_folds_measurements_and_applies_the_rules():
+    from planning.episode.evaluation import ObjectEvaluation
+
+    cost = np.array([[0.0, 10.0], [10.0, 0.0]])
+    ev = ObjectEvaluation(0, np.array([0.5, 0.5]), np.ones(4, dtype=bool), Recorder())
+    action, forced = ev.next_action(cost, max_measurements=3)
+    assert forced == "no measurement" and action.kind == "decide"  # never measured: the prior decides
+    assert ev.incorporate(1, np.array([0.9, 0.1]))
+    assert ev.incorporate(1, np.array([0.9, 0.1]))
+    np.testing.assert_allclose(ev.belief, [0.81 / 0.82, 0.01 / 0.82])
+    assert ev.path == [1, 1] and ev.visited == [1] and ev.measurements == 2 and len(ev.beliefs) == 2
+    assert not ev.incorporate(3, np.zeros(2))  # no evidence: the belief stays
+    np.testing.assert_allclose(ev.beliefs[-1], ev.beliefs[-2])
+    action, forced = ev.next_action(cost, max_measurements=3)
+    assert (action.kind, action.index, forced) == ("decide", 0, "measurement limit")
+    action, forced = ev.next_action(cost, max_measurements=12)
+    assert (action.kind, action.index, forced) == ("move", 2, "")
+    assert ev.policy.calls[-1][:2] == (3, [1, 3])
+    ev.mark_unreachable(2)
+    assert ev.unreachable == [2] and not ev.mask[2]
+    action, _ = ev.next_action(cost, max_measurements=12)
+    assert action.kind == "decide" and not ev.policy.calls[-1][2][2]  # the policy saw the masked viewpoint
+    ev.moved(1, 0.25)
+    assert ev.movement == 0.25 and ev.target == 1
