@@ -147,11 +147,14 @@ def _main_module_hidden(hide: bool) -> Iterator[None]:
     module, the main module is hidden while the workers start.
     """
     main = sys.modules.get("__main__")
-    saved = {k: getattr(main, k) for k in ("__file__", "__spec__") if hide and main is not None and hasattr(main, k)}
+    if not hide or main is None:
+        yield
+        return
+    saved = {k: getattr(main, k) for k in ("__file__", "__spec__") if hasattr(main, k)}
     try:
         for k in saved:
             if k == "__spec__":
-                main.__spec__ = None  # type: ignore[union-attr]
+                main.__spec__ = None
             else:
                 delattr(main, k)
         yield
@@ -248,7 +251,7 @@ def map_tasks(
     backend: str = "process",
     ray_address: str | None = None,
     progress: bool = False,
-    desc: str = "tasks",
+    desc: str = "",
     initializer: Callable[[], None] | None = None,
 ) -> list[R]:
     """``[fn(context, t) for t in tasks]``, computed by the workers, in task order.
@@ -279,7 +282,7 @@ def map_tasks(
         bar.update()
 
     def describe(i: int) -> str:
-        return f"{desc} task {i + 1} of {len(tasks)}"
+        return f"{desc + ' ' if desc else ''}task {i + 1} of {len(tasks)}"
 
     try:
         if backend == "process" and (n <= 1 or len(tasks) <= 1):

@@ -139,3 +139,18 @@ def test_ray_map_matches_the_process_map():
     assert [r["value"] for r in a] == [r["value"] for r in b] == [0.0, 3.0, 6.0, 9.0]
     with pytest.raises(TaskError, match="task 2 of 4 failed"):
         map_tasks(fail_on, [0, 1, 2, 3], 1, workers=2, backend="ray")
+
+
+def test_a_script_without_a_main_guard_can_use_worker_processes(tmp_path):
+    # Spawned workers would re-run such a script (and fail while bootstrapping) were it not
+    # hidden from them: the task function lives in an importable module.
+    script = tmp_path / "no_guard.py"
+    script.write_text(
+        f"import sys; sys.path[:0] = {[str(ROOT), str(ROOT / 'tests')]!r}\n"
+        "from nvp.sweep import map_tasks\n"
+        "from sweep_workers import scaled\n"
+        "print([r['value'] for r in map_tasks(scaled, [(i, 0.0) for i in range(4)], {'scale': 2.0}, workers=2)])\n"
+    )
+    done = subprocess.run([sys.executable, str(script)], cwd=tmp_path, capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.splitlines() == ["[0.0, 2.0, 4.0, 6.0]"]
