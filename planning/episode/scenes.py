@@ -14,21 +14,25 @@ import numpy as np
 
 from nvp.errors import InputError
 from nvp.scene import DEFAULT_INTEREST_XY, PlacedObject, Scene, Table, resting_pose
+from perception.objects import ObjectDatabase
 
 # (x_min, x_max, y_min, y_max) of the table area in front of the right arm, metres.
 REACH_REGION = (0.42, 0.88, -0.66, 0.08)
 
 
-def _place(db, table: Table, name: str, x: float, y: float, yaw: float, roll: float = 0.0) -> PlacedObject:
+def _place(
+    db: ObjectDatabase, table: Table, name: str, x: float, y: float, yaw: float, roll: float = 0.0
+) -> PlacedObject:
     v, _ = db.mesh(name)
     return PlacedObject(name, resting_pose(v, table, x, y, yaw=yaw, roll=roll))
 
 
-def default_scene(db, table: Table | None = None) -> Scene:
+def default_scene(db: ObjectDatabase, table: Table | None = None) -> Scene:
     """The embedded default scene: a handlebottle among three household occluders.
 
     The handlebottle (yaw 120°) stands at the default interest position (0.55, −0.30); a mug,
-    a cereal box and a soda can stand around it. Objects missing from ``db`` are an error.
+    a cereal box and a soda can stand around it; those of the three that ``db`` does not have are
+    left out (the object of interest is ``db``'s first, or the handlebottle).
     """
     table = table or Table()
     interest = db.interest[0] if db.interest else "handlebottle"
@@ -41,13 +45,13 @@ def default_scene(db, table: Table | None = None) -> Scene:
     return Scene(table, tuple(_place(db, table, *o) for o in layout), "default")
 
 
-def _footprint(db, name: str) -> float:
+def _footprint(db: ObjectDatabase, name: str) -> float:
     e = db.extent(name)
     return 0.5 * float(np.hypot(e[0], e[1]))
 
 
 def _scatter(
-    db,
+    db: ObjectDatabase,
     table: Table,
     rng: np.random.Generator,
     names: list[str],
@@ -62,7 +66,7 @@ def _scatter(
     ``near`` = (cx, cy, r_c, clearance_max) puts each object around (cx, cy), a footprint of
     radius r_c, with a clearance between the two footprints in [gap, clearance_max].
     """
-    out = []
+    out: list[PlacedObject] = []
     for name in names:
         r = _footprint(db, name)
         for _ in range(tries):
@@ -98,7 +102,7 @@ class SimulationScene:
 
 
 def simulation_scenes(
-    db,
+    db: ObjectDatabase,
     n_yaws: int = 6,
     per_hypothesis: int = 10,
     occluders: tuple[int, int] = (2, 4),
@@ -129,7 +133,7 @@ def simulation_scenes(
 
 
 def tabletop_scenes(
-    db,
+    db: ObjectDatabase,
     n_setups: int = 12,
     interest_instances: int = 2,
     others: tuple[int, int] = (8, 10),
