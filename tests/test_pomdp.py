@@ -163,3 +163,17 @@ def test_unreachable_viewpoints_may_have_infinite_move_costs() -> None:
     assert np.isinf(p.movement[0, 1]) and p.movement[0, 2] == 3.0
     m = p.to_momdp()
     assert not m.available[:, 1].any() and np.all(np.isfinite(m.reward))
+
+
+def test_building_a_problem_leaves_the_callers_arrays_writable():
+    from planning.model.problem import ProblemConfig, default_problem
+
+    p = default_problem(config=ProblemConfig())
+    h, g, jd, prior = (np.array(a) for a in (p.h, p.move_cost, p.decision_cost, p.prior))
+    q = ActiveDetectionPomdp(h, g, jd, prior, g0=p.g0)
+    assert h.flags.writeable and g.flags.writeable and jd.flags.writeable
+    assert not q.h.flags.writeable
+    h[0, 0, 0] = -1.0  # the problem holds its own copy
+    assert q.h[0, 0, 0] != -1.0
+    m = q.to_momdp()
+    assert all(not v.flags.writeable for v in vars(m).values() if isinstance(v, np.ndarray))

@@ -84,6 +84,7 @@ class MotionGraph:
         paths = floyd_warshall(weights, directed=False)
         np.fill_diagonal(paths, 0.0)
         for name, value in (("directions", d), ("adjacency", adj), ("path_length", paths), ("great_circle", gcd)):
+            value = np.array(value)  # our own read-only copy: the caller's arrays stay writable
             value.setflags(write=False)
             object.__setattr__(self, name, value)
 

@@ -140,6 +140,7 @@ class Momdp:
         }
         for k, v in values.items():
             if isinstance(v, np.ndarray):
+                v = np.array(v)  # our own read-only copy: the caller's arrays stay writable
                 v.setflags(write=False)
             object.__setattr__(self, k, v)
         for k, v in names.items():
@@ -279,6 +280,7 @@ class ActiveDetectionPomdp:
             ("start", start / start.sum()),
             ("movement", mv),
         ):
+            v = np.array(v)  # our own read-only copy: the caller's arrays stay writable
             v.setflags(write=False)
             object.__setattr__(self, k, v)
         object.__setattr__(self, "labels", tuple(labels))
