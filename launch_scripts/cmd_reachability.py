@@ -8,12 +8,16 @@ import json
 import sys
 from pathlib import Path
 
+from nvp.errors import InputError
+from nvp.io import atomic_write_json
+from nvp.paths import runs_dir
+from nvp.scene import DEFAULT_INTEREST_XY, Scene, Table
+from nvp.sphere import planning_directions
+
 DEFAULT_RADII = "0.3,0.4,0.5,0.6,0.8"
 
 
 def _floats(text: str, n: tuple[int, ...], what: str) -> list[float]:
-    from nvp.errors import InputError
-
     try:
         vals = [float(v) for v in text.split(",")]
     except ValueError:
@@ -23,7 +27,7 @@ def _floats(text: str, n: tuple[int, ...], what: str) -> list[float]:
     return vals
 
 
-def register(sub: argparse._SubParsersAction) -> None:
+def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p = sub.add_parser(
         "reachability",
         help="kinematic reachability of the viewsphere around a table-top position",
@@ -58,13 +62,10 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    # heavy at CLI start-up (Pinocchio, MuJoCo, OMPL, pybullet, matplotlib): only when the command runs
     import numpy as np
     from tqdm import tqdm
 
-    from nvp.errors import InputError
-    from nvp.paths import runs_dir
-    from nvp.scene import DEFAULT_INTEREST_XY, Scene, Table
-    from nvp.sphere import planning_directions
     from planning.motion.arm_stack import build_arm_stack
     from planning.motion.reachability import reachability_at, summarize, table_grid, validate_position
     from planning.motion.reachability_report import plot_heatmap, write_position_report
@@ -123,8 +124,6 @@ def run(args: argparse.Namespace) -> int:
                         **{k: s[k] for k in ("reach_percent_by_radius", "reachable_at_some_radius_percent")},
                     }
                 )
-            from nvp.io import atomic_write_json
-
             summary["grid"] = cells
             atomic_write_json(out / "grid.json", {"z": float(center[2]), "cells": cells})
             plot_heatmap(
@@ -140,9 +139,8 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(summary, indent=2))
     else:
-        print(
-            f"reachability of {len(directions)} viewpoints around ({center[0]:.2f}, {center[1]:.2f}, {center[2]:.2f}) m:"
-        )
+        around = f"({center[0]:.2f}, {center[1]:.2f}, {center[2]:.2f}) m"
+        print(f"reachability of {len(directions)} viewpoints around {around}:")
         for k, v in summary["reach_percent_by_radius"].items():
             m = summary["mean_manipulability_by_radius"][k]
             print(

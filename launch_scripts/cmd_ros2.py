@@ -12,7 +12,7 @@ import argparse
 from launch_scripts import ros_demo, ros_planner, ros_sim_arm
 
 
-def register(sub: argparse._SubParsersAction) -> None:
+def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p = sub.add_parser(
         "ros2",
         help="ROS 2 nodes: the simulated PR2, the planner, or both (demo)",

@@ -11,7 +11,10 @@ from __future__ import annotations
 
 import argparse
 import os
+import signal
+import threading
 from collections.abc import MutableMapping
+from types import FrameType
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:  # rclpy is the ros extra: imported only where a node runs
@@ -83,9 +86,32 @@ def forward_arguments(args: argparse.Namespace) -> list[str]:
     return out
 
 
-def spin(node: Node) -> bool:
+def note_interrupts() -> threading.Event:
+    """Installs a SIGINT handler that records the interrupt, then raises KeyboardInterrupt as usual.
+
+    Call it before ``rclpy.init`` (whose handler chains to it). The record tells a Ctrl-C from a
+    real failure when the interrupt surfaces as another error: a library that catches the
+    KeyboardInterrupt of an interrupted import and fails with ImportError (open3d does), or an
+    rclpy call on the context the signal has just shut down (RCLError).
+    """
+    seen = threading.Event()
+
+    def handler(signum: int, frame: FrameType | None) -> None:
+        seen.set()
+        raise KeyboardInterrupt
+
+    signal.signal(signal.SIGINT, handler)
+    return seen
+
+
+def spin(node: Node, interrupts: threading.Event | None = None) -> bool:
     """Spins ``node`` until Ctrl-C (SIGINT), SIGTERM or an external shutdown; True if it was
-    interrupted (the caller exits with status 130), False if the executor simply stopped."""
+    interrupted (the caller exits with status 130), False if the executor simply stopped.
+
+    Args:
+        node: The node.
+        interrupts: From :func:`note_interrupts`: an error raised after a Ctrl-C counts as the interrupt.
+    """
     from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 
     executor = SingleThreadedExecutor(context=node.context)
@@ -94,6 +120,11 @@ def spin(node: Node) -> bool:
     try:
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
+        interrupted = True
+    except Exception:
+        # A callback failed because of the interrupt (see note_interrupts): that is the interrupt too.
+        if node.context.ok() and not (interrupts is not None and interrupts.is_set()):
+            raise
         interrupted = True
     finally:
         executor.shutdown(timeout_sec=1.0)

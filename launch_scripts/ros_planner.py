@@ -18,7 +18,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from launch_scripts.ros_env import add_ros_arguments, configure_environment, ros_arguments
+from launch_scripts.ros_env import add_ros_arguments, configure_environment, note_interrupts, ros_arguments
 
 if TYPE_CHECKING:
     from robot.arm_interface import ArmInterface
@@ -54,6 +54,7 @@ def episode_runner(args: argparse.Namespace) -> Callable[[ArmInterface, Any], di
 
 
 def run(args: argparse.Namespace) -> int:
+    interrupts = note_interrupts()
     from robot.ros import require_ros
 
     require_ros()
@@ -77,9 +78,9 @@ def run(args: argparse.Namespace) -> int:
     except KeyboardInterrupt:
         interrupted = True
     except Exception:
-        # rclpy's signal handler shuts the context down before Python raises KeyboardInterrupt,
-        # so a call on the wire in between fails with RCLError: that too is the interrupt.
-        if rclpy.ok():
+        # A call on the wire after rclpy's signal handler shut the context down fails with
+        # RCLError, before Python raises KeyboardInterrupt: that too is the interrupt.
+        if rclpy.ok() and not interrupts.is_set():
             raise
         interrupted = True
     finally:

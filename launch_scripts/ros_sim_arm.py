@@ -13,7 +13,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from launch_scripts.ros_env import add_ros_arguments, configure_environment, ros_arguments, spin
+from launch_scripts.ros_env import add_ros_arguments, configure_environment, note_interrupts, ros_arguments, spin
 
 HELP = "the simulated PR2 arm + wrist depth camera behind the ROS 2 topics"
 
@@ -42,6 +42,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     """Builds the simulated arm (the perception layer's depth camera and object database plugged
     into :class:`robot.sim_arm.SimulatedArm`) and spins its node; 130 if interrupted."""
+    interrupts = note_interrupts()
     from robot.ros import require_ros
 
     require_ros()
@@ -79,13 +80,15 @@ def run(args: argparse.Namespace) -> int:
     def write_status(status: dict[str, Any]) -> None:
         atomic_write_json(args.status_file, status)
 
+    if interrupts.is_set():  # Ctrl-C while loading, swallowed there (an open3d import cut short)
+        return 130
     rclpy.init(args=ros_arguments(args))
     node = None
     interrupted = False
     try:
         node = SimArmNode(make_arm, status_callback=write_status if args.status_file else None)
         node.get_logger().info(f"discovery: {env}")
-        interrupted = spin(node)
+        interrupted = spin(node, interrupts)
     except KeyboardInterrupt:  # Ctrl-C while the node was being built
         interrupted = True
     finally:

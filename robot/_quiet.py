@@ -5,10 +5,12 @@ from __future__ import annotations
 import contextlib
 import os
 import sys
+from collections.abc import Iterator
+from types import ModuleType
 
 
 @contextlib.contextmanager
-def quiet_c_output():
+def quiet_c_output() -> Iterator[None]:
     """Redirects the process's stdout and stderr file descriptors to /dev/null for the block."""
     try:
         sys.stdout.flush()
@@ -29,10 +31,10 @@ def quiet_c_output():
             os.close(fd)
 
 
-def import_pybullet():
+def import_pybullet() -> ModuleType:
     """Imports pybullet without its build-time banner."""
     if "pybullet" in sys.modules:
         return sys.modules["pybullet"]
     with quiet_c_output():
-        import pybullet
+        import pybullet  # here, not at the top: its banner goes to the C stdout at import
     return pybullet

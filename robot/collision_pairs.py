@@ -42,7 +42,9 @@ def disabled_pairs() -> frozenset[frozenset[str]]:
     pairs: set[frozenset[str]] = set()
     if srdf.is_file():
         for el in ET.parse(srdf).getroot().iter("disable_collisions"):
-            pairs.add(frozenset((el.get("link1"), el.get("link2"))))
+            a, b = el.get("link1"), el.get("link2")
+            if a is not None and b is not None:
+                pairs.add(frozenset((a, b)))
     for i, a in enumerate(WRIST_GROUP):
         for b in WRIST_GROUP[i + 1 :]:
             pairs.add(frozenset((a, b)))

@@ -136,7 +136,7 @@ class CameraIK:
         obstacles: Sequence[BoxObstacle] = (),
         config: IKConfig | None = None,
     ):
-        import mink
+        import mink  # heavy (0.7 s with MuJoCo): loaded when an IK is built, not with robot/
 
         self._mink = mink
         self.kin = kinematics or ArmKinematics(RobotConfig())
@@ -219,7 +219,7 @@ class CameraIK:
             return []
         pos = np.array([b[0] for b in self._bank])
         order = np.argsort(np.linalg.norm(pos - position, axis=1))
-        out = []
+        out: list[np.ndarray] = []
         for i in order:
             q = self._bank[i][1]
             if np.linalg.norm(q - q0) > 1e-3 and all(np.linalg.norm(q - o) > 1e-3 for o in out):
@@ -287,7 +287,7 @@ class CameraIK:
         rng = rng or np.random.default_rng(0)
         q0 = self.kin.limits.clip(q0)
         total_it, reasons = 0, []
-        best = None
+        best: tuple[np.ndarray, float, float, float] | None = None
         seeds = [q0] + self._bank_seeds(target[:3, 3], q0, k=min(1, self.config.restarts))
         for attempt in range(1 + self.config.restarts):
             seed = seeds[attempt] if attempt < len(seeds) else self.kin.random_configuration(rng)
@@ -303,6 +303,7 @@ class CameraIK:
                 self._remember(target[:3, 3], q)
                 return IKResult(True, q, p, o, r, total_it, attempt + 1, time.perf_counter() - t0)
             reasons.append(reason)
+        assert best is not None  # at least one attempt ran
         q, p, o, r = best
         reason = max(set(reasons), key=reasons.count)
         return IKResult(

@@ -49,7 +49,7 @@ class ArmKinematics:
     """
 
     def __init__(self, config: RobotConfig | None = None):
-        import pinocchio as pin
+        import pinocchio as pin  # heavy (0.3 s): loaded when a model is built, not with robot/
 
         self._pin = pin
         self.config = config or RobotConfig()

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 from scipy.spatial.transform import Rotation
@@ -16,6 +17,9 @@ from scipy.spatial.transform import Rotation
 from nvp.errors import RobotModelError
 from robot.description import ARM_JOINTS, CAMERA_FRAME, RobotConfig, resolved_urdf
 from robot.obstacles import BoxObstacle
+
+if TYPE_CHECKING:
+    import mujoco
 
 # Bodies of the arm whose geoms the IK keeps away from obstacles (the shoulder stays far).
 ARM_COLLISION_BODIES = (
@@ -43,7 +47,7 @@ class MujocoArm:
         camera_body: body name of the camera optical frame.
     """
 
-    model: object
+    model: mujoco.MjModel
     arm_geoms: list[int]
     obstacle_geoms: list[int]
     camera_body: str = CAMERA_FRAME
@@ -56,7 +60,7 @@ def _wxyz(R: np.ndarray) -> np.ndarray:
 
 def build_mujoco_arm(config: RobotConfig | None = None, obstacles: Sequence[BoxObstacle] = ()) -> MujocoArm:
     """Compiles the arm with the base at ``config.base_pose`` and ``obstacles`` as world boxes."""
-    import mujoco
+    import mujoco  # heavy (0.5 s): loaded when a model is compiled, not with robot/
 
     config = config or RobotConfig()
     spec = mujoco.MjSpec.from_file(str(resolved_urdf(config, for_mujoco=True)))
@@ -81,7 +85,7 @@ def build_mujoco_arm(config: RobotConfig | None = None, obstacles: Sequence[BoxO
     names = [model.joint(i).name for i in range(model.njnt)]
     if tuple(names) != ARM_JOINTS:
         raise RobotModelError(f"MuJoCo compiled joints {names}, expected {ARM_JOINTS}")
-    arm_geoms = []
+    arm_geoms: list[int] = []
     for body in ARM_COLLISION_BODIES:
         b = model.body(body)
         arm_geoms.extend(range(int(model.body_geomadr[b.id]), int(model.body_geomadr[b.id] + model.body_geomnum[b.id])))
@@ -91,7 +95,7 @@ def build_mujoco_arm(config: RobotConfig | None = None, obstacles: Sequence[BoxO
 
 def mujoco_frame_pose(arm: MujocoArm, q: np.ndarray, body: str | None = None) -> np.ndarray:
     """(4, 4) world pose of a body at configuration q (7,), by MuJoCo's forward kinematics."""
-    import mujoco
+    import mujoco  # heavy (0.5 s): see build_mujoco_arm
 
     data = mujoco.MjData(arm.model)
     data.qpos[:] = q

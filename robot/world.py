@@ -80,14 +80,21 @@ class PyBulletWorld:
         self.floor = self.add_box(
             "floor", np.array([0.0, 0.0, -0.005]), np.array([5.0, 5.0, 0.005]), np.eye(3), (0.8, 0.8, 0.8, 1)
         )
-        self.table = None
+        self.table: int | None = None
         self.objects: list[int] = []
         self._load_robot()
         if scene is not None:
             self.set_scene(scene, meshes or {})
 
     # -- construction ---------------------------------------------------------------------------
-    def add_box(self, name: str, center, half, R, color=(0.9, 0.6, 0.2, 0.6)) -> int:
+    def add_box(
+        self,
+        name: str,
+        center: np.ndarray,
+        half: np.ndarray,
+        R: np.ndarray,
+        color: tuple[float, float, float, float] = (0.9, 0.6, 0.2, 0.6),
+    ) -> int:
         """Adds a static box obstacle (centre (3,), half extents (3,), rotation (3, 3)); returns its body id."""
         p = self.p
         col = p.createCollisionShape(p.GEOM_BOX, halfExtents=list(map(float, half)), physicsClientId=self.cid)
@@ -169,7 +176,12 @@ class PyBulletWorld:
         self.scene = scene
 
     def add_mesh(
-        self, name: str, vertices: np.ndarray, triangles: np.ndarray, pose: np.ndarray, color=(0.7, 0.7, 0.75, 1)
+        self,
+        name: str,
+        vertices: np.ndarray,
+        triangles: np.ndarray,
+        pose: np.ndarray,
+        color: tuple[float, float, float, float] = (0.7, 0.7, 0.75, 1),
     ) -> int:
         """Adds a static triangle mesh (model frame vertices) at a world pose; returns its body id."""
         p = self.p
@@ -214,7 +226,7 @@ class PyBulletWorld:
     def __enter__(self) -> PyBulletWorld:
         return self
 
-    def __exit__(self, *exc) -> None:
+    def __exit__(self, *exc: object) -> None:
         self.close()
 
     # -- state --------------------------------------------------------------------------------

@@ -1,5 +1,6 @@
 #!/usr/bin/env python
-"""Regenerates ``robot/data/pr2_wrist_camera.urdf`` (package data of ``robot``) from the PR2 of the installed example-robot-data.
+"""Regenerates ``robot/data/pr2_wrist_camera.urdf`` (package data of ``robot``) from the PR2 of
+the installed example-robot-data.
 
 What it does to example-robot-data's ``pr2_description/urdf/pr2.urdf``:
 
@@ -69,7 +70,7 @@ def source_urdf() -> Path:
     try:
         from example_robot_data.robots_loader import getModelPath
     except ImportError as exc:  # pragma: no cover - set-up problem
-        raise SystemExit(f"example-robot-data-loaders is not installed: {exc}")
+        raise SystemExit(f"example-robot-data-loaders is not installed: {exc}") from None
     return Path(getModelPath("pr2_description/urdf/pr2.urdf")) / "pr2_description" / "urdf" / "pr2.urdf"
 
 

@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from nvp.io import atomic_write_json, atomic_write_text, to_jsonable
+from nvp.scene import Table
 from planning.motion.reachability import ViewpointReach
 
 
@@ -39,15 +40,14 @@ def markdown_summary(summary: dict, rows: Sequence[ViewpointReach], center: np.n
     for i in range(summary["viewpoints"]):
         r0 = next(r for r in rows if r.viewpoint == i)
         b, s = summary["best_radius_by_viewpoint"][str(i)], summary["smallest_radius_by_viewpoint"][str(i)]
-        lines.append(
-            f"| {i} | {r0.azimuth_deg:.0f} | {r0.elevation_deg:.0f} | {'-' if b is None else b} | {'-' if s is None else s} |"
-        )
+        best, smallest = "-" if b is None else b, "-" if s is None else s
+        lines.append(f"| {i} | {r0.azimuth_deg:.0f} | {r0.elevation_deg:.0f} | {best} | {smallest} |")
     return "\n".join(lines) + "\n"
 
 
 def plot_viewsphere(rows: Sequence[ViewpointReach], radii: Sequence[float], path: Path, title: str = "") -> None:
     """One polar panel per radius: azimuth around, 90° − elevation outwards, green = reachable."""
-    import matplotlib
+    import matplotlib  # heavy: only when a figure is made
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -75,9 +75,9 @@ def plot_viewsphere(rows: Sequence[ViewpointReach], radii: Sequence[float], path
     plt.close(fig)
 
 
-def plot_heatmap(grid_xy: np.ndarray, values: np.ndarray, table, path: Path, label: str) -> None:
+def plot_heatmap(grid_xy: np.ndarray, values: np.ndarray, table: Table, path: Path, label: str) -> None:
     """Table-top heat map of a per-position value (percent)."""
-    import matplotlib
+    import matplotlib  # heavy: only when a figure is made
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt

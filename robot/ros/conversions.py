@@ -17,12 +17,19 @@ from __future__ import annotations
 import array
 import math
 from collections.abc import Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from nvp.errors import InputError
 from robot.trajectory import Trajectory
+
+if TYPE_CHECKING:  # the message classes are the ros extra: the writers import them when called
+    from builtin_interfaces.msg import Duration, Time
+    from geometry_msgs.msg import PoseStamped  # the ros extra, only when a message is written
+    from sensor_msgs.msg import JointState, PointCloud2
+    from trajectory_msgs.msg import JointTrajectory
 
 # sensor_msgs/PointField datatype constants → numpy type codes.
 POINT_FIELD_TYPES = {1: "i1", 2: "u1", 3: "i2", 4: "u2", 5: "i4", 6: "u4", 7: "f4", 8: "f8"}
@@ -48,9 +55,9 @@ def _split_seconds(t: float) -> tuple[int, int]:
     return ns // 1_000_000_000, ns % 1_000_000_000
 
 
-def seconds_to_stamp(t: float):
+def seconds_to_stamp(t: float) -> Time:
     """Float seconds → ``builtin_interfaces/Time`` (negative times are rejected)."""
-    from builtin_interfaces.msg import Time
+    from builtin_interfaces.msg import Time  # the ros extra, only when a message is written
 
     sec, nsec = _split_seconds(t)
     if sec < 0:
@@ -58,9 +65,9 @@ def seconds_to_stamp(t: float):
     return Time(sec=sec, nanosec=nsec)
 
 
-def seconds_to_duration(t: float):
+def seconds_to_duration(t: float) -> Duration:
     """Float seconds → ``builtin_interfaces/Duration``."""
-    from builtin_interfaces.msg import Duration
+    from builtin_interfaces.msg import Duration  # the ros extra, only when a message is written
 
     sec, nsec = _split_seconds(t)
     return Duration(sec=sec, nanosec=nsec)
@@ -129,7 +136,7 @@ def cloud_msg_to_points(msg: Any, keep_non_finite: bool = False) -> np.ndarray:
     return pts
 
 
-def points_to_cloud_msg(points: np.ndarray, frame_id: str, stamp: Any | float):
+def points_to_cloud_msg(points: np.ndarray, frame_id: str, stamp: Any | float) -> PointCloud2:
     """(N, 3) points → an unorganised, dense ``sensor_msgs/PointCloud2`` (x, y, z float32, 12 bytes).
 
     Args:
@@ -137,7 +144,7 @@ def points_to_cloud_msg(points: np.ndarray, frame_id: str, stamp: Any | float):
         frame_id: The frame the points are expressed in.
         stamp: A ``builtin_interfaces/Time`` or float seconds.
     """
-    from sensor_msgs.msg import PointCloud2, PointField
+    from sensor_msgs.msg import PointCloud2, PointField  # the ros extra, only when a message is written
 
     p = np.asarray(points, dtype=np.float32).reshape(-1, 3)
     msg = PointCloud2()
@@ -186,9 +193,9 @@ def joint_state_arrays(msg: Any, joint_names: Sequence[str]) -> tuple[np.ndarray
 
 def joint_state_msg(
     joint_names: Sequence[str], positions: np.ndarray, velocities: np.ndarray | None = None, stamp: Any | float = 0.0
-):
+) -> JointState:
     """Arrays in ``joint_names`` order → ``sensor_msgs/JointState``."""
-    from sensor_msgs.msg import JointState
+    from sensor_msgs.msg import JointState  # the ros extra, only when a message is written
 
     msg = JointState()
     msg.header.stamp = stamp if not isinstance(stamp, (int, float)) else seconds_to_stamp(float(stamp))
@@ -204,7 +211,7 @@ def joint_state_msg(
 
 
 # -- JointTrajectory ----------------------------------------------------------------------------
-def trajectory_to_msg(trajectory: Trajectory, joint_names: Sequence[str], stamp: Any | float = 0.0):
+def trajectory_to_msg(trajectory: Trajectory, joint_names: Sequence[str], stamp: Any | float = 0.0) -> JointTrajectory:
     """:class:`Trajectory` (K, n) → ``trajectory_msgs/JointTrajectory`` with positions and velocities.
 
     Args:
@@ -212,7 +219,10 @@ def trajectory_to_msg(trajectory: Trajectory, joint_names: Sequence[str], stamp:
         joint_names: n names.
         stamp: Start time; 0 (the default) means "start on receipt" (ros2_control convention).
     """
-    from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+    from trajectory_msgs.msg import (
+        JointTrajectory,
+        JointTrajectoryPoint,
+    )  # the ros extra, only when a message is written
 
     P = np.asarray(trajectory.positions, dtype=float)
     V = np.asarray(trajectory.velocities, dtype=float)
@@ -290,10 +300,9 @@ def trajectory_from_msg(
 
 
 # -- PoseStamped --------------------------------------------------------------------------------
-def pose_to_msg(T: np.ndarray, frame_id: str, stamp: Any | float):
+def pose_to_msg(T: np.ndarray, frame_id: str, stamp: Any | float) -> PoseStamped:
     """(4, 4) pose → ``geometry_msgs/PoseStamped`` (quaternion x, y, z, w)."""
-    from geometry_msgs.msg import PoseStamped
-    from scipy.spatial.transform import Rotation
+    from geometry_msgs.msg import PoseStamped  # the ros extra, only when a message is written
 
     T = np.asarray(T, dtype=float)
     if T.shape != (4, 4) or not np.all(np.isfinite(T)):
@@ -328,7 +337,6 @@ def pose_from_msg(msg: Any) -> np.ndarray:
     Raises:
         InputError: Non-finite values or a (near) zero quaternion.
     """
-    from scipy.spatial.transform import Rotation
 
     q, p = pose_quaternion(msg), pose_position(msg)
     norm = float(np.linalg.norm(q))

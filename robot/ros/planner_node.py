@@ -20,12 +20,13 @@ from __future__ import annotations
 import json
 import time
 from collections.abc import Callable, Mapping, Sequence
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 
 from nvp.errors import InputError
 from nvp.io import to_jsonable
+from nvp.scene import Table
 from robot.arm_interface import ArmInterface
 from robot.description import ARM_JOINTS, CAMERA_FRAME
 from robot.ros import require_ros, topics
@@ -37,13 +38,15 @@ from robot.trajectory import time_parameterize
 require_ros()
 
 from builtin_interfaces.msg import Time  # noqa: E402
+from rclpy.context import Context  # noqa: E402
 from rclpy.duration import Duration  # noqa: E402
 from rclpy.node import Node  # noqa: E402
+from rclpy.parameter import Parameter  # noqa: E402
 from rclpy.qos import DurabilityPolicy, QoSProfile  # noqa: E402
 from std_msgs.msg import ColorRGBA, String  # noqa: E402
 from visualization_msgs.msg import Marker, MarkerArray  # noqa: E402
 
-PARAMETERS = {
+PARAMETERS: dict[str, Any] = {
     "joint_states_topic": topics.JOINT_STATES,
     "trajectory_topic": topics.TRAJECTORY,
     "cloud_topic": topics.CLOUD,
@@ -78,6 +81,16 @@ MARKER_COLORS = {
 }
 
 
+class Reporter(Protocol):
+    """What an episode runner reports through (:class:`RosReporter`, or a stand-in in tests)."""
+
+    def status(self, data: Mapping[str, Any]) -> None: ...
+
+    def decision(self, data: Mapping[str, Any]) -> None: ...
+
+    def markers(self, objects: Sequence[Mapping[str, Any]]) -> None: ...
+
+
 def _json_msg(data: Mapping[str, Any]) -> String:
     msg = String()
     msg.data = json.dumps(to_jsonable(dict(data)))
@@ -98,15 +111,17 @@ class RosReporter:
         decisions, statuses: Everything reported so far (for the caller and tests).
     """
 
-    def __init__(self, node, decisions_topic: str, markers_topic: str, status_topic: str, world_frame: str):
+    def __init__(
+        self, node: Node, decisions_topic: str, markers_topic: str, status_topic: str, world_frame: str
+    ) -> None:
         latched = report_qos()
         self.node = node
         self.world_frame = world_frame
         self._decisions = node.create_publisher(String, decisions_topic, latched)
         self._status = node.create_publisher(String, status_topic, latched)
         self._markers = node.create_publisher(MarkerArray, markers_topic, latched)
-        self.decisions: list[dict] = []
-        self.statuses: list[dict] = []
+        self.decisions: list[dict[str, Any]] = []
+        self.statuses: list[dict[str, Any]] = []
 
     def status(self, data: Mapping[str, Any]) -> None:
         """Publishes the planner's state, e.g. ``{"object": 0, "belief": [...], "next_viewpoint": [...]}``."""
@@ -201,8 +216,14 @@ class PlannerNode:
         node_name: The node's name.
     """
 
-    def __init__(self, *, context=None, parameter_overrides=None, node_name: str = "active_detection_planner"):
-        self.node = Node(node_name, context=context, parameter_overrides=parameter_overrides or [])
+    def __init__(
+        self,
+        *,
+        context: Context | None = None,
+        parameter_overrides: Sequence[Parameter] | None = None,
+        node_name: str = "active_detection_planner",
+    ) -> None:
+        self.node = Node(node_name, context=context, parameter_overrides=list(parameter_overrides or []))
         for name, default in PARAMETERS.items():
             self.node.declare_parameter(name, default)
         p = self.params = {name: self.node.get_parameter(name).value for name in PARAMETERS}
@@ -254,13 +275,13 @@ class PlannerNode:
 
 def probe_runner(
     arm: ArmInterface,
-    reporter,
+    reporter: Reporter,
     joint: int = 5,
     delta: float = 0.15,
     min_height: float | None = None,
     velocity_scale: float = 0.5,
     acceleration: float = 2.0,
-) -> dict:
+) -> dict[str, Any]:
     """A minimal episode: capture, move one joint by ``delta``, capture, report one decision.
 
     The decision is a placeholder (``"decision": "probe"``) carrying the centroid of the
@@ -278,19 +299,16 @@ def probe_runner(
         The decision dict plus ``executed`` (bool), the two capture stamps and point counts,
         the final configuration and the motion's target.
     """
-    from nvp.scene import Table
-
     limits = SafetyConfig()
+    lower, upper, velocity, _ = limits.limits_for(limits.joint_names)
     z_min = Table().height + 0.02 if min_height is None else float(min_height)
     q0 = arm.configuration()
     first = arm.capture()
     reporter.status({"phase": "probe", "object": None, "configuration": q0, "points": len(first.points_world)})
     target = q0.copy()
-    lo, hi = limits.lower[joint] + 1e-3, limits.upper[joint] - 1e-3
+    lo, hi = lower[joint] + 1e-3, upper[joint] - 1e-3
     target[joint] = q0[joint] + delta if q0[joint] + delta <= hi else max(q0[joint] - delta, lo)
-    traj = time_parameterize(
-        np.vstack([q0, target]), velocity_scale * np.asarray(limits.velocity), np.full(7, acceleration)
-    )
+    traj = time_parameterize(np.vstack([q0, target]), velocity_scale * velocity, np.full(7, acceleration))
     executed = arm.execute(traj)
     second = arm.capture()
     above = second.points_world[second.points_world[:, 2] > z_min] if len(second.points_world) else np.zeros((0, 3))

@@ -42,7 +42,9 @@ from robot.trajectory import Trajectory
 require_ros()
 
 from geometry_msgs.msg import PoseStamped  # noqa: E402
+from rclpy.context import Context  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
+from rclpy.node import Node  # noqa: E402
 from rclpy.qos import QoSProfile, ReliabilityPolicy  # noqa: E402
 from sensor_msgs.msg import JointState, PointCloud2  # noqa: E402
 from std_msgs.msg import Empty  # noqa: E402
@@ -87,7 +89,7 @@ class RosArmConfig:
 class BackgroundSpinner:
     """Spins a node's callbacks on a single-threaded executor in a daemon thread."""
 
-    def __init__(self, node):
+    def __init__(self, node: Node) -> None:
         self.executor = SingleThreadedExecutor(context=node.context)
         self.executor.add_node(node)
         self.thread = threading.Thread(target=self._spin, name=f"spin-{node.get_name()}", daemon=True)
@@ -119,7 +121,7 @@ class RosArm:
         last_rejection: Why the last command was refused.
     """
 
-    def __init__(self, node, config: RosArmConfig | None = None, safety: SafetyConfig | None = None):
+    def __init__(self, node: Node, config: RosArmConfig | None = None, safety: SafetyConfig | None = None) -> None:
         self.node = node
         self.config = cfg = config or RosArmConfig()
         self.joint_names = tuple(cfg.joint_names)
@@ -135,7 +137,7 @@ class RosArm:
         self._latest: Capture | None = None
         self._latest_ns = -1
         self._motion_end_ns: int | None = None
-        self._owned: tuple | None = None
+        self._owned: tuple[Node, BackgroundSpinner] | None = None
         self.counts = {
             k: 0
             for k in ("published", "rejected", "holds", "stops", "bad_states", "bad_clouds", "bad_poses", "captures")
@@ -161,12 +163,10 @@ class RosArm:
         config: RosArmConfig | None = None,
         safety: SafetyConfig | None = None,
         *,
-        context=None,
+        context: Context | None = None,
         node_name: str = "ros_arm",
     ) -> RosArm:
         """A RosArm on its own node, spun in a background thread (release it with :meth:`close`)."""
-        from rclpy.node import Node
-
         node = Node(node_name, context=context)
         arm = cls(node, config, safety)
         arm._owned = (node, BackgroundSpinner(node))
@@ -184,7 +184,7 @@ class RosArm:
     def _warn(self, what: str, reason: str) -> None:
         self.log.warning(f"dropped {what}: {reason}", throttle_duration_sec=2.0)
 
-    def _on_state(self, msg) -> None:
+    def _on_state(self, msg: JointState) -> None:
         verdict = check_joint_state(msg, self.safety)
         if not verdict:
             self.counts["bad_states"] += 1
@@ -197,7 +197,7 @@ class RosArm:
             self._state_received = time.monotonic()
             self._cv.notify_all()
 
-    def _on_cloud(self, msg) -> None:
+    def _on_cloud(self, msg: PointCloud2) -> None:
         verdict = check_cloud(msg, self.safety, frames=(self.config.world_frame, self.config.camera_frame))
         if not verdict:
             self.counts["bad_clouds"] += 1
@@ -209,7 +209,7 @@ class RosArm:
             self._clouds[stamp] = (str(msg.header.frame_id), pts)
             self._match(stamp)
 
-    def _on_pose(self, msg) -> None:
+    def _on_pose(self, msg: PoseStamped) -> None:
         verdict = check_pose(msg, self.safety, frames=(self.config.world_frame,))
         if not verdict:
             self.counts["bad_poses"] += 1
@@ -245,7 +245,13 @@ class RosArm:
         return self._stopped
 
     def _fresh(self) -> bool:
-        return self._q is not None and bool(check_state_age(time.monotonic() - self._state_received, self.safety))
+        return self._fresh_state() is not None
+
+    def _fresh_state(self) -> np.ndarray | None:
+        """The current joint state (7,) if there is one and it is fresh, else None (lock held)."""
+        if self._q is None or not check_state_age(time.monotonic() - self._state_received, self.safety):
+            return None
+        return self._q
 
     def _wait_fresh(self) -> bool:
         """Waits (lock held) up to ``state_timeout`` for a fresh state; False if stopped or none came."""
@@ -261,9 +267,10 @@ class RosArm:
         """(7,) current joint positions in ``joint_names`` order (waits up to ``state_timeout``)."""
         with self._cv:
             self._cv.wait_for(self._fresh, timeout=self.config.state_timeout)
-            if not self._fresh():
+            q = self._fresh_state()
+            if q is None:
                 raise ArmConnectionError(self._no_state_message())
-            return self._q.copy()
+            return q.copy()
 
     def _no_state_message(self) -> str:
         age = None if self._q is None else time.monotonic() - self._state_received
@@ -287,11 +294,12 @@ class RosArm:
         with self._cv:
             if self._stopped:
                 return self._refuse("stopped (send resume() to command again)")
-            if not self._wait_fresh():
+            fresh = self._fresh_state() if self._wait_fresh() else None
+            if fresh is None:
                 if self._stopped:
                     return self._refuse("stopped while waiting for a fresh joint state")
                 return self._refuse(self._no_state_message())
-            q = self._q.copy()
+            q = fresh.copy()
             verdict = check_trajectory(trajectory, self.joint_names, q, self.safety)
             if not verdict:
                 return self._refuse(verdict.reason)
@@ -337,6 +345,7 @@ class RosArm:
                     f"{self.config.pose_topic} within {self.config.capture_timeout:g} s "
                     f"(dropped: {self.counts['bad_clouds']} clouds, {self.counts['bad_poses']} poses)"
                 )
+            assert self._latest is not None  # what the wait above waited for
             return self._latest
 
     def stop(self) -> None:
@@ -345,12 +354,14 @@ class RosArm:
             self._stopped = True
             self.counts["stops"] += 1
             self._cv.notify_all()
-            if self._fresh():
-                hold = Trajectory(np.array([self.config.hold_time]), self._q[None, :].copy(), np.zeros((1, 7)))
-                verdict = check_trajectory(hold, self.joint_names, self._q, self.safety)
-            else:
-                verdict = None
-            if verdict:
+            q = self._fresh_state()
+            hold = (
+                None
+                if q is None
+                else Trajectory(np.array([self.config.hold_time]), q[None, :].copy(), np.zeros((1, 7)))
+            )
+            verdict = None if hold is None or q is None else check_trajectory(hold, self.joint_names, q, self.safety)
+            if verdict and hold is not None:
                 msg = cv.trajectory_to_msg(hold, self.joint_names)
             else:  # stale or unknown state: an empty trajectory makes the controller stop where it is
                 msg = JointTrajectory()

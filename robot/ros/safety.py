@@ -26,6 +26,7 @@ import numpy as np
 
 from nvp.errors import ConfigError
 from robot.description import ARM_JOINTS
+from robot.kinematics import ArmKinematics
 from robot.ros.conversions import cloud_layout, cloud_msg_to_points, pose_position, pose_quaternion
 from robot.trajectory import Trajectory
 
@@ -54,8 +55,6 @@ def _reject(reason: str) -> Verdict:
 
 @lru_cache(maxsize=1)
 def _model_limits() -> tuple[tuple[float, ...], tuple[float, ...], tuple[float, ...]]:
-    from robot.kinematics import ArmKinematics
-
     lim = ArmKinematics().limits
     return tuple(lim.lower.tolist()), tuple(lim.upper.tolist()), tuple(lim.velocity.tolist())
 
@@ -114,14 +113,16 @@ class SafetyConfig:
                 object.__setattr__(self, name, defaults[("lower", "upper", "velocity").index(name)])
         if self.acceleration is None:
             object.__setattr__(self, "acceleration", (DEFAULT_ACCELERATION_LIMIT,) * n)
+        limits: dict[str, tuple[float, ...]] = {}
         for name in ("lower", "upper", "velocity", "acceleration"):
             v = tuple(float(x) for x in getattr(self, name))
             if len(v) != n or not all(math.isfinite(x) for x in v):
                 raise ConfigError(f"{name} limits must be {n} finite numbers, got {v}")
             object.__setattr__(self, name, v)
-        if any(lo > hi for lo, hi in zip(self.lower, self.upper)):
+            limits[name] = v
+        if any(lo > hi for lo, hi in zip(limits["lower"], limits["upper"])):
             raise ConfigError(f"lower limits {self.lower} exceed upper limits {self.upper}")
-        if min(self.velocity) <= 0 or min(self.acceleration) <= 0:
+        if min(limits["velocity"]) <= 0 or min(limits["acceleration"]) <= 0:
             raise ConfigError("velocity and acceleration limits must be positive")
         for name in (
             "position_tolerance",
@@ -141,9 +142,10 @@ class SafetyConfig:
     def limits_for(self, names: Sequence[str]) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """(lower, upper, velocity, acceleration), each (n,), in the order of ``names``."""
         idx = [self.joint_names.index(n) for n in names]
-        return tuple(
+        lower, upper, velocity, acceleration = (
             np.asarray(getattr(self, a), dtype=float)[idx] for a in ("lower", "upper", "velocity", "acceleration")
         )
+        return lower, upper, velocity, acceleration
 
 
 def _worst(values: np.ndarray, limit: np.ndarray) -> tuple[int, int]:
