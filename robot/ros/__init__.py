@@ -1,9 +1,11 @@
-"""ROS 2 (Jazzy, rclpy) interface of the arm: message conversions, safety checks, the simulated
-PR2 node, :class:`~robot.ros.ros_arm.RosArm` (an ``ArmInterface`` over the wire) and the planner
-node shell. See ``docs/ros.md``.
+"""ROS 2 (Jazzy, rclpy) interface of the arm: the topic names, message conversions, safety
+checks, the simulated PR2 node (a wrapper of :class:`robot.sim_arm.SimulatedArm`),
+:class:`~robot.ros.ros_arm.RosArm` (an ``ArmInterface`` over the wire) and the planner node
+shell. See ``docs/ros.md``.
 
-``conversions`` and ``safety`` import no ROS package at module level (they work on anything
-shaped like the messages); the node modules need the ``ros`` extra (``pip install -e '.[ros]'``).
+``topics``, ``conversions`` and ``safety`` import no ROS package at module level (the latter two
+work on anything shaped like the messages); the node modules need the ``ros`` extra
+(``pip install -e '.[ros]'``).
 """
 
 from __future__ import annotations
@@ -19,7 +21,7 @@ ROS_EXTRA_HINT = (
 
 def require_ros() -> None:
     """Raises :class:`MissingDependencyError` (one clear line) if rclpy or a message package is missing."""
-    try:
+    try:  # here, not at the top: the ros extra is optional, and this is the check that it is there
         import geometry_msgs.msg  # noqa: F401
         import rclpy  # noqa: F401
         import sensor_msgs.msg  # noqa: F401

@@ -27,7 +27,7 @@ from robot.trajectory import Trajectory
 
 if TYPE_CHECKING:  # the message classes are the ros extra: the writers import them when called
     from builtin_interfaces.msg import Duration, Time
-    from geometry_msgs.msg import PoseStamped  # the ros extra, only when a message is written
+    from geometry_msgs.msg import PoseStamped
     from sensor_msgs.msg import JointState, PointCloud2
     from trajectory_msgs.msg import JointTrajectory
 
@@ -219,10 +219,8 @@ def trajectory_to_msg(trajectory: Trajectory, joint_names: Sequence[str], stamp:
         joint_names: n names.
         stamp: Start time; 0 (the default) means "start on receipt" (ros2_control convention).
     """
-    from trajectory_msgs.msg import (
-        JointTrajectory,
-        JointTrajectoryPoint,
-    )  # the ros extra, only when a message is written
+    # the ros extra, only when a message is written
+    from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
     P = np.asarray(trajectory.positions, dtype=float)
     V = np.asarray(trajectory.velocities, dtype=float)
