@@ -35,6 +35,8 @@ from planning.model.pomdp import ActiveDetectionPomdp, build_active_detection
 from planning.policies.base import Policy
 from planning.policies.factory import make_policy
 from planning.solver.alpha_policy import AlphaPolicy
+from planning.solver.point_based import SolverConfig
+from planning.solver.policy_cache import solve_cached
 
 
 @dataclass(frozen=True)
@@ -99,9 +101,6 @@ class DetectionStack:
     def ensure_solved(self, progress: bool = False) -> AlphaPolicy:
         """Solves the POMDP for the NVP policy (or loads the cached solution)."""
         if self.alpha is None:
-            from planning.solver.point_based import SolverConfig
-            from planning.solver.policy_cache import solve_cached
-
             cfg = SolverConfig(time_limit_s=self.config.solver_time_s, target_gap=self.config.solver_target_gap)
             if progress:
                 print(

@@ -129,7 +129,7 @@ def _mpl() -> Any:
     import matplotlib  # heavy: only when a figure is made
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # after choosing the Agg backend
 
     return plt
 

@@ -10,13 +10,22 @@ paper's d(q₁, q₂) = arccos(2⟨q₁, q₂⟩² − 1) against the truth.
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from functools import lru_cache
+from pathlib import Path
 
 import numpy as np
 
 from nvp.defaults import WORKING_RADIUS
+from nvp.geometry import matrix_to_quaternion, quaternion_distance, rotation_from_euler
+from nvp.scene import DEFAULT_INTEREST_XY, PlacedObject, Scene, Table, resting_pose
 from nvp.sweep import Task
+from perception.objects import ObjectDatabase
+from perception.refine import ModelSurface, model_surface, refine_pose
+from planning.episode.detection_stack import DetectionStack, database_and_config, load_detection_stack
+from planning.episode.single_object import run_single_object
+from planning.studies.report import mean_ci
+from planning.studies.simulation import make_single_rig
 
 
 @dataclass(frozen=True)
@@ -52,11 +61,9 @@ def orientation_tasks(cfg: OrientationConfig) -> list[Task]:
 
 
 @lru_cache(maxsize=2)
-def _context(objects, interest, quick, n_yaw, n_roll):
-    from dataclasses import replace
-
-    from perception.refine import model_surface
-    from planning.episode.detection_stack import database_and_config, load_detection_stack
+def _context(
+    objects: str | None, interest: str, quick: bool, n_yaw: int, n_roll: int
+) -> tuple[ObjectDatabase, DetectionStack, ModelSurface]:
 
     db, config = database_and_config(objects, interest, quick, n_roll)
     config = replace(config, n_yaw=n_yaw)
@@ -67,11 +74,6 @@ def _context(objects, interest, quick, n_yaw, n_roll):
 
 def orientation_worker(payload: dict) -> dict:
     """One true orientation, one repetition: NVP, then ICP; the error in degrees."""
-    from nvp.geometry import matrix_to_quaternion, quaternion_distance, rotation_from_euler
-    from nvp.scene import DEFAULT_INTEREST_XY, PlacedObject, Scene, Table, resting_pose
-    from perception.refine import refine_pose
-    from planning.episode.single_object import run_single_object
-    from planning.studies.simulation import make_single_rig
 
     db, stack, surface = _context(
         payload["objects"], payload["interest"], payload["quick"], payload["n_yaw"], payload["n_roll"]
@@ -130,7 +132,6 @@ def orientation_worker(payload: dict) -> dict:
 
 
 def summarize(records: list[dict], cfg: OrientationConfig) -> dict:
-    from planning.studies.report import mean_ci
 
     errs = [r["orientation_error_deg"] for r in records if r["orientation_error_deg"] is not None]
     hyp_errs = [r["hypothesis_error_deg"] for r in records if r["hypothesis_error_deg"] is not None]
@@ -143,16 +144,16 @@ def summarize(records: list[dict], cfg: OrientationConfig) -> dict:
         "mean_measurements": float(np.mean([r["measurements"] for r in records])),
         "mean_movement": float(np.mean([r["movement"] for r in records])),
         "icp_converged_percent": 100.0
-        * np.mean([bool(r["icp_converged"]) for r in records if r["icp_converged"] is not None] or [0]),
+        * np.mean([bool(r["icp_converged"]) for r in records if r["icp_converged"] is not None] or [False]),
     }
 
 
-def plot_orientation(records: list[dict], cfg: OrientationConfig, path) -> None:
+def plot_orientation(records: list[dict], cfg: OrientationConfig, path: Path) -> None:
     """Like the paper's Fig. 6: the error over the (yaw, roll) grid, and averaged over roll vs yaw."""
-    import matplotlib
+    import matplotlib  # heavy: only when a figure is made
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # after choosing the Agg backend
 
     n = int(round(360.0 / cfg.step_deg))
     E = np.full((n, n), np.nan)

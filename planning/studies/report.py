@@ -4,11 +4,14 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
+from planning.episode.detection_stack import DetectionStack
 
-def true_index(stack, true_class: str, yaw_index: int, roll_index: int = 0) -> int:
+
+def true_index(stack: DetectionStack, true_class: str, yaw_index: int, roll_index: int = 0) -> int:
     """Hypothesis index of a scene's truth (yaw bin ``yaw_index`` of ``true_class``, or H(c∅))."""
     hyps = stack.hypotheses
     if yaw_index < 0 or true_class not in hyps.interest:
@@ -29,7 +32,7 @@ def mean_ci(values: Sequence[float]) -> dict:
 def aggregate(records: Sequence[dict], labels: Sequence[str], methods: Sequence[str]) -> dict:
     """Per method: confusion (true × predicted, %), per-true-hypothesis means, overall figures."""
     m = len(labels)
-    out = {"hypotheses": list(labels), "methods": {}}
+    out: dict[str, Any] = {"hypotheses": list(labels), "methods": {}}
     for method in methods:
         rs = [r for r in records if r["method"] == method]
         if not rs:
@@ -124,10 +127,10 @@ def markdown_table(agg: dict, title: str, unit: str = "episodes") -> str:
 
 def plot_study(agg: dict, path: Path, title: str) -> None:
     """Overall total cost per method (95 % CI) and each method's confusion matrix."""
-    import matplotlib
+    import matplotlib  # heavy: only when a figure is made
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # after choosing the Agg backend
 
     methods = list(agg["methods"])
     n = len(methods)

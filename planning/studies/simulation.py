@@ -13,17 +13,24 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from functools import lru_cache
-from typing import TYPE_CHECKING
 
 import numpy as np
 
 from nvp.defaults import WORKING_RADIUS
+from nvp.scene import Scene
 from nvp.sweep import Task
-
-if TYPE_CHECKING:
-    from nvp.scene import Scene
-    from planning.episode.detection_stack import DetectionStack
-    from planning.motion.rig import Rig
+from perception.camera import DepthCamera
+from perception.objects import ObjectDatabase
+from planning.episode.detection_stack import DetectionStack, database_and_config, load_detection_stack
+from planning.episode.scenes import SimulationScene, simulation_scenes
+from planning.episode.single_object import run_single_object
+from planning.motion.arm_stack import build_arm_stack
+from planning.motion.camera_motion import RadiusConfig
+from planning.motion.rig import ArmRig, FreeCameraRig, Rig
+from planning.studies.report import true_index
+from robot.description import READY_Q
+from robot.kinematics import ArmKinematics
+from robot.sim_arm import SimulatedArm
 
 METHODS = ("static", "random", "gmi", "nvp")
 
@@ -56,12 +63,12 @@ def study_tasks(cfg: StudyConfig, n_scenes: int) -> list[Task]:
 
 
 @lru_cache(maxsize=2)
-def _context(objects: str | None, interest: str, quick: bool, seed: int, per_hyp: int, n_roll: int = 1):
+def _context(
+    objects: str | None, interest: str, quick: bool, seed: int, per_hyp: int, n_roll: int = 1
+) -> tuple[ObjectDatabase, DetectionStack, list[SimulationScene]]:
     """Per-process models and scenes (loaded from the cache the driver filled)."""
-    from planning.episode.detection_stack import database_and_config, load_detection_stack
 
     db, config = database_and_config(objects, interest, quick, n_roll)
-    from planning.episode.scenes import simulation_scenes
 
     stack = load_detection_stack(db, config, progress=False)
     stack.ensure_solved()
@@ -77,13 +84,6 @@ def make_single_rig(
     stack: DetectionStack, scene: Scene, rng: np.random.Generator, robot: bool, rho: float
 ) -> tuple[Rig, Callable[[], None]]:
     """A free camera or the simulated PR2 for one scene; returns (rig, closer)."""
-    from perception.camera import DepthCamera
-    from planning.motion.arm_stack import build_arm_stack
-    from planning.motion.camera_motion import RadiusConfig
-    from planning.motion.rig import ArmRig, FreeCameraRig
-    from robot.description import READY_Q
-    from robot.kinematics import ArmKinematics
-    from robot.sim_arm import SimulatedArm
 
     camera = DepthCamera(stack.config.perception.camera)
     if not robot:
@@ -102,8 +102,6 @@ def make_single_rig(
 
 def simulation_worker(payload: dict) -> dict:
     """Runs one (scene, repetition, method) of the simulation study."""
-    from planning.episode.single_object import run_single_object
-    from planning.studies.report import true_index
 
     db, stack, scenes = _context(
         payload["objects"], payload["interest"], payload["quick"], payload["seed"], payload["scenes_per_hypothesis"]

@@ -15,7 +15,15 @@ from functools import lru_cache
 import numpy as np
 
 from nvp.defaults import WORKING_RADIUS
+from nvp.scene import Scene
 from nvp.sweep import Task
+from perception.objects import ObjectDatabase
+from planning.episode.detection_stack import DetectionStack, database_and_config, load_detection_stack
+from planning.episode.episode import EpisodeConfig
+from planning.episode.run import SimulationSetup, simulate_episode
+from planning.episode.scenes import tabletop_scenes
+from planning.motion.camera_motion import RadiusConfig
+from planning.studies.report import aggregate
 
 
 @dataclass(frozen=True)
@@ -39,9 +47,9 @@ def tabletop_tasks(cfg: TabletopConfig) -> list[Task]:
 
 
 @lru_cache(maxsize=2)
-def _context(objects, interest, quick, seed, setups):
-    from planning.episode.detection_stack import database_and_config, load_detection_stack
-    from planning.episode.scenes import tabletop_scenes
+def _context(
+    objects: str | None, interest: str, quick: bool, seed: int, setups: int
+) -> tuple[ObjectDatabase, DetectionStack, list[Scene]]:
 
     db, config = database_and_config(objects, interest, quick)
     stack = load_detection_stack(db, config, progress=False)
@@ -51,9 +59,6 @@ def _context(objects, interest, quick, seed, setups):
 
 def tabletop_worker(payload: dict) -> dict:
     """One set-up, one repetition of the whole Algorithm 1."""
-    from planning.episode.episode import EpisodeConfig
-    from planning.episode.run import SimulationSetup, simulate_episode
-    from planning.motion.camera_motion import RadiusConfig
 
     db, stack, scenes = _context(
         payload["objects"], payload["interest"], payload["quick"], payload["seed"], payload["setups"]
@@ -86,10 +91,9 @@ def tabletop_worker(payload: dict) -> dict:
     }
 
 
-def aggregate_tabletop(records: list[dict], stack) -> dict:
+def aggregate_tabletop(records: list[dict], stack: DetectionStack) -> dict:
     """Table II: per true hypothesis over every object seen (objects with no truth match are
     listed apart), plus the objects of interest never seen."""
-    from planning.studies.report import aggregate
 
     per_object = []
     unmatched = 0
