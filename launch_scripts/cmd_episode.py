@@ -8,10 +8,15 @@ import sys
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+import numpy as np
+from tqdm import tqdm
+
 from nvp.defaults import WORKING_RADIUS
+from nvp.errors import InputError
+from nvp.paths import runs_dir
+from nvp.scene import Scene
 
 if TYPE_CHECKING:
-    from nvp.scene import Scene
     from perception.objects import ObjectDatabase
 
 POLICIES = ("static", "random", "gmi", "nvp")
@@ -62,8 +67,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
 
 
 def load_scene(spec: str, db: ObjectDatabase) -> Scene:
-    from nvp.errors import InputError
-    from nvp.scene import Scene
+    # deferred: the stack pulls in perception, robot and scipy, kept out of `nvp --help`
     from planning.episode.scenes import default_scene, simulation_scenes, tabletop_scenes
 
     if spec == "default":
@@ -90,7 +94,7 @@ def load_scene(spec: str, db: ObjectDatabase) -> Scene:
 
 def database_from_args(args: argparse.Namespace) -> ObjectDatabase:
     """The object database of ``--objects`` / ``--interest``, its errors naming the flags."""
-    from nvp.errors import InputError
+    # deferred: the stack pulls in perception, robot and scipy, kept out of `nvp --help`
     from planning.episode.detection_stack import open_database
 
     if args.objects is not None and not args.interest:
@@ -102,11 +106,8 @@ def database_from_args(args: argparse.Namespace) -> ObjectDatabase:
 
 
 def run(args: argparse.Namespace) -> int:
-    import numpy as np
-    from tqdm import tqdm
 
-    from nvp.errors import InputError
-    from nvp.paths import runs_dir
+    # deferred: the stack pulls in perception, robot and scipy, kept out of `nvp --help`
     from planning.episode.detection_stack import detection_config, load_detection_stack
     from planning.episode.episode import EpisodeConfig
     from planning.episode.run import SimulationSetup, new_run_dir, simulate_episode, write_run
