@@ -93,7 +93,9 @@ def run(args: argparse.Namespace) -> int:
         interrupted = True
     finally:
         if node is not None:
-            node.destroy_node()
+            # The process exits right after (main's os._exit), so the pybullet world is left to the
+            # OS: pybullet's disconnect segfaulted now and then after a Ctrl-C (1 run in ~40).
+            node.destroy_node(close_arm=False)
         rclpy.try_shutdown()
     return 130 if interrupted else 0
 

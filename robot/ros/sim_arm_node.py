@@ -263,6 +263,9 @@ class SimArmNode(Node):
         self.counts["captures"] += 1
         self._last_capture = time.monotonic()
 
-    def destroy_node(self) -> None:
-        self.arm.close()
+    def destroy_node(self, close_arm: bool = True) -> None:
+        """Destroys the node and, unless ``close_arm`` is False (the process is about to exit and
+        leaves the pybullet world to the OS), closes the simulated arm."""
         super().destroy_node()
+        if close_arm:
+            self.arm.close()
