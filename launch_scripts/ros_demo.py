@@ -21,6 +21,8 @@ from pathlib import Path
 from types import FrameType
 
 from launch_scripts.ros_env import add_ros_arguments, configure_environment, forward_arguments
+from nvp.errors import NvpError
+from robot.ros import require_ros
 
 HELP = "the simulated PR2 and the planner as two ROS 2 processes (localhost-only discovery)"
 GRACE_S = 5.0
@@ -63,8 +65,6 @@ def _interrupt(signum: int, frame: FrameType | None) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from robot.ros import require_ros
-
     require_ros()
     env = dict(os.environ)
     configure_environment(args, env)
@@ -129,8 +129,6 @@ def run(args: argparse.Namespace) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from nvp.errors import NvpError
-
     parser = argparse.ArgumentParser(prog="ros_demo", description=__doc__)
     add_arguments(parser)
     args = parser.parse_args(argv)

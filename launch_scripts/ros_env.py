@@ -17,6 +17,8 @@ from collections.abc import MutableMapping
 from types import FrameType
 from typing import TYPE_CHECKING
 
+from nvp.errors import InputError
+
 if TYPE_CHECKING:  # rclpy is the ros extra: imported only where a node runs
     from rclpy.node import Node
 
@@ -50,7 +52,6 @@ def add_ros_arguments(p: argparse.ArgumentParser) -> None:
 
 def configure_environment(args: argparse.Namespace, env: MutableMapping[str, str] | None = None) -> dict[str, str]:
     """Sets the ROS discovery variables in ``env`` (default ``os.environ``) and returns them."""
-    from nvp.errors import InputError
 
     env = os.environ if env is None else env
     if args.domain_id is not None:
@@ -64,7 +65,6 @@ def configure_environment(args: argparse.Namespace, env: MutableMapping[str, str
 
 def ros_arguments(args: argparse.Namespace) -> list[str]:
     """The rclpy command-line arguments (``--ros-args -p ...``) for the -p options."""
-    from nvp.errors import InputError
 
     out: list[str] = []
     for item in args.param:
@@ -112,7 +112,7 @@ def spin(node: Node, interrupts: threading.Event | None = None) -> bool:
         node: The node.
         interrupts: From :func:`note_interrupts`: an error raised after a Ctrl-C counts as the interrupt.
     """
-    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor  # the ros extra, at run time
 
     executor = SingleThreadedExecutor(context=node.context)
     executor.add_node(node)

@@ -13,12 +13,17 @@ the whole interface) and ``episode`` (the episode loop, Algorithm 1, via
 from __future__ import annotations
 
 import argparse
+import functools
+import json
 import sys
 from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from launch_scripts.ros_env import add_ros_arguments, configure_environment, note_interrupts, ros_arguments
+from nvp.errors import NvpError
+from nvp.io import atomic_write_json, to_jsonable
+from robot.ros import require_ros
 
 if TYPE_CHECKING:
     from robot.arm_interface import ArmInterface
@@ -44,8 +49,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def episode_runner(args: argparse.Namespace) -> Callable[[ArmInterface, Any], dict[str, Any]]:
     """The episode loop's runner ``(arm, reporter) -> result`` (``planning.episode.run.ros_runner``)."""
-    import functools
-
+    # heavy: the episode stack (perception, robot, scipy) loads only for the episode runner
     from planning.episode.run import ros_runner
 
     return functools.partial(
@@ -55,14 +59,10 @@ def episode_runner(args: argparse.Namespace) -> Callable[[ArmInterface, Any], di
 
 def run(args: argparse.Namespace) -> int:
     interrupts = note_interrupts()
-    from robot.ros import require_ros
-
     require_ros()
-    import json
-
+    # the ros extra: rclpy and the node load only when the planner runs, after note_interrupts()
     import rclpy
 
-    from nvp.io import atomic_write_json, to_jsonable
     from robot.ros.planner_node import PlannerNode, probe_runner
 
     runner = probe_runner if args.runner == "probe" else episode_runner(args)
@@ -101,8 +101,6 @@ def run(args: argparse.Namespace) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from nvp.errors import NvpError
-
     parser = argparse.ArgumentParser(
         prog="ros_planner", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )

@@ -14,6 +14,9 @@ from pathlib import Path
 from typing import Any
 
 from launch_scripts.ros_env import add_ros_arguments, configure_environment, note_interrupts, ros_arguments, spin
+from nvp.errors import InputError, NvpError
+from nvp.io import atomic_write_json
+from robot.ros import require_ros
 
 HELP = "the simulated PR2 arm + wrist depth camera behind the ROS 2 topics"
 
@@ -43,15 +46,11 @@ def run(args: argparse.Namespace) -> int:
     """Builds the simulated arm (the perception layer's depth camera and object database plugged
     into :class:`robot.sim_arm.SimulatedArm`) and spins its node; 130 if interrupted."""
     interrupts = note_interrupts()
-    from robot.ros import require_ros
-
     require_ros()
     # heavy: rclpy, the node, pybullet and the perception layer load only when the sim runs
     import numpy as np
     import rclpy
 
-    from nvp.errors import InputError
-    from nvp.io import atomic_write_json
     from nvp.scene import Scene
     from perception.camera import CameraConfig, DepthCamera
     from perception.objects import ObjectDatabase
@@ -101,8 +100,6 @@ def run(args: argparse.Namespace) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from nvp.errors import NvpError
-
     parser = argparse.ArgumentParser(prog="ros_sim_arm", description=__doc__)
     add_arguments(parser)
     args = parser.parse_args(argv)

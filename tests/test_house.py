@@ -29,9 +29,9 @@ def function_local_imports(path: Path) -> list[tuple[int, str, bool]]:
             module = (sub.module or "") if isinstance(sub, ast.ImportFrom) else sub.names[0].name
             k = sub.lineno - 1
             reason = "#" in lines[k]
-            # a comment above the contiguous block of imports this one belongs to
+            # a comment above the block of imports (groups split by blank lines) this one belongs to
             j = k - 1
-            while j >= 0 and lines[j].strip().startswith(("import ", "from ")):
+            while j >= 0 and (lines[j].strip().startswith(("import ", "from ")) or not lines[j].strip()):
                 reason = reason or "#" in lines[j]
                 j -= 1
             reason = reason or (j >= 0 and lines[j].strip().startswith("#"))
@@ -50,13 +50,18 @@ def test_the_scanner_finds_local_imports_and_their_reasons(tmp_path):
         "def f():\n    import json\n    return json\n\n"
         "def g():\n    # heavy: only for figures\n    import matplotlib\n    import numpy\n"
         "    return matplotlib, numpy\n\n"
-        "def h():\n    from pathlib import Path  # cheap, but kept here for a reason\n    return Path\n"
+        "def h():\n    from pathlib import Path  # cheap, but kept here for a reason\n    return Path\n\n"
+        "def k():\n    # heavy: groups of imports below one comment\n    import numpy\n\n    from nvp import errors\n"
+        "    x = 1\n    import json\n    return numpy, errors, json, x\n"
     )
     assert function_local_imports(src) == [
         (4, "json", False),
         (9, "matplotlib", True),
         (10, "numpy", True),
         (14, "pathlib", True),
+        (19, "numpy", True),
+        (21, "nvp", True),
+        (23, "json", False),
     ]
 
 

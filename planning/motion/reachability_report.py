@@ -50,7 +50,7 @@ def plot_viewsphere(rows: Sequence[ViewpointReach], radii: Sequence[float], path
     import matplotlib  # heavy: only when a figure is made
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # after choosing the Agg backend
 
     n = len(radii)
     fig, axes = plt.subplots(1, n, subplot_kw={"projection": "polar"}, figsize=(3.2 * n, 3.6))
@@ -80,7 +80,7 @@ def plot_heatmap(grid_xy: np.ndarray, values: np.ndarray, table: Table, path: Pa
     import matplotlib  # heavy: only when a figure is made
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # after choosing the Agg backend
 
     xs, ys = np.unique(grid_xy[:, 0]), np.unique(grid_xy[:, 1])
     V = np.full((len(ys), len(xs)), np.nan)
