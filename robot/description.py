@@ -38,6 +38,7 @@ ARM_JOINTS = (
 # the default object of interest's position (0.55, -0.30, 0.72), looking down at the table
 # (found with CameraIK for the topmost planning viewpoint; the episodes' start pose).
 READY_Q = np.array([-0.99, -0.48, -1.36, -1.33, -1.03, -1.74, 2.54])
+READY_Q.setflags(write=False)  # a constant: copy it to change it
 CAMERA_FRAME = "wrist_camera_optical_frame"
 CAMERA_LINK = "wrist_camera_link"
 TORSO_RANGE = (0.0, 0.31)

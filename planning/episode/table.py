@@ -35,6 +35,7 @@ from planning.motion.rig import Rig
 from robot.arm_interface import Capture
 
 EXPLORE_DIRECTIONS = np.array([[-0.5, 0.0, 0.866], [0.0, 0.0, 1.0], [-0.64, -0.35, 0.68], [-0.64, 0.35, 0.68]])
+EXPLORE_DIRECTIONS.setflags(write=False)
 GIVE_UP_RADIUS = 0.15  # m: an unreachable exploration target marks the table around it explored
 
 
