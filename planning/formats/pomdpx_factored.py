@@ -1,0 +1,353 @@
+"""Reading POMDPX files, factored ones included, into the :class:`Momdp`.
+
+The state variables marked ``fullyObs="true"`` together make the observed state x (their joint
+value, the first declared variable slowest), the others the hidden state y; the observation
+variables together make z (same order). A file without a fully observed variable has one
+observed state ``s``; a file without an observation variable has one observation ``none``.
+Conditional tables multiply (a dynamic Bayesian network over one step); several reward
+variables add up.
+
+What the MOMDP needs, and is checked here: each fully observed variable's next value is a
+function of the action and the fully observed variables (one 1.0 per row, no hidden parent);
+the hidden variables' initial belief is independent of the observed ones. Where the hidden
+transition or the observation of an action depends on the observed state, the action is split
+into one MOMDP action per group of observed states that share them (``check_1@<x>``; the name
+before ``@`` is the file's action), each available only there. An observed value that every
+action leaves unchanged at reward 0 is absorbing and becomes the solver's terminal state.
+"""
+
+from __future__ import annotations
+
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass
+
+import numpy as np
+
+from nvp.errors import ModelFileError
+from nvp.typing import FloatArray, IntArray
+from planning.formats.pomdpx_tables import Table, check_distribution, parse_table
+from planning.model.pomdp import TERMINAL, Momdp
+
+MAX_DENSE = 20_000_000  # entries of the dense (A, X, Y, Y) table this reader builds
+
+
+@dataclass(frozen=True)
+class _StateVar:
+    prev: str
+    curr: str
+    values: list[str]
+    observed: bool
+
+
+def _values(elem: ET.Element, path: str) -> list[str]:
+    enum = elem.find("ValueEnum")
+    if enum is not None and enum.text and enum.text.split():
+        return enum.text.split()
+    num = elem.find("NumValues")
+    if num is not None and num.text and num.text.strip().isdigit() and int(num.text) > 0:
+        return [f"s{i}" for i in range(int(num.text))]
+    raise ModelFileError(f"variable {elem.attrib} needs a <ValueEnum> or a positive <NumValues>", path)
+
+
+def _joint_names(per_var: list[list[str]], single: str) -> tuple[str, ...]:
+    if not per_var:
+        return (single,)
+    if len(per_var) == 1:
+        return tuple(per_var[0])
+    grids = np.meshgrid(*[np.arange(len(v)) for v in per_var], indexing="ij")
+    flat = [g.ravel() for g in grids]
+    return tuple(",".join(v[int(f[i])] for v, f in zip(per_var, flat)) for i in range(flat[0].size))
+
+
+class _Model:
+    """The file's variables and the gathering of tables into (A, X, …) arrays."""
+
+    def __init__(self, root: ET.Element, path: str) -> None:
+        self.path = path
+        var = root.find("Variable")
+        if var is None:
+            raise ModelFileError("missing <Variable>", path)
+        self.svars: list[_StateVar] = []
+        for s in var.findall("StateVar"):
+            if "vnamePrev" not in s.attrib or "vnameCurr" not in s.attrib:
+                raise ModelFileError(f"<StateVar {s.attrib}> needs vnamePrev and vnameCurr", path)
+            obs = s.attrib.get("fullyObs", "false").lower() == "true"
+            self.svars.append(_StateVar(s.attrib["vnamePrev"], s.attrib["vnameCurr"], _values(s, path), obs))
+        if not self.svars:
+            raise ModelFileError("<Variable> declares no <StateVar>", path)
+        acts = var.findall("ActionVar")
+        if len(acts) != 1 or "vname" not in acts[0].attrib:
+            raise ModelFileError(
+                "need exactly one <ActionVar vname=...> (several action variables are not supported)", path
+            )
+        self.av = acts[0].attrib["vname"]
+        self.acts = _values(acts[0], path)
+        self.ovars: list[tuple[str, list[str]]] = []
+        for o in var.findall("ObsVar"):
+            if "vname" not in o.attrib:
+                raise ModelFileError("<ObsVar> needs vname", path)
+            self.ovars.append((o.attrib["vname"], _values(o, path)))
+        self.rvars = [r.attrib.get("vname", "") for r in var.findall("RewardVar")]
+        self.names: dict[str, list[str]] = {self.av: self.acts}
+        for sv in self.svars:
+            self.names[sv.prev] = self.names[sv.curr] = sv.values
+        for name, vals in self.ovars:
+            self.names[name] = vals
+        if len(self.names) != 1 + 2 * len(self.svars) + len(self.ovars):
+            raise ModelFileError("variable names must be distinct", path)
+        self.xvars = [s for s in self.svars if s.observed]
+        self.yvars = [s for s in self.svars if not s.observed]
+        self.xprev, self.xcurr = [s.prev for s in self.xvars], [s.curr for s in self.xvars]
+        self.yprev, self.ycurr = [s.prev for s in self.yvars], [s.curr for s in self.yvars]
+        self.xshape = tuple(len(s.values) for s in self.xvars)
+        self.yshape = tuple(len(s.values) for s in self.yvars)
+        self.nx, self.ny, self.na = int(np.prod(self.xshape)), int(np.prod(self.yshape)), len(self.acts)
+        ravel = np.unravel_index(np.arange(self.nx), self.xshape) if self.xvars else ()
+        self.x_vals: list[IntArray] = [np.asarray(v, np.int64) for v in ravel]
+        self.xc_vals: list[IntArray] = []  # per observed variable, (A, X) its next value
+
+    def gather(self, table: Table, rest: list[str], allowed: set[str], section: str) -> FloatArray:
+        """The table as an (A, X, *rest) array: observed parents read at x (prev) and at x' (curr)."""
+        for d in table.dims:
+            if d not in allowed:
+                raise ModelFileError(
+                    f"{section}: the table of {table.what} depends on {d}, which the MOMDP does not allow there",
+                    self.path,
+                )
+        xcurr = [(k, d) for k, d in enumerate(self.xcurr) if d not in rest]
+        want = [self.av] + self.xprev + [d for _, d in xcurr] + rest
+        perm = [table.dims.index(d) for d in want if d in table.dims]
+        g = np.transpose(table.values, perm).reshape([len(self.names[d]) if d in table.dims else 1 for d in want])
+        zero = np.zeros((1, 1), np.int64)
+        idx: list[IntArray] = [np.arange(self.na)[:, None] if self.av in table.dims else zero]
+        idx += [self.x_vals[k][None, :] if d in table.dims else zero for k, d in enumerate(self.xprev)]
+        idx += [self.xc_vals[k] if d in table.dims else zero for k, d in xcurr]
+        out = g[tuple(idx)]
+        shape = (self.na, self.nx) + tuple(len(self.names[d]) for d in rest)
+        return np.broadcast_to(out, shape)
+
+
+def _tables(root: ET.Element, m: _Model, section: str, tag: str = "CondProb") -> list[Table]:
+    sec = root.find(section)
+    if sec is None and section == "StateTransitionFunction":
+        raise ModelFileError(
+            f"missing <{section}>: it needs one <CondProb> per state variable, whose <Var> names one hidden or "
+            f"fully observed variable ({' '.join(s.curr for s in m.svars)})",
+            m.path,
+        )
+    if sec is None:
+        raise ModelFileError(f"missing <{section}>", m.path)
+    if tag == "Func":
+        for rv in sec.findall("Func"):
+            name = (rv.findtext("Var") or "").strip()
+            if name not in m.rvars:
+                raise ModelFileError(f"{section}: reward function of undeclared variable {name!r}", m.path)
+        return [parse_table(f, section, m.names, m.path, "ValueTable", own_is_value=True) for f in sec.findall("Func")]
+    tables = [parse_table(cp, section, m.names, m.path) for cp in sec.findall("CondProb")]
+    for t in tables:
+        check_distribution(t, section, m.names, m.path)
+    return tables
+
+
+def _by_var(tables: list[Table], wanted: list[str], section: str, path: str) -> dict[str, Table]:
+    out: dict[str, Table] = {}
+    for t in tables:
+        own = t.dims[len(t.dims) - t.n_own :]
+        if len(own) != 1 or own[0] not in wanted:
+            raise ModelFileError(f"{section}: a table of {t.what!r}; expected one of {' '.join(wanted)}", path)
+        if own[0] in out:
+            raise ModelFileError(f"{section}: two tables of {own[0]}", path)
+        out[own[0]] = t
+    for w in wanted:
+        if w not in out:
+            raise ModelFileError(f"{section}: no table of {w}", path)
+    return out
+
+
+def _product(parts: list[FloatArray], lead: tuple[int, int], axes: int) -> FloatArray:
+    """Multiplies (A, X, …) factors, each contributing the listed trailing axes, into one array."""
+    out: FloatArray = np.ones(lead + (1,) * axes)
+    for p in parts:
+        out = out * p
+    return out
+
+
+def read_factored(root: ET.Element, path: str, discount: float) -> Momdp:
+    """The MOMDP of a parsed POMDPX document (see the module doc)."""
+    m = _Model(root, path)
+    na, nx, ny = m.na, m.nx, m.ny
+    if na * nx * ny * ny > MAX_DENSE:
+        raise ModelFileError(
+            f"{na} actions × {nx} observed × {ny}² hidden states is too large for this reader's dense tables", path
+        )
+    trans = _by_var(
+        _tables(root, m, "StateTransitionFunction"), [s.curr for s in m.svars], "StateTransitionFunction", path
+    )
+    # Observed successor x' = f(a, x).
+    nxt_vals = []
+    for sv in m.xvars:
+        p = m.gather(trans[sv.curr], [sv.curr], {m.av, *m.xprev, sv.curr}, "StateTransitionFunction")
+        if np.any(p.max(axis=2) < 1.0 - 1e-9):
+            a, x = (int(i) for i in np.argwhere(p.max(axis=2) < 1.0 - 1e-9)[0])
+            state = ", ".join(f"{q}={v.values[int(m.x_vals[j][x])]}" for j, (q, v) in enumerate(zip(m.xprev, m.xvars)))
+            raise ModelFileError(
+                f"StateTransitionFunction: fully observed variable {sv.curr} does not move deterministically "
+                f"under {m.av}={m.acts[a]}, {state}; the MOMDP needs each fully observed variable's next value "
+                "to be one value (probability 1) given the action and the fully observed variables",
+                path,
+            )
+        nxt_vals.append(np.asarray(p.argmax(axis=2), np.int64))
+    m.xc_vals = nxt_vals
+    nxt = np.ravel_multi_index(tuple(nxt_vals), m.xshape) if m.xvars else np.zeros((na, nx), np.int64)
+    # Hidden transition (A, X, Y, Y').
+    hid = set(m.yprev) | {m.av, *m.xprev, *m.xcurr}
+    parts = []
+    for k, sv in enumerate(m.yvars):
+        g = m.gather(trans[sv.curr], m.yprev + [sv.curr], hid | {sv.curr}, "StateTransitionFunction")
+        shape = g.shape[: 2 + len(m.yvars)] + tuple(len(v.values) if j == k else 1 for j, v in enumerate(m.yvars))
+        parts.append(g.reshape(shape))
+    ty = np.broadcast_to(_product(parts, (na, nx), 2 * len(m.yvars)), (na, nx) + m.yshape * 2).reshape(na, nx, ny, ny)
+    # Observation (A, X, Y', Z), observed parents read at x and x'.
+    if m.ovars:
+        obs_t = _by_var(_tables(root, m, "ObsFunction"), [o for o, _ in m.ovars], "ObsFunction", path)
+        parts = []
+        allowed = {m.av, *m.xprev, *m.xcurr, *m.ycurr}
+        for k, (o, vals) in enumerate(m.ovars):
+            g = m.gather(obs_t[o], m.ycurr + [o], allowed | {o}, "ObsFunction")
+            shape = g.shape[: 2 + len(m.yvars)] + tuple(len(vals) if j == k else 1 for j in range(len(m.ovars)))
+            parts.append(g.reshape(shape))
+        zshape = tuple(len(v) for _, v in m.ovars)
+        full = (na, nx) + m.yshape + zshape
+        obs = np.broadcast_to(_product(parts, (na, nx), len(m.yvars) + len(m.ovars)), full)
+        obs = obs.reshape(na, nx, ny, int(np.prod(zshape)))
+        z_names = _joint_names([v for _, v in m.ovars], "none")
+    else:
+        obs, z_names = np.ones((na, nx, ny, 1)), ("none",)
+    # Rewards R[a, x, y] = Σ_y' T(y' | a, x, y) r(a, x, x', y, y').
+    reward = np.zeros((na, nx, ny))
+    allowed = {m.av, *m.xprev, *m.xcurr, *m.yprev, *m.ycurr}
+    for t in _tables(root, m, "RewardFunction", "Func"):
+        g = m.gather(t, m.yprev + m.ycurr, allowed, "RewardFunction")
+        if any(d in t.dims for d in m.ycurr):
+            r_next = np.broadcast_to(g, (na, nx) + m.yshape * 2).reshape(na, nx, ny, ny)
+            reward += (ty * r_next).sum(axis=3)
+        else:
+            reward += np.broadcast_to(g[(Ellipsis,) + (0,) * len(m.ycurr)], (na, nx) + m.yshape).reshape(na, nx, ny)
+    init_x, init_y = _initial(root, m)
+    return _to_momdp(m, discount, nxt, ty, obs, reward, init_x, init_y, z_names)
+
+
+def _initial(root: ET.Element, m: _Model) -> tuple[FloatArray, FloatArray]:
+    """(X,) and (Y,) initial distributions; the joint must be their product."""
+    sec = root.find("InitialStateBelief")
+    if sec is None:
+        raise ModelFileError("missing <InitialStateBelief>", m.path)
+    prev = m.xprev + m.yprev
+    rename = {s.curr: s.prev for s in m.svars}
+    joint: FloatArray = np.ones((1,) * len(prev))
+    seen: list[str] = []
+    for cp in sec.findall("CondProb"):
+        for tag in ("Var", "Parent"):
+            e = cp.find(tag)
+            if e is not None and e.text:
+                e.text = " ".join(rename.get(t, t) for t in e.text.split())
+        t = parse_table(cp, "InitialStateBelief", m.names, m.path)
+        check_distribution(t, "InitialStateBelief", m.names, m.path)
+        for d in t.dims:
+            if d not in prev:
+                raise ModelFileError(f"InitialStateBelief: the table of {t.what} depends on {d}", m.path)
+        own = list(t.dims[len(t.dims) - t.n_own :])
+        if any(d in seen for d in own):
+            raise ModelFileError(f"InitialStateBelief: two tables of {' '.join(own)}", m.path)
+        seen += own
+        perm = [t.dims.index(d) for d in prev if d in t.dims]
+        joint = joint * np.transpose(t.values, perm).reshape([len(m.names[d]) if d in t.dims else 1 for d in prev])
+    for d in prev:
+        if d not in seen:
+            raise ModelFileError(f"InitialStateBelief: no table of {d}", m.path)
+    joint = np.broadcast_to(joint, m.xshape + m.yshape).reshape(m.nx, m.ny)
+    px, py = joint.sum(axis=1), joint.sum(axis=0)
+    if not np.allclose(joint, np.outer(px, py), atol=1e-9):
+        raise ModelFileError(
+            "InitialStateBelief: the hidden variables' initial belief depends on the fully observed ones; "
+            "the MOMDP needs them independent (one belief over y for every initial x)",
+            m.path,
+        )
+    return px, py
+
+
+def _to_momdp(
+    m: _Model,
+    discount: float,
+    nxt: IntArray,
+    ty: FloatArray,
+    obs: FloatArray,
+    reward: FloatArray,
+    init_x: FloatArray,
+    init_y: FloatArray,
+    z_names: tuple[str, ...],
+) -> Momdp:
+    na, nx, ny, nz = m.na, m.nx, m.ny, obs.shape[3]
+    x_names = _joint_names([v.values for v in m.xvars], "s")
+    absorbing = {x for x in range(nx) if np.all(nxt[:, x] == x) and np.allclose(reward[:, x, :], 0.0)}
+    if len(absorbing) == nx:
+        absorbing = set()
+    keep = [x for x in range(nx) if x not in absorbing]
+    remap = {x: i for i, x in enumerate(keep)}
+    eye, flat = np.eye(ny), np.full((ny, nz), 1.0 / nz)
+    cols: list[tuple[int, list[int], FloatArray, FloatArray, str]] = []  # (file action, members, T, O, name)
+    for a in range(na):
+        groups: list[tuple[list[int], FloatArray, FloatArray]] = []
+        ends = []
+        for x in keep:
+            if int(nxt[a, x]) in absorbing:
+                ends.append(x)
+                continue
+            for members, t, o in groups:
+                if np.allclose(ty[a, x], t, atol=1e-12) and np.allclose(obs[a, x], o, atol=1e-12):
+                    members.append(x)
+                    break
+            else:
+                groups.append(([x], ty[a, x], obs[a, x]))
+        if not groups:
+            groups = [([], eye, flat)]
+        groups[0][0].extend(ends)
+        for members, t, o in groups:
+            members.sort()
+            if len(groups) == 1:
+                name = m.acts[a]
+            else:
+                first = x_names[members[0]]
+                name = f"{m.acts[a]}@{first}" + (f"+{len(members) - 1}" if len(members) > 1 else "")
+            cols.append((a, members, t, o, name))
+    n_cols = len(cols)
+    avail = np.zeros((len(keep), n_cols), bool)
+    next_x = np.full((len(keep), n_cols), TERMINAL, np.int64)
+    r = np.zeros((len(keep), n_cols, ny))
+    for c, (a, members, _, _, _) in enumerate(cols):
+        for x in members:
+            i = remap[x]
+            avail[i, c] = True
+            next_x[i, c] = remap.get(int(nxt[a, x]), TERMINAL)
+            r[i, c] = reward[a, x]
+    ix = init_x[keep]
+    if ix.sum() <= 0:
+        raise ModelFileError("the initial belief puts no mass on a non-terminal observed state", m.path)
+    try:
+        return Momdp(
+            r,
+            avail,
+            next_x,
+            np.array([c[3] for c in cols]),
+            np.array([c[2] for c in cols]),
+            discount,
+            ix / ix.sum(),
+            init_y,
+            tuple(x_names[i] for i in keep),
+            _joint_names([v.values for v in m.yvars], "s"),
+            tuple(c[4] for c in cols),
+            z_names,
+            1.0,
+        )
+    except Exception as exc:  # ConfigError from the model's own checks
+        raise ModelFileError(f"inconsistent model: {exc}", m.path) from exc
