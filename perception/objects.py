@@ -10,8 +10,8 @@ Interface used by the other layers::
 
 Model frame: the origin is the model's surface centroid (area-weighted), axes as the file
 gives them (z up). An unknown name raises :class:`~nvp.errors.InputError` listing the known
-ones; an unreadable file, a mesh without triangles or an absurd size raises an InputError
-naming the file.
+ones; an unreadable file, a mesh without triangles, a size outside 0.01–3 m or a folder that
+mixes units raises an InputError naming the file (see :mod:`perception.mesh_loading`).
 """
 
 from __future__ import annotations
@@ -21,18 +21,13 @@ import json
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
 from nvp.errors import InputError
+from perception.mesh_loading import LoadOptions, MeshReport, load_directory, load_mesh_file
 
 DATA_DIR = Path(__file__).resolve().parent / "data"
-MESH_SUFFIXES = (".ply", ".obj", ".stl", ".dae")
-# A model whose largest extent is outside this range (metres) is refused: it is most likely
-# in millimetres (too big) or not a table-top object.
-MIN_EXTENT_M = 0.01
-MAX_EXTENT_M = 1.0
 
 
 def surface_centroid(vertices: np.ndarray, triangles: np.ndarray) -> np.ndarray:
@@ -44,49 +39,6 @@ def surface_centroid(vertices: np.ndarray, triangles: np.ndarray) -> np.ndarray:
     return (tri.mean(axis=1) * area[:, None]).sum(axis=0) / area.sum()
 
 
-def _read_mesh(path: Path) -> tuple[np.ndarray, np.ndarray]:
-    """Reads a mesh file into (V, 3) float64, (T, 3) int64, raising InputError naming the file."""
-    suffix = path.suffix.lower()
-    v: np.ndarray | None = None
-    t: np.ndarray | None = None
-    errors = []
-    if suffix in (".ply", ".obj", ".stl"):
-        try:
-            import open3d as o3d  # heavy (seconds to import): only when a mesh file is read
-
-            # str: Open3D 0.18 takes only str (its ≥ 0.19 stubs ask for a PathLike)
-            name: Any = str(path)
-            m = o3d.io.read_triangle_mesh(name, enable_post_processing=False, print_progress=False)
-            v, t = np.asarray(m.vertices, dtype=float), np.asarray(m.triangles, dtype=np.int64)
-        except Exception as exc:  # Open3D raises RuntimeError on some files
-            errors.append(f"open3d: {exc}")
-    if (v is None or t is None or len(t) == 0) and suffix in (".dae", ".obj", ".stl", ".ply"):
-        try:  # assimp (shipped with coal, the collision library pinocchio uses) reads COLLADA
-            import coal  # heavy, and only for the files Open3D cannot read (COLLADA)
-
-            model = coal.MeshLoader().load(str(path), np.ones(3))
-            v = np.asarray(model.vertices(), dtype=float).reshape(-1, 3)
-            tris = (model.tri_indices(i) for i in range(model.num_tris))
-            t = np.array([[tr[0], tr[1], tr[2]] for tr in tris], dtype=np.int64).reshape(-1, 3)
-        except Exception as exc:
-            errors.append(f"assimp: {exc}")
-    if v is None or t is None:
-        raise InputError(f"cannot read mesh file {path}: {'; '.join(errors) or 'unsupported format'}")
-    if len(t) == 0:
-        raise InputError(f"mesh file {path} has no triangles (a point cloud or an empty file?); give a triangle mesh")
-    if not np.all(np.isfinite(v)):
-        raise InputError(f"mesh file {path} has NaN or infinite vertex coordinates")
-    if t.min() < 0 or t.max() >= len(v):
-        raise InputError(f"mesh file {path} has triangles referencing missing vertices")
-    extent = float((v.max(axis=0) - v.min(axis=0)).max())
-    if not MIN_EXTENT_M <= extent <= MAX_EXTENT_M:
-        raise InputError(
-            f"mesh file {path} is {extent:.4g} units across; models must be in metres "
-            f"and between {MIN_EXTENT_M} and {MAX_EXTENT_M} m (rescale the file)"
-        )
-    return v, t
-
-
 @dataclass(frozen=True)
 class ObjectDatabase:
     """The database D of object models with the objects of interest I listed first.
@@ -95,12 +47,15 @@ class ObjectDatabase:
         names: D, model names; ``names[:len(interest)] == interest``.
         interest: I, the objects of interest.
         source: Where the models came from (a directory), for messages.
+        reports: What loading did to each model's mesh ({name: report}; empty for meshes
+            given in memory).
     """
 
     names: tuple[str, ...]
     interest: tuple[str, ...]
     _meshes: dict[str, tuple[np.ndarray, np.ndarray]] = field(repr=False, compare=False)
     source: str = "default"
+    reports: dict[str, MeshReport] = field(default_factory=dict, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         if tuple(self.names[: len(self.interest)]) != tuple(self.interest):
@@ -108,7 +63,10 @@ class ObjectDatabase:
 
     @staticmethod
     def from_meshes(
-        meshes: dict[str, tuple[np.ndarray, np.ndarray]], interest: Sequence[str], source: str = "memory"
+        meshes: dict[str, tuple[np.ndarray, np.ndarray]],
+        interest: Sequence[str],
+        source: str = "memory",
+        reports: dict[str, MeshReport] | None = None,
     ) -> ObjectDatabase:
         """Builds a database from {name: (V, T)}; vertices are re-centred on the surface centroid.
 
@@ -135,47 +93,59 @@ class ObjectDatabase:
             v.setflags(write=False)
             t.setflags(write=False)
             ordered[name] = (v, t)
-        return ObjectDatabase(tuple(ordered), interest, ordered, source)
+        kept = {n: (reports or {})[n] for n in ordered if n in (reports or {})}
+        return ObjectDatabase(tuple(ordered), interest, ordered, source, kept)
 
     @staticmethod
-    def from_directory(path: str | Path, interest: Sequence[str] | str) -> ObjectDatabase:
-        """Loads every .ply/.obj/.stl/.dae mesh of a directory (name = file stem, units metres).
+    def from_directory(
+        path: str | Path,
+        interest: Sequence[str] | str,
+        units: str = "m",
+        components: str = "main",
+        triangle_budget: int = 50_000,
+    ) -> ObjectDatabase:
+        """Loads every mesh of a directory (name = file stem, or as objects.toml says), cleaned.
+
+        See :mod:`perception.mesh_loading` for the formats, the hygiene and objects.toml;
+        :attr:`reports` says what was done to each mesh.
 
         Args:
             path: The directory.
             interest: Names of the objects of interest (a sequence or "a,b").
+            units: The files' unit, "m", "cm" or "mm" (objects.toml's per-model scale overrides).
+            components: Connected parts kept: "main" (drop loose parts under 2 % of the
+                surface), "largest" or "all".
+            triangle_budget: Meshes with more triangles are decimated to this many.
 
         Raises:
-            InputError: A missing directory, an unreadable or absurd mesh (naming the file),
-                duplicate names or an unknown object of interest.
+            InputError: A missing directory, unreadable or triangle-less meshes, sizes outside
+                0.01–3 m or mixed units (one line each, naming the file), clashing names, a bad
+                objects.toml or an unknown object of interest.
         """
-        path = Path(path)
-        if not path.is_dir():
-            raise InputError(f"object directory {path} does not exist")
         if isinstance(interest, str):
             interest = [s.strip() for s in interest.split(",") if s.strip()]
-        meshes: dict[str, tuple[np.ndarray, np.ndarray]] = {}
-        for f in sorted(path.iterdir()):
-            if f.suffix.lower() not in MESH_SUFFIXES or not f.is_file():
-                continue
-            if f.stem in meshes:
-                raise InputError(f"two mesh files are named '{f.stem}' in {path}; names must be unique")
-            meshes[f.stem] = _read_mesh(f)
-        if not meshes:
-            raise InputError(f"no mesh files ({', '.join(MESH_SUFFIXES)}) in {path}")
-        return ObjectDatabase.from_meshes(meshes, interest, str(path))
+        options = LoadOptions(units=units, components=components, triangle_budget=triangle_budget)
+        meshes, reports = load_directory(path, options)
+        return ObjectDatabase.from_meshes(meshes, interest, str(path), reports)
 
     @staticmethod
     def default(interest: Sequence[str] | str = ("handlebottle",)) -> ObjectDatabase:
-        """The shipped household database (12 procedural models, see ``perception.shapes``)."""
+        """The shipped household database (12 procedural models, see ``perception.shapes``).
+
+        Its meshes pass the same hygiene as a directory's and come out unchanged (they are
+        clean), so their arrays, and every cache key made of them, are those of the files.
+        """
         manifest = json.loads((DATA_DIR / "database.json").read_text())
         if isinstance(interest, str):
             interest = [s.strip() for s in interest.split(",") if s.strip()]
         unknown = [n for n in interest if n not in manifest["models"]]
         if unknown:
             raise InputError(f"unknown object(s) of interest {unknown}; known models: {manifest['models']}")
-        meshes = {n: _read_mesh(DATA_DIR / f"{n}.ply") for n in manifest["models"]}
-        return ObjectDatabase.from_meshes(meshes, interest, "default")
+        meshes, reports = {}, {}
+        for n in manifest["models"]:
+            v, t, reports[n] = load_mesh_file(DATA_DIR / f"{n}.ply", n, 1.0, LoadOptions())
+            meshes[n] = (v, t)
+        return ObjectDatabase.from_meshes(meshes, interest, "default", reports)
 
     # ------------------------------------------------------------------ queries
     def index(self, name: str) -> int:
@@ -205,7 +175,7 @@ class ObjectDatabase:
         """A smaller database (e.g. for tests) with the given models."""
         names = list(names)
         interest = tuple(n for n in (self.interest if interest is None else interest) if n in names)
-        return ObjectDatabase.from_meshes({n: self.mesh(n) for n in names}, interest, self.source)
+        return ObjectDatabase.from_meshes({n: self.mesh(n) for n in names}, interest, self.source, self.reports)
 
     def content_hash(self) -> str:
         """A hash of the names, the interest set and the geometry (cache keys)."""
