@@ -147,13 +147,17 @@ def load_detection_stack(
     return DetectionStack(db, detector, model, hyps, dirs, problem, decision_cost_matrix(hyps, config.costs), config)
 
 
-def open_database(objects: str | Path | None, interest: str | tuple[str, ...] | None) -> ObjectDatabase:
+def open_database(
+    objects: str | Path | None, interest: str | tuple[str, ...] | None, units: str = "m"
+) -> ObjectDatabase:
     """The object database: the shipped one, or a directory of meshes (clear errors for bad input).
 
     Args:
         objects: a directory of object meshes (None: the shipped database).
         interest: the objects of interest I, by name (comma-separated or a tuple); required with
             a directory (default for the shipped database: handlebottle).
+        units: the directory's file units, "m", "cm" or "mm" (its objects.toml may scale models
+            one by one); the shipped database is in metres.
 
     Raises:
         InputError: the directory does not exist, or no object of interest is named for it.
@@ -165,7 +169,9 @@ def open_database(objects: str | Path | None, interest: str | tuple[str, ...] | 
             raise InputError(
                 f"object meshes {objects}: name the objects of interest among them (NAME[,NAME], file stems)"
             )
-        return ObjectDatabase.from_directory(objects, interest)
+        return ObjectDatabase.from_directory(objects, interest, units=units)
+    if units != "m":
+        raise InputError(f"units '{units}' apply to a directory of meshes; the shipped database is in metres")
     return ObjectDatabase.default(interest or ("handlebottle",))
 
 
@@ -177,7 +183,11 @@ def detection_config(quick: bool = False, n_roll: int = 1) -> DetectionConfig:
 
 
 def database_and_config(
-    objects: str | Path | None, interest: str | tuple[str, ...] | None, quick: bool, n_roll: int = 1
+    objects: str | Path | None,
+    interest: str | tuple[str, ...] | None,
+    quick: bool,
+    n_roll: int = 1,
+    units: str = "m",
 ) -> tuple[ObjectDatabase, DetectionConfig]:
     """The object database (:func:`open_database`) and the detection configuration (:func:`detection_config`)."""
-    return open_database(objects, interest), detection_config(quick, n_roll)
+    return open_database(objects, interest, units), detection_config(quick, n_roll)
