@@ -42,6 +42,7 @@ class OrientationConfig:
     quick: bool = False
     objects: str | None = None
     method: str = "nvp"
+    units: str = "m"  # the file units of ``objects`` (m, cm or mm)
 
 
 def grid(cfg: OrientationConfig) -> list[tuple[float, float]]:
@@ -62,10 +63,10 @@ def orientation_tasks(cfg: OrientationConfig) -> list[Task]:
 
 @lru_cache(maxsize=2)
 def _context(
-    objects: str | None, interest: str, quick: bool, n_yaw: int, n_roll: int
+    objects: str | None, interest: str, quick: bool, n_yaw: int, n_roll: int, units: str = "m"
 ) -> tuple[ObjectDatabase, DetectionStack, ModelSurface]:
 
-    db, config = database_and_config(objects, interest, quick, n_roll)
+    db, config = database_and_config(objects, interest, quick, n_roll, units)
     config = replace(config, n_yaw=n_yaw)
     stack = load_detection_stack(db, config, progress=False)
     stack.ensure_solved()
@@ -76,7 +77,12 @@ def orientation_worker(payload: dict) -> dict:
     """One true orientation, one repetition: NVP, then ICP; the error in degrees."""
 
     db, stack, surface = _context(
-        payload["objects"], payload["interest"], payload["quick"], payload["n_yaw"], payload["n_roll"]
+        payload["objects"],
+        payload["interest"],
+        payload["quick"],
+        payload["n_yaw"],
+        payload["n_roll"],
+        payload.get("units", "m"),
     )
     name = payload["interest"]
     table = Table()

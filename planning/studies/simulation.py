@@ -48,6 +48,7 @@ class StudyConfig:
     quick: bool = False
     objects: str | None = None
     interest: str = "handlebottle"
+    units: str = "m"  # the file units of ``objects`` (m, cm or mm)
 
 
 def study_tasks(cfg: StudyConfig, n_scenes: int) -> list[Task]:
@@ -64,11 +65,11 @@ def study_tasks(cfg: StudyConfig, n_scenes: int) -> list[Task]:
 
 @lru_cache(maxsize=2)
 def _context(
-    objects: str | None, interest: str, quick: bool, seed: int, per_hyp: int, n_roll: int = 1
+    objects: str | None, interest: str, quick: bool, seed: int, per_hyp: int, n_roll: int = 1, units: str = "m"
 ) -> tuple[ObjectDatabase, DetectionStack, list[SimulationScene]]:
     """Per-process models and scenes (loaded from the cache the driver filled)."""
 
-    db, config = database_and_config(objects, interest, quick, n_roll)
+    db, config = database_and_config(objects, interest, quick, n_roll, units)
 
     stack = load_detection_stack(db, config, progress=False)
     stack.ensure_solved()
@@ -104,7 +105,12 @@ def simulation_worker(payload: dict) -> dict:
     """Runs one (scene, repetition, method) of the simulation study."""
 
     db, stack, scenes = _context(
-        payload["objects"], payload["interest"], payload["quick"], payload["seed"], payload["scenes_per_hypothesis"]
+        payload["objects"],
+        payload["interest"],
+        payload["quick"],
+        payload["seed"],
+        payload["scenes_per_hypothesis"],
+        units=payload.get("units", "m"),
     )
     sim = scenes[payload["scene"]]
     rng = episode_rng(payload["seed"], payload["scene"], payload["rep"])

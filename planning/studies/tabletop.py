@@ -37,6 +37,7 @@ class TabletopConfig:
     objects: str | None = None
     interest: str = "handlebottle"
     free_camera: bool = False
+    units: str = "m"  # the file units of ``objects`` (m, cm or mm)
 
 
 def tabletop_tasks(cfg: TabletopConfig) -> list[Task]:
@@ -48,10 +49,10 @@ def tabletop_tasks(cfg: TabletopConfig) -> list[Task]:
 
 @lru_cache(maxsize=2)
 def _context(
-    objects: str | None, interest: str, quick: bool, seed: int, setups: int
+    objects: str | None, interest: str, quick: bool, seed: int, setups: int, units: str = "m"
 ) -> tuple[ObjectDatabase, DetectionStack, list[Scene]]:
 
-    db, config = database_and_config(objects, interest, quick)
+    db, config = database_and_config(objects, interest, quick, units=units)
     stack = load_detection_stack(db, config, progress=False)
     stack.ensure_solved()
     return db, stack, tabletop_scenes(db, n_setups=setups, seed=seed)
@@ -61,7 +62,12 @@ def tabletop_worker(payload: dict) -> dict:
     """One set-up, one repetition of the whole Algorithm 1."""
 
     db, stack, scenes = _context(
-        payload["objects"], payload["interest"], payload["quick"], payload["seed"], payload["setups"]
+        payload["objects"],
+        payload["interest"],
+        payload["quick"],
+        payload["seed"],
+        payload["setups"],
+        payload.get("units", "m"),
     )
     scene = scenes[payload["setup"]]
     setup = SimulationSetup(use_arm=not payload["free_camera"], radii=RadiusConfig(rho=payload["rho"]))
