@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import numpy as np
 import numpy.typing as npt
+from scipy import sparse
 
 from nvp.typing import BoolArray, Float32Array, FloatArray
 from planning.model.pomdp import Momdp
@@ -236,10 +237,13 @@ def fast_informed_bound(model: Momdp, tol: float = 1e-7, max_iter: int = 20000) 
     nonterm = m.available & (m.next_x >= 0)
     q = np.where(nonterm[:, :, None], vmax, m.reward)
     nxt = np.maximum(m.next_x, 0)
-    mats: dict[int, FloatArray] = {}  # (Y, Y', Z) for the actions that move the hidden state
+    # T_a for the actions that move the hidden state, sparse when mostly zeros: a dense (Y, Y', Z)
+    # T·O product per action was 180 MB and about a minute of einsum on an 870-state Tag problem.
+    mats: dict[int, FloatArray | sparse.csr_array] = {}
     if m.transition is not None:
-        t = m.transition
-        mats = {a: t[a][:, :, None] * m.observation[a][None, :, :] for a in range(m.n_a) if not m.static_actions[a]}
+        for moving in np.flatnonzero(~m.static_actions).tolist():
+            t = m.transition[moving]
+            mats[moving] = sparse.csr_array(t) if np.count_nonzero(t) < 0.1 * t.size else t
     dynamic = list(mats)
     scale = max(1.0, abs(vmax), float(np.abs(m.reward[m.available]).max()))
     for _ in range(max_iter):
@@ -249,8 +253,10 @@ def fast_informed_bound(model: Momdp, tol: float = 1e-7, max_iter: int = 20000) 
         for a in dynamic:
             for x in np.flatnonzero(nonterm[:, a]):
                 qn = qa[nxt[x, a]][m.available[nxt[x, a]]]  # (A', Y')
-                inner = np.einsum("ijz,bj->izb", mats[a], qn)  # (Y, Z, A')
-                new[x, a] = m.reward[x, a] + g * inner.max(axis=2).sum(axis=1)
+                # Σ_{y'} T_a(y, y') O_a(y', z) Q(x', a', y'), (Y, A', Z); max over the middle axis is fast
+                oq = qn.T[:, :, None] * m.observation[a][:, None, :]  # (Y', A', Z)
+                inner = np.asarray(mats[a] @ oq.reshape(len(oq), -1)).reshape(-1, *oq.shape[1:])
+                new[x, a] = m.reward[x, a] + g * inner.max(axis=1).sum(axis=1)
         new = np.where(nonterm[:, :, None], new, m.reward)
         new = np.minimum(new, q)  # monotone from above
         delta = float(np.abs(new - q)[m.available].max())
