@@ -29,6 +29,19 @@ from planning.formats.pomdpx_tables import Table, check_distribution, parse_tabl
 from planning.model.pomdp import TERMINAL, Momdp
 
 MAX_DENSE = 20_000_000  # entries of the dense (A, X, Y, Y) table this reader builds
+_NEEDS_X = (
+    "the MOMDP needs a fully observed variable's next value to depend only on the action and the "
+    "fully observed variables before the step"
+)
+_NEEDS_Y = (
+    "a hidden variable's next value may depend on the action, the state variables before the step "
+    "and the fully observed ones after it, not on another hidden variable after it"
+)
+_NEEDS_Z = (
+    "an observation may depend on the action, the fully observed variables and the hidden variables "
+    "after the step, not on another observation or a hidden variable before the step"
+)
+_NEEDS_R = "a reward may depend on the action and the state variables, not on an observation"
 
 
 @dataclass(frozen=True)
@@ -106,14 +119,15 @@ class _Model:
         self.x_vals: list[IntArray] = [np.asarray(v, np.int64) for v in ravel]
         self.xc_vals: list[IntArray] = []  # per observed variable, (A, X) its next value
 
-    def gather(self, table: Table, rest: list[str], allowed: set[str], section: str) -> FloatArray:
-        """The table as an (A, X, *rest) array: observed parents read at x (prev) and at x' (curr)."""
+    def gather(self, table: Table, rest: list[str], allowed: set[str], section: str, needs: str) -> FloatArray:
+        """The table as an (A, X, *rest) array: observed parents read at x (prev) and at x' (curr).
+
+        Raises:
+            ModelFileError: The table has a parent outside ``allowed``; ``needs`` says what is allowed.
+        """
         for d in table.dims:
             if d not in allowed:
-                raise ModelFileError(
-                    f"{section}: the table of {table.what} depends on {d}, which the MOMDP does not allow there",
-                    self.path,
-                )
+                raise ModelFileError(f"{section}: the table of {table.what} depends on {d}; {needs}", self.path)
         xcurr = [(k, d) for k, d in enumerate(self.xcurr) if d not in rest]
         want = [self.av] + self.xprev + [d for _, d in xcurr] + rest
         perm = [table.dims.index(d) for d in want if d in table.dims]
@@ -186,7 +200,7 @@ def read_factored(root: ET.Element, path: str, discount: float) -> Momdp:
     # Observed successor x' = f(a, x).
     nxt_vals = []
     for sv in m.xvars:
-        p = m.gather(trans[sv.curr], [sv.curr], {m.av, *m.xprev, sv.curr}, "StateTransitionFunction")
+        p = m.gather(trans[sv.curr], [sv.curr], {m.av, *m.xprev, sv.curr}, "StateTransitionFunction", _NEEDS_X)
         if np.any(p.max(axis=2) < 1.0 - 1e-9):
             a, x = (int(i) for i in np.argwhere(p.max(axis=2) < 1.0 - 1e-9)[0])
             state = ", ".join(f"{q}={v.values[int(m.x_vals[j][x])]}" for j, (q, v) in enumerate(zip(m.xprev, m.xvars)))
@@ -203,7 +217,7 @@ def read_factored(root: ET.Element, path: str, discount: float) -> Momdp:
     hid = set(m.yprev) | {m.av, *m.xprev, *m.xcurr}
     parts = []
     for k, sv in enumerate(m.yvars):
-        g = m.gather(trans[sv.curr], m.yprev + [sv.curr], hid | {sv.curr}, "StateTransitionFunction")
+        g = m.gather(trans[sv.curr], m.yprev + [sv.curr], hid | {sv.curr}, "StateTransitionFunction", _NEEDS_Y)
         shape = g.shape[: 2 + len(m.yvars)] + tuple(len(v.values) if j == k else 1 for j, v in enumerate(m.yvars))
         parts.append(g.reshape(shape))
     ty = np.broadcast_to(_product(parts, (na, nx), 2 * len(m.yvars)), (na, nx) + m.yshape * 2).reshape(na, nx, ny, ny)
@@ -213,7 +227,7 @@ def read_factored(root: ET.Element, path: str, discount: float) -> Momdp:
         parts = []
         allowed = {m.av, *m.xprev, *m.xcurr, *m.ycurr}
         for k, (o, vals) in enumerate(m.ovars):
-            g = m.gather(obs_t[o], m.ycurr + [o], allowed | {o}, "ObsFunction")
+            g = m.gather(obs_t[o], m.ycurr + [o], allowed | {o}, "ObsFunction", _NEEDS_Z)
             shape = g.shape[: 2 + len(m.yvars)] + tuple(len(vals) if j == k else 1 for j in range(len(m.ovars)))
             parts.append(g.reshape(shape))
         zshape = tuple(len(v) for _, v in m.ovars)
@@ -227,7 +241,7 @@ def read_factored(root: ET.Element, path: str, discount: float) -> Momdp:
     reward = np.zeros((na, nx, ny))
     allowed = {m.av, *m.xprev, *m.xcurr, *m.yprev, *m.ycurr}
     for t in _tables(root, m, "RewardFunction", "Func"):
-        g = m.gather(t, m.yprev + m.ycurr, allowed, "RewardFunction")
+        g = m.gather(t, m.yprev + m.ycurr, allowed, "RewardFunction", _NEEDS_R)
         if any(d in t.dims for d in m.ycurr):
             r_next = np.broadcast_to(g, (na, nx) + m.yshape * 2).reshape(na, nx, ny, ny)
             reward += (ty * r_next).sum(axis=3)
