@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers_tiger import P, references, tiger
 
 from launch_scripts.cli import main
 from nvp.errors import ModelFileError
@@ -309,3 +310,16 @@ def test_default_export_round_trips_through_nvp_solve(tmp_path, capsys):
     assert main(["solve", str(path), "--time-limit", "2", "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
     assert out["convention"] == "reward" and out["lower_bound"] <= out["upper_bound"] < 0
+
+
+def test_episodic_tiger_file_is_the_exactly_solved_tiger_and_its_bounds_bracket_v_star():
+    m, ref = read_pomdpx(DATA / "tiger_episodic.pomdpx"), tiger()
+    assert m.x_names == ("on",) and m.y_names == ("s0", "s1") and m.a_names == ("listen", "say-left", "say-right")
+    for field in ("reward", "available", "next_x", "observation", "initial_x", "initial_belief"):
+        np.testing.assert_allclose(getattr(m, field), getattr(ref, field), err_msg=field)
+    assert m.transition is None and m.discount == ref.discount
+    lower, upper = references()
+    half = int(np.argmin(np.abs(P - 0.5)))
+    res = solve(m, SolverConfig(target_gap=1e-3, time_limit_s=20))
+    assert res.lower_bound <= upper[half] + 1e-9 and res.upper_bound >= lower[half] - 1e-9
+    assert res.upper_bound - res.lower_bound <= 1e-3
