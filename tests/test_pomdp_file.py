@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from nvp.errors import ModelFileError
-from planning.formats.cassandra import parse_pomdp, read_pomdp
+from planning.formats.cassandra import parse_pomdp, pomdp_text, read_pomdp
 
 FIX = Path(__file__).parent / "fixtures" / "pomdp"
 
@@ -93,3 +93,69 @@ def test_names_over_several_lines_with_comments_and_tabs():
     np.testing.assert_allclose(m.transition[0, 1], [0, 0.8, 0.2])
     np.testing.assert_allclose(m.observation[0, 2], [0, 1])
     np.testing.assert_allclose(m.reward, [[0, 0, -10], [-3, -3, -3]])  # costs → rewards
+
+
+# -- the batched reader of single-entry lines -------------------------------------------------------------
+_HEAD = "discount: 0.9\nvalues: reward\nstates: a b c\nactions: go stay\nobservations: x y\n"
+
+
+def test_single_entries_overwrite_in_file_order_across_wildcards_and_rows():
+    text = _HEAD + (
+        "T: go : a : b 0.3\n"
+        "T: go : a : * 0.2\n"  # a wildcard after a batched entry overwrites it ...
+        "T: go : a : b 0.6\n"  # ... and a later single entry overwrites the wildcard
+        "T: go : b\n0 0 1\n"  # a row between single entries
+        "T: go : b : a 0.5\nT: go : b : c 0.5\n"
+        "T: go : c : c 0.4\nT: go : c : c 1.0\n"  # the last entry wins
+        "T: stay identity\n"
+        "O: * : * : x 1.0\nO: go : a : x 0.25\nO: go : a : y 0.75\n"
+        "R: go : a : * : * 1\nR: go : a : * : * 2\nR: * : c : * : * -1\nR: stay : c : * : * 5\n"
+    )
+    m = parse_pomdp(text)
+    np.testing.assert_array_equal(m.transition[0], [[0.2, 0.6, 0.2], [0.5, 0, 0.5], [0, 0, 1]])
+    np.testing.assert_array_equal(m.transition[1], np.eye(3))
+    np.testing.assert_array_equal(m.observation[0], [[0.25, 0.75], [1, 0], [1, 0]])
+    np.testing.assert_array_equal(m.reward, [[2, 0, -1], [0, 0, 5]])
+
+
+def test_batched_rewards_are_replayed_when_a_later_reward_depends_on_the_end_state():
+    text = _HEAD + (
+        "T: * : * : a 1.0\nO: * : * : x 0.5\nO: * : * : y 0.5\n"
+        "R: go : b : * : * 4\n"  # batched, then needed again in the full R(a, s, s', z) table
+        "R: go : b : a : x 2\n"  # R(go, b) = Σ_z O(z | a) R(go, b, a, z) = 0.5·2 + 0.5·4
+    )
+    np.testing.assert_allclose(parse_pomdp(text).reward[0], [0, 3, 0])
+
+
+@pytest.mark.parametrize(
+    "entry, words",
+    [
+        ("T: go : a : d 1.0", "unknown state 'd'"),
+        ("T: go : a : b one", "expected a number but found 'one'"),
+        ("T: go : a : b nan", "is not finite"),
+        ("O: go : a : b 1.0", "unknown observation 'b'"),
+        ("R: jump : a : * : * 1", "unknown action 'jump'"),
+    ],
+)
+def test_a_bad_single_entry_names_its_own_line(entry, words):
+    body = "T: * : * : a 1.0\nO: * : * : x 1.0\nT: go : b : a 1.0\n" + entry + "\nT: go : c : a 1.0\n"
+    with pytest.raises(ModelFileError) as exc:
+        parse_pomdp(_HEAD + body, "f.pomdp")
+    assert exc.value.line == 9 and words in str(exc.value)
+
+
+def test_a_row_that_does_not_sum_to_one_is_reported_at_its_last_single_entry():
+    body = "T: * : * : a 1.0\nO: * : * : x 1.0\nT: go : b : a 0.5\nT: go : b : b 0.2\n"
+    with pytest.raises(ModelFileError, match="start state 'b' sums to 0.7") as exc:
+        parse_pomdp(_HEAD + body, "f.pomdp")
+    assert exc.value.line == 9
+
+
+@pytest.mark.parametrize("name", ["tiger.pomdp", "counts_rows.pomdp", "entries_wildcards.pomdp", "start_include.pomdp"])
+def test_written_text_reads_back_to_the_same_arrays(name):
+    m = read_pomdp(FIX / name)
+    back = parse_pomdp(pomdp_text(m, "round trip"))
+    assert (back.states, back.actions, back.observations) == (m.states, m.actions, m.observations)
+    assert back.discount == m.discount and back.value_sign == m.value_sign
+    for field in ("transition", "observation", "reward", "start"):
+        np.testing.assert_array_equal(getattr(back, field), getattr(m, field))

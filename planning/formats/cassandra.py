@@ -10,6 +10,14 @@ overwrite earlier ones, as in Cassandra's parser. A malformed file raises
 
 Rewards: a file with ``values: cost`` is read into rewards = −costs; :attr:`FlatPomdp.value_sign`
 (−1) lets callers report values back in costs.
+
+Speed: lines that hold one whole single entry (``T: a : s : s' p`` and the like, the form large
+files such as Tag use) are matched by one regular expression and written into the arrays in
+batches with numpy (the last entry for an index wins, as in file order); everything else, and any
+such line with an unknown name or a bad number, goes through the token reader, which says what is
+wrong and where. Rows and matrices of numbers are converted in one numpy call.
+
+:func:`pomdp_text` / :func:`write_pomdp` write a flat POMDP back as a ``.pomdp`` file.
 """
 
 from __future__ import annotations
@@ -22,10 +30,14 @@ from typing import TypeAlias
 import numpy as np
 
 from nvp.errors import ModelFileError
+from nvp.io import atomic_write_text
 from nvp.typing import FloatArray, IntArray
 from planning.model.pomdp import Momdp
 
 KEYWORDS = {"discount", "values", "states", "actions", "observations", "start", "T", "O", "R"}
+_TOKEN = re.compile(r":|[^\s:]+")
+# A whole single-entry line: ``T: a : s : s' p``, ``O: a : s' : z p`` or ``R: a : s : s' : z r``.
+_SINGLE = re.compile(r"\s*([TOR])\s*:\s*([^\s:]+)\s*:\s*([^\s:]+)\s*:\s*([^\s:]+)(?:\s*:\s*([^\s:]+))?\s+([^\s:]+)\s*")
 _FULL_R_LIMIT = 20_000_000
 _SUM_TOL = 1e-4
 
@@ -75,31 +87,35 @@ class FlatPomdp:
 
 
 class _Tokens:
-    def __init__(self, text: str, path: str | None) -> None:
+    """The tokens of some lines of the file (``:`` and runs of other non-blank characters)."""
+
+    def __init__(self, lines: list[tuple[int, str]], path: str | None) -> None:
         self.path = path
-        self.toks: list[tuple[str, int]] = []
-        for lineno, line in enumerate(text.splitlines(), start=1):
-            line = line.split("#", 1)[0]
-            for tok in re.findall(r":|[^\s:]+", line):
-                self.toks.append((tok, lineno))
+        self.words: list[str] = []
+        self.lines: list[int] = []
+        for lineno, line in lines:
+            found = _TOKEN.findall(line)
+            self.words += found
+            self.lines += [lineno] * len(found)
         self.i = 0
 
     def error(self, msg: str, line: int | None = None) -> ModelFileError:
-        if line is None:
-            line = self.toks[min(self.i, len(self.toks) - 1)][1] if self.toks else 1
-        return ModelFileError(msg, self.path, line)
+        return ModelFileError(msg, self.path, self.line() if line is None else line)
 
     def peek(self, k: int = 0) -> str | None:
         j = self.i + k
-        return self.toks[j][0] if j < len(self.toks) else None
+        return self.words[j] if j < len(self.words) else None
 
     def line(self) -> int:
-        return self.toks[min(self.i, len(self.toks) - 1)][1] if self.toks else 1
+        return self.lines[min(self.i, len(self.lines) - 1)] if self.lines else 1
+
+    def exhausted(self) -> bool:
+        return self.i >= len(self.words)
 
     def next(self, what: str = "a value") -> str:
-        if self.i >= len(self.toks):
+        if self.i >= len(self.words):
             raise self.error(f"unexpected end of file, expected {what}")
-        tok = self.toks[self.i][0]
+        tok = self.words[self.i]
         self.i += 1
         return tok
 
@@ -129,7 +145,17 @@ class _Tokens:
 
     def numbers(self, n: int, what: str, line: int | None = None) -> FloatArray:
         """n numbers; too few before the next entry is an error at the entry's line."""
-        out = np.empty(n)
+        chunk = self.words[self.i : self.i + n]
+        if len(chunk) == n and ":" not in chunk:  # fast path: n numbers in a row, none an entry's start
+            try:
+                out = np.array(chunk, dtype=float)
+            except ValueError:
+                pass
+            else:
+                if np.all(np.isfinite(out)):
+                    self.i += n
+                    return out
+        out = np.empty(n)  # the slow path finds the token that is wrong and says so
         for k in range(n):
             if self.at_entry_start():
                 raise self.error(f"{what}: expected {n} numbers, found only {k}", line)
@@ -176,9 +202,41 @@ def _matrix_keyword(tok: _Tokens) -> str | None:
     return None
 
 
+@dataclass
+class _Batch:
+    """Single-entry lines of one kind (T, O or R) waiting to be written together, in file order."""
+
+    a: list[int]
+    s: list[int]
+    e: list[int]
+    v: list[float]
+    line: list[int]
+
+
+def _last(*keys: IntArray, shape: tuple[int, ...]) -> IntArray:
+    """Indices of the last occurrence of each distinct index tuple (later entries overwrite)."""
+    flat = np.ravel_multi_index(keys, shape)
+    _, first_from_end = np.unique(flat[::-1], return_index=True)
+    last: IntArray = len(flat) - 1 - first_from_end
+    return last
+
+
+def _index(names: list[str]) -> dict[str, int]:
+    """Word → index as :func:`_spec` reads it (``*`` → −1, a name, or a number below the count)."""
+    index = {str(k): k for k in range(len(names))}
+    index.update({name: k for k, name in enumerate(names)})
+    index["*"] = -1
+    return index
+
+
 class _Parser:
+    """The parser: lines of whole single entries are read in batches (numpy), the rest by tokens."""
+
     def __init__(self, text: str, path: str | None) -> None:
-        self.tok = _Tokens(text, path)
+        self.path = path
+        self.lines = [line.split("#", 1)[0] for line in text.splitlines()]
+        self.last_line = next((k + 1 for k in range(len(self.lines) - 1, -1, -1) if self.lines[k].strip()), 1)
+        self.tok = _Tokens([], path)
         self.discount: float | None = None
         self.sign = 1.0
         self.S: list[str] = []
@@ -186,10 +244,29 @@ class _Parser:
         self.Z: list[str] = []
         self.start_spec: tuple[str, list[tuple[str, int]], int] | None = None  # (mode, (word, line)s, line)
 
+    def _chunks(self) -> list[tuple[bool, list[tuple[int, str]]]]:
+        """Runs of consecutive lines: (True, single-entry lines) or (False, other lines), blank lines dropped."""
+        chunks: list[tuple[bool, list[tuple[int, str]]]] = []
+        for lineno, line in enumerate(self.lines, start=1):
+            if not line or line.isspace():
+                continue
+            single = line.lstrip()[:1] in ("T", "O", "R") and _SINGLE.fullmatch(line) is not None
+            if not chunks or chunks[-1][0] != single:
+                chunks.append((single, []))
+            chunks[-1][1].append((lineno, line))
+        return chunks
+
     def parse(self) -> FlatPomdp:
+        chunks = self._chunks()
+        start = 0
+        if chunks and not chunks[0][0]:
+            self.tok = _Tokens(chunks[0][1], self.path)
+            start = 1
         tok = self.tok
         while tok.peek() is not None and tok.peek() not in ("T", "O", "R"):
             self._preamble()
+        if tok.exhausted() and start < len(chunks):  # the preamble ends where the first single entry starts
+            tok = self.tok = _Tokens([chunks[start][1][0]], self.path)
         if self.discount is None:
             raise tok.error("missing 'discount:' in the preamble")
         for what, names in (("states", self.S), ("actions", self.A), ("observations", self.Z)):
@@ -202,14 +279,20 @@ class _Parser:
         self.O_line = np.zeros((nA, nS), dtype=np.int64)
         self.R_sa = np.zeros((nA, nS))
         self.R_full: FloatArray | None = None
-        self.R_entries: list[_REntry] = []
-        while tok.peek() is not None:
-            kind = tok.next()
-            if kind not in ("T", "O", "R") or tok.peek() != ":":
-                tok.i -= 1
-                raise tok.error(f"expected a T:, O: or R: entry but found {kind!r}")
-            tok.expect_colon()
-            {"T": self._t, "O": self._o, "R": self._r}[kind]()
+        self.R_entries: list[_REntry | _Batch] = []
+        self.index = {what: _index(names) for what, names in (("S", self.S), ("A", self.A), ("Z", self.Z))}
+        self.batches = {kind: _Batch([], [], [], [], []) for kind in "TOR"}
+        if start == 1:
+            self._entries()
+        for single, lines in chunks[start:]:
+            if single:
+                for lineno, line in lines:
+                    self._single(lineno, line)
+            else:
+                self._flush()
+                self.tok = _Tokens(lines, self.path)
+                self._entries()
+        self._flush()
         self._check(self.T, self.T_line, "T", "start state")
         self._check(self.O, self.O_line, "O", "end state")
         reward = self._expected_reward()
@@ -224,6 +307,89 @@ class _Parser:
             self._start(),
             self.sign,
         )
+
+    def _entries(self) -> None:
+        """T, O and R entries from the tokens to their end."""
+        tok = self.tok
+        while tok.peek() is not None:
+            kind = tok.next()
+            if kind not in ("T", "O", "R") or tok.peek() != ":":
+                tok.i -= 1
+                raise tok.error(f"expected a T:, O: or R: entry but found {kind!r}")
+            tok.expect_colon()
+            {"T": self._t, "O": self._o, "R": self._r}[kind]()
+
+    # -- single-entry lines, in batches -----------------------------------------------------
+    def _single(self, lineno: int, line: str) -> None:
+        """One whole single-entry line: batched, applied at once, or (anything unusual) read by tokens."""
+        m = _SINGLE.fullmatch(line)
+        assert m is not None  # _chunks put only matching lines here
+        kind, a_w, s_w, e_w, z_w, v_w = m.groups()
+        if (kind == "R") != (z_w is not None):  # an R row, or a malformed T/O: the token reader decides
+            return self._by_tokens(lineno, line)
+        second = self.index["S"]
+        third = self.index["Z"] if kind == "O" else self.index["S"]
+        a, s, e = self.index["A"].get(a_w), second.get(s_w), third.get(e_w)
+        z = self.index["Z"].get(z_w) if z_w is not None else -1
+        try:
+            v = float(v_w)
+        except ValueError:
+            return self._by_tokens(lineno, line)
+        if a is None or s is None or e is None or z is None or not np.isfinite(v):
+            return self._by_tokens(lineno, line)
+        if kind == "R" and (e != -1 or z != -1 or a == -1 or s == -1):
+            # R depending on s' or z, or with a wildcard: the general R store (in file order)
+            self._flush("R")
+            ee = None if e == -1 else [e]
+            zz = None if z == -1 else [z]
+            acts = list(range(len(self.A))) if a == -1 else [a]
+            ss = list(range(len(self.S))) if s == -1 else [s]
+            self._r_store(acts, ss, ee, zz, np.array([[v]]), lineno)
+            return None
+        if kind != "R" and -1 in (a, s, e):  # a wildcard: written now, after what came before it
+            self._flush(kind)
+            mat, lines = (self.T, self.T_line) if kind == "T" else (self.O, self.O_line)
+            acts, ss, ee = ([k] if k != -1 else list(range(n)) for k, n in zip((a, s, e), mat.shape))
+            mat[np.ix_(acts, ss, ee)] = v
+            lines[np.ix_(acts, ss)] = lineno
+            return None
+        b = self.batches[kind]  # (R: a : s : * : * r, one per (a, s); its e is unused)
+        b.a.append(a)
+        b.s.append(s)
+        b.e.append(e)
+        b.v.append(v)
+        b.line.append(lineno)
+        return None
+
+    def _by_tokens(self, lineno: int, line: str) -> None:
+        self._flush()
+        self.tok = _Tokens([(lineno, line)], self.path)
+        self._entries()
+
+    def _flush(self, kinds: str = "TOR") -> None:
+        """Writes the waiting single entries of ``kinds``; the last entry for an index wins."""
+        nA, nS = len(self.A), len(self.S)
+        for kind in kinds:
+            b = self.batches[kind]
+            if not b.v:
+                continue
+            a, s, e = (np.array(x, dtype=np.int64) for x in (b.a, b.s, b.e))
+            v, line = np.array(b.v), np.array(b.line, dtype=np.int64)
+            self.batches[kind] = _Batch([], [], [], [], [])
+            if kind == "R":
+                last = _last(a, s, shape=(nA, nS))
+                done = _Batch(a[last].tolist(), s[last].tolist(), [], v[last].tolist(), [])
+                if self.R_full is None:
+                    self.R_sa[a[last], s[last]] = v[last]
+                    self.R_entries.append(done)
+                else:
+                    self._r_batch(self.R_full, done)
+                continue
+            mat, lines = (self.T, self.T_line) if kind == "T" else (self.O, self.O_line)
+            last = _last(a, s, e, shape=mat.shape)
+            mat[a[last], s[last], e[last]] = v[last]
+            rows = _last(a, s, shape=lines.shape)
+            lines[a[rows], s[rows]] = line[rows]
 
     # -- preamble -------------------------------------------------------------------------
     def _preamble(self) -> None:
@@ -273,7 +439,7 @@ class _Parser:
                 return self.S.index(w)
             if re.fullmatch(r"\d+", w) and int(w) < nS:
                 return int(w)
-            raise ModelFileError(f"'start': unknown state {w!r}", self.tok.path, line)
+            raise ModelFileError(f"'start': unknown state {w!r}", self.path, line)
 
         if mode in ("include", "exclude"):
             sel = np.zeros(nS, bool)
@@ -282,7 +448,7 @@ class _Parser:
             if mode == "exclude":
                 sel = ~sel
             if not sel.any():
-                raise ModelFileError("'start exclude:' leaves no state", self.tok.path, line)
+                raise ModelFileError("'start exclude:' leaves no state", self.path, line)
             dist: FloatArray = sel / sel.sum()
             return dist
         if words == ["uniform"]:
@@ -292,14 +458,14 @@ class _Parser:
             p[index(words[0])] = 1.0
             return p
         if len(words) != nS:
-            raise ModelFileError(f"'start:' has {len(words)} values for {nS} states", self.tok.path, line)
+            raise ModelFileError(f"'start:' has {len(words)} values for {nS} states", self.path, line)
         try:
             p = np.array([float(w) for w in words])
         except ValueError:
-            raise ModelFileError("'start:' distribution holds a non-number", self.tok.path, line) from None
+            raise ModelFileError("'start:' distribution holds a non-number", self.path, line) from None
         if np.any(p < 0) or abs(p.sum() - 1.0) > _SUM_TOL:
             raise ModelFileError(
-                f"'start:' distribution must be >= 0 and sum to 1 (sums to {p.sum():.6g})", self.tok.path, line
+                f"'start:' distribution must be >= 0 and sum to 1 (sums to {p.sum():.6g})", self.path, line
             )
         dist = p / p.sum()
         return dist
@@ -414,13 +580,21 @@ class _Parser:
                 raise ModelFileError(
                     "R entries that depend on the end state or observation need a full "
                     f"R(a, s, s', z) table, too large here ({len(self.A)}×{nS}×{nS}×{nZ})",
-                    self.tok.path,
+                    self.path,
                     line,
                 )
             self.R_full = np.zeros((len(self.A), nS, nS, nZ))
             for entry in self.R_entries:
-                self._r_full(self.R_full, *entry)
+                if isinstance(entry, _Batch):
+                    self._r_batch(self.R_full, entry)
+                else:
+                    self._r_full(self.R_full, *entry)
         self._r_full(self.R_full, acts, ss, ee, zz, vals)
+
+    @staticmethod
+    def _r_batch(full: FloatArray, batch: _Batch) -> None:
+        """Writes batched ``R: a : s : * : * r`` entries (one per (a, s)) into the full R table."""
+        full[batch.a, batch.s] = np.asarray(batch.v)[:, None, None]
 
     def _r_full(
         self,
@@ -454,18 +628,18 @@ class _Parser:
             if lines[a, s] == 0:
                 raise ModelFileError(
                     f"{name} for action {self.A[a]!r}, {what} {self.S[s]!r} is never given",
-                    self.tok.path,
-                    self.tok.toks[-1][1] if self.tok.toks else 1,
+                    self.path,
+                    self.last_line,
                 )
             raise ModelFileError(
                 f"{name} for action {self.A[a]!r}, {what} {self.S[s]!r} sums to {sums[a, s]:.6g}, not 1",
-                self.tok.path,
+                self.path,
                 int(lines[a, s]),
             )
         if np.any(mat < 0):
             a, s, _ = (int(i[0]) for i in np.nonzero(mat < 0))
             raise ModelFileError(
-                f"{name} has a negative probability (action {self.A[a]!r})", self.tok.path, int(lines[a, s])
+                f"{name} has a negative probability (action {self.A[a]!r})", self.path, int(lines[a, s])
             )
         mat /= mat.sum(axis=2, keepdims=True)
 
@@ -487,3 +661,42 @@ def read_pomdp(path: str | Path) -> FlatPomdp:
     except OSError as exc:
         raise ModelFileError(f"cannot read the file: {exc.strerror or exc}", str(p)) from exc
     return parse_pomdp(text, str(p))
+
+
+def pomdp_text(problem: FlatPomdp, comment: str = "") -> str:
+    """The Cassandra text of a flat POMDP, one entry per line, only the non-zero entries.
+
+    ``T: a : s : s' p`` and ``O: a : s' : z p`` (``O: * : …`` when every action observes alike),
+    ``R: a : s : * : * r`` and the start as a distribution; numbers with 17 significant digits, so
+    reading the text back gives the same arrays. A cost problem (value_sign −1) is written as
+    ``values: cost`` with its costs.
+    """
+    sign = problem.value_sign
+    lines = [f"# {line}" for line in comment.splitlines()] + [
+        f"discount: {problem.discount!r}",
+        "values: " + ("reward" if sign > 0 else "cost"),
+        "states: " + " ".join(problem.states),
+        "actions: " + " ".join(problem.actions),
+        "observations: " + " ".join(problem.observations),
+        "start: " + " ".join(repr(float(p)) for p in problem.start),
+        "",
+    ]
+    s_names, a_names, z_names = problem.states, problem.actions, problem.observations
+    t, o = problem.transition, problem.observation
+    lines += [f"T: {a_names[a]} : {s_names[s]} : {s_names[e]} {float(t[a, s, e])!r}" for a, s, e in zip(*np.nonzero(t))]
+    same = np.all(o == o[0], axis=0)
+    for a, e, z in zip(*np.nonzero(o)):
+        if not same[e, z]:
+            lines.append(f"O: {a_names[a]} : {s_names[e]} : {z_names[z]} {float(o[a, e, z])!r}")
+        elif a == 0:
+            lines.append(f"O: * : {s_names[e]} : {z_names[z]} {float(o[a, e, z])!r}")
+    r = sign * problem.reward
+    lines += [f"R: {a_names[a]} : {s_names[s]} : * : * {float(r[a, s])!r}" for a, s in zip(*np.nonzero(r))]
+    return "\n".join(lines) + "\n"
+
+
+def write_pomdp(problem: FlatPomdp, path: str | Path, comment: str = "") -> Path:
+    """Writes :func:`pomdp_text` of ``problem`` to ``path`` (atomically); returns the path."""
+    out = Path(path)
+    atomic_write_text(out, pomdp_text(problem, comment))
+    return out
