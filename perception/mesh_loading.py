@@ -14,8 +14,8 @@ Hygiene, in this order, each step applied only when it finds something (so a cle
 out array-for-array as it went in): merge duplicate vertices, drop degenerate triangles (two
 equal corners) and duplicate triangles, drop triangles on non-manifold edges, make the winding
 consistent within each connected part and outward for closed parts, keep the connected parts
-(``components``), decimate above ``triangle_budget`` (Open3D's quadric decimation), drop
-unreferenced vertices. Meshes need not be watertight.
+(``components``: by default every part but loose debris), decimate above ``triangle_budget``
+(Open3D's quadric decimation), drop unreferenced vertices. Meshes need not be watertight.
 
 A folder may hold an ``objects.toml`` (see docs/perception.md)::
 
@@ -58,16 +58,17 @@ class LoadOptions:
     Attributes:
         units: the unit of the files' coordinates, "m", "cm" or "mm" (objects.toml's per-model
             ``scale`` overrides it).
-        components: which connected parts are kept: "main" (the largest and every part of at
-            least ``min_part_fraction`` of the surface: handles stay, scan debris goes),
-            "largest" (the largest part only) or "all".
-        min_part_fraction: the smallest part "main" keeps, as a fraction of the surface area.
+        components: which connected parts are kept: "main" (every part of at least
+            ``min_part_fraction`` of the largest part's area: handles, studs and patches stay,
+            a scan's loose debris goes), "largest" (the largest part only) or "all".
+        min_part_fraction: the smallest part "main" keeps, as a fraction of the largest part's
+            area (0.005: the smallest real parts measured were 1 % of the largest, a lego stud).
         triangle_budget: meshes with more triangles are decimated to this many (quadric).
     """
 
     units: str = "m"
     components: str = "main"
-    min_part_fraction: float = 0.02
+    min_part_fraction: float = 0.005
     triangle_budget: int = 50_000
 
     def __post_init__(self) -> None:
@@ -148,6 +149,15 @@ def _open3d() -> Any:
     return o3d
 
 
+def _assimp_reason(message: str) -> str:
+    """The reason line of coal's assimp error (it wraps it in source locations and a hint)."""
+    lines = [ln.strip() for ln in message.strip().splitlines() if ln.strip()]
+    for i, ln in enumerate(lines):
+        if ln.startswith("message: Could not load resource") and i + 1 < len(lines):
+            return lines[i + 1]
+    return lines[-1] if lines else "unknown error"
+
+
 def _read_arrays(path: Path) -> tuple[np.ndarray, np.ndarray]:
     """(V, 3) float64 and (T, 3) int64 as the file gives them, or a one-line InputError."""
     suffix = path.suffix.lower()
@@ -176,10 +186,17 @@ def _read_arrays(path: Path) -> tuple[np.ndarray, np.ndarray]:
             if len(ta) or v is None:
                 v, t = va, ta
         except Exception as exc:
-            errors.append(f"assimp: {str(exc).strip().splitlines()[-1] if str(exc).strip() else exc}")
-    if v is None or t is None or (len(v) == 0 and len(t) == 0):
+            reason = _assimp_reason(str(exc))
+            if "no meshes" in reason.lower():  # assimp parsed the file and found no faces in it
+                v, t = np.zeros((0, 3)), np.zeros((0, 3), dtype=np.int64)
+            errors.append(f"assimp: {reason}")
+    if v is None or t is None or (len(v) == 0 and len(t) == 0 and not any("no meshes" in e.lower() for e in errors)):
         why = "; ".join(errors) if errors else "no vertices"
         raise InputError(f"mesh file {path} is not a mesh Open3D or assimp can read ({why}); give a triangle mesh")
+    if len(t) == 0 and len(v) == 0 and suffix in (".ply", ".pcd", ".xyz"):
+        o3d = _open3d()
+        with o3d.utility.VerbosityContextManager(o3d.utility.VerbosityLevel.Error):
+            v = np.asarray(o3d.io.read_point_cloud(str(path)).points, dtype=float)
     if len(t) == 0:
         what = "a point cloud" if len(v) else "empty"
         raise InputError(
@@ -274,8 +291,7 @@ def _keep_parts(m: _Mesh, options: LoadOptions) -> None:
     if options.components == "largest":
         keep = np.array([int(np.argmax(areas))])
     else:
-        keep = np.flatnonzero(areas >= options.min_part_fraction * areas.sum())
-        keep = np.union1d(keep, [int(np.argmax(areas))])
+        keep = np.flatnonzero(areas >= options.min_part_fraction * areas.max())
     if len(keep) < len(areas):
         dropped = len(areas) - len(keep)
         share = 100.0 * (1.0 - areas[keep].sum() / areas.sum())
@@ -435,8 +451,11 @@ def _unit_name(scale: float) -> str | None:
     return next((u for u, s in UNITS.items() if math.isclose(s, scale, rel_tol=1e-9)), None)
 
 
-def _check_sizes(folder: Path, reports: dict[str, MeshReport], units: str) -> list[str]:
-    """One line per model of the wrong size or in other units than the rest of the folder."""
+def _check_sizes(folder: Path, reports: dict[str, MeshReport], units: str, scaled: set[str]) -> list[str]:
+    """One line per model of the wrong size or in other units than the rest of the folder.
+
+    A model ``scaled`` (given a scale in objects.toml) is taken at its word on units.
+    """
     if not reports:
         return []
     ext = {n: r.extent_m for n, r in reports.items()}
@@ -449,7 +468,7 @@ def _check_sizes(folder: Path, reports: dict[str, MeshReport], units: str) -> li
             lo, hi = min(ext.values()), max(ext.values())
             return [
                 f"every mesh in {folder} is out of the {MIN_EXTENT_M}–{MAX_EXTENT_M} m a model may measure "
-                f"({lo:.4g}–{hi:.4g} m read in {units}): the files are probably in {unit}; "
+                f"({lo:.4g}–{hi:.4g} m with the files read in {units}): the files are probably in {unit}; "
                 f"load the folder with units '{unit}'"
             ]
     lines = []
@@ -458,7 +477,7 @@ def _check_sizes(folder: Path, reports: dict[str, MeshReport], units: str) -> li
         others = [x for m, x in ext.items() if m != n]
         ref = float(np.median(others)) if len(others) >= 2 else 0.2
         ratio = e / ref
-        outlier = len(others) >= 2 and not 1.0 / MIXED_UNITS_RATIO < ratio < MIXED_UNITS_RATIO
+        outlier = len(others) >= 2 and n not in scaled and not 1.0 / MIXED_UNITS_RATIO < ratio < MIXED_UNITS_RATIO
         if not outlier and n not in bad:
             continue
         k = _fix_factor(e, ref)
@@ -474,6 +493,7 @@ def _check_sizes(folder: Path, reports: dict[str, MeshReport], units: str) -> li
                 f"mesh file {r.file} (model '{n}') is {e:.4g} m across (file coordinates × {r.scale:g} = metres), "
                 f"{ratio:.3g}× the median of the other {len(others)} models ({ref:.3g} m){why}: "
                 f"the folder mixes units; {fix}"
+                + (f" (or scale = {r.scale:g} if that is its real size)" if n not in bad else "")
             )
         else:
             lines.append(
@@ -515,7 +535,8 @@ def load_directory(
             problems.append(str(exc))
             continue
         meshes[name], reports[name] = (v, t), report
-    problems += _check_sizes(folder, reports, options.units)
+    scaled = {n for n, (_, scale) in manifest.items() if scale is not None}
+    problems += _check_sizes(folder, reports, options.units, scaled)
     if problems:
         raise InputError("\n".join(problems))
     return meshes, reports

@@ -113,8 +113,8 @@ class ObjectDatabase:
             path: The directory.
             interest: Names of the objects of interest (a sequence or "a,b").
             units: The files' unit, "m", "cm" or "mm" (objects.toml's per-model scale overrides).
-            components: Connected parts kept: "main" (drop loose parts under 2 % of the
-                surface), "largest" or "all".
+            components: Connected parts kept: "main" (drop loose debris, parts under 0.5 % of
+                the largest part's area), "largest" or "all".
             triangle_budget: Meshes with more triangles are decimated to this many.
 
         Raises:
