@@ -8,7 +8,7 @@ import os
 import sys
 from dataclasses import asdict, replace
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from tqdm import tqdm
 
@@ -18,10 +18,17 @@ from nvp.io import atomic_write_json, atomic_write_text
 from nvp.paths import runs_dir
 from nvp.sweep import Task, run_sweep
 
+if TYPE_CHECKING:
+    from perception.objects import ObjectDatabase
+    from planning.episode.detection_stack import DetectionConfig
+
 
 def _common(p: argparse.ArgumentParser, reps: int) -> None:
     p.add_argument("--reps", type=int, default=reps, help=f"repetitions per scene (default {reps})")
     p.add_argument("--objects", type=Path, help="directory of object meshes instead of the default database")
+    p.add_argument(
+        "--units", choices=("m", "cm", "mm"), default="m", help="unit of the --objects files' coordinates (default m)"
+    )
     p.add_argument("--interest", help="the object of interest (a name in the database)")
     p.add_argument(
         "--workers", type=int, default=os.cpu_count() or 1, help="parallel worker processes (default: cores)"
@@ -111,6 +118,23 @@ def _check_objects(args: argparse.Namespace) -> None:
     """CLI words for a bad ``--objects`` (the library's own message names no flag)."""
     if args.objects is not None and not args.objects.is_dir():
         raise InputError(f"--objects {args.objects}: no such directory (a directory of object meshes)")
+    if args.objects is None and args.units != "m":
+        raise InputError("--units applies to the meshes of --objects DIR (the shipped database is in metres)")
+
+
+def _database(
+    args: argparse.Namespace, objects: str | None, interest: str, quick: bool, n_roll: int = 1
+) -> tuple[ObjectDatabase, DetectionConfig]:
+    """The database and detection configuration, a bad mesh folder's error naming the flags."""
+    # deferred: the stack pulls in perception, robot and scipy, kept out of `nvp --help`
+    from planning.episode.detection_stack import database_and_config
+
+    try:
+        return database_and_config(objects, interest, quick, n_roll, args.units)
+    except InputError as exc:
+        if objects is None:
+            raise
+        raise InputError(f"--objects {args.objects} (--units {args.units}): {exc}") from None
 
 
 def _out_dir(args: argparse.Namespace, study: str) -> Path:
@@ -122,6 +146,7 @@ def _check_resume(out: Path, config: dict[str, Any], resume: bool) -> None:
     path = out / "config.json"
     if resume and path.exists():
         old = json.loads(path.read_text())
+        old.setdefault("units", "m")  # runs from before --units were in metres
         if old != config:
             raise InputError(
                 f"--resume: {out} holds a run with another configuration; use another --out "
@@ -161,7 +186,7 @@ def _finish(args: argparse.Namespace, out: Path, data: dict[str, Any], text: str
 def run_simulation(args: argparse.Namespace) -> int:
     """``nvp benchmark simulation``: Table I as a resumable sweep."""
     # deferred: the stack pulls in perception, robot and scipy, kept out of `nvp --help`
-    from planning.episode.detection_stack import database_and_config, load_detection_stack
+    from planning.episode.detection_stack import load_detection_stack
     from planning.studies.report import aggregate, markdown_table, plot_study
     from planning.studies.simulation import METHODS, StudyConfig, study_tasks
 
@@ -184,8 +209,9 @@ def run_simulation(args: argparse.Namespace) -> int:
         args.quick,
         None if args.objects is None else str(args.objects.resolve()),
         interest,
+        args.units,
     )
-    db, dconfig = database_and_config(cfg.objects, interest, cfg.quick)
+    db, dconfig = _database(args, cfg.objects, interest, cfg.quick)
     if len(db.interest) != 1:
         raise InputError("the simulation study has exactly one object of interest (--interest NAME)")
     out = _out_dir(args, "simulation")
@@ -215,7 +241,7 @@ def run_simulation(args: argparse.Namespace) -> int:
 def run_orientation(args: argparse.Namespace) -> int:
     """``nvp benchmark orientation``: the orientation-accuracy study as a resumable sweep."""
     # deferred: the stack pulls in perception, robot and scipy, kept out of `nvp --help`
-    from planning.episode.detection_stack import database_and_config, load_detection_stack
+    from planning.episode.detection_stack import load_detection_stack
     from planning.studies.orientation import OrientationConfig, orientation_tasks, plot_orientation, summarize
 
     _check_objects(args)
@@ -230,8 +256,9 @@ def run_orientation(args: argparse.Namespace) -> int:
         seed=args.seed,
         quick=args.quick,
         objects=None if args.objects is None else str(args.objects.resolve()),
+        units=args.units,
     )
-    db, dconfig = database_and_config(cfg.objects, cfg.interest, cfg.quick, cfg.n_roll)
+    db, dconfig = _database(args, cfg.objects, cfg.interest, cfg.quick, cfg.n_roll)
     dconfig = replace(dconfig, n_yaw=cfg.n_yaw)
     out = _out_dir(args, "orientation")
     _check_resume(out, {"study": "orientation", **asdict(cfg)}, args.resume)
@@ -259,7 +286,7 @@ def run_orientation(args: argparse.Namespace) -> int:
 def run_tabletop(args: argparse.Namespace) -> int:
     """``nvp benchmark tabletop``: cluttered tables (Table II in simulation) as a resumable sweep."""
     # deferred: the stack pulls in perception, robot and scipy, kept out of `nvp --help`
-    from planning.episode.detection_stack import database_and_config, load_detection_stack
+    from planning.episode.detection_stack import load_detection_stack
     from planning.studies.report import markdown_table, plot_study
     from planning.studies.simulation import METHODS
     from planning.studies.tabletop import TabletopConfig, aggregate_tabletop, tabletop_tasks
@@ -280,8 +307,9 @@ def run_tabletop(args: argparse.Namespace) -> int:
         None if args.objects is None else str(args.objects.resolve()),
         args.interest or "handlebottle",
         args.free_camera,
+        args.units,
     )
-    db, dconfig = database_and_config(cfg.objects, cfg.interest, cfg.quick)
+    db, dconfig = _database(args, cfg.objects, cfg.interest, cfg.quick)
     out = _out_dir(args, "tabletop")
     _check_resume(out, {"study": "tabletop", **asdict(cfg)}, args.resume)
     stack = load_detection_stack(db, dconfig, progress=True)

@@ -42,7 +42,12 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         "'sim:K' (the K-th Table I scene) or a scene JSON file",
     )
     p.add_argument(
-        "--objects", type=Path, help="directory of object meshes (.ply/.obj/.stl/.dae) instead of the default database"
+        "--objects",
+        type=Path,
+        help="directory of object meshes (.ply/.obj/.stl/.dae/.glb) instead of the default database",
+    )
+    p.add_argument(
+        "--units", choices=("m", "cm", "mm"), default="m", help="unit of the --objects files' coordinates (default m)"
     )
     p.add_argument(
         "--interest",
@@ -99,8 +104,10 @@ def database_from_args(args: argparse.Namespace) -> ObjectDatabase:
 
     if args.objects is not None and not args.interest:
         raise InputError("--objects needs --interest NAME[,NAME] (which of its meshes are of interest)")
+    if args.objects is None and args.units != "m":
+        raise InputError("--units applies to the meshes of --objects DIR (the shipped database is in metres)")
     try:
-        return open_database(args.objects, args.interest)
+        return open_database(args.objects, args.interest, args.units)
     except InputError as exc:
         raise InputError(f"{'--objects' if args.objects is not None else '--interest'}: {exc}") from None
 

@@ -29,7 +29,14 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     p.add_argument(
         "--objects",
         metavar="DIR",
-        help="directory of .ply/.obj/.stl/.dae meshes (metres) instead of the shipped database",
+        help="directory of .ply/.obj/.stl/.dae/.glb meshes instead of the shipped database "
+        "(an objects.toml beside them may scale or pick files per model; see docs/perception.md)",
+    )
+    p.add_argument(
+        "--units",
+        choices=("m", "cm", "mm"),
+        default="m",
+        help="unit of the --objects files' coordinates (default m)",
     )
     p.add_argument(
         "--interest",
@@ -76,6 +83,7 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
 def run(args: argparse.Namespace) -> int:
     # heavy: the perception stack (scipy, about a second) loads only when the command runs,
     # so that `nvp --help` stays fast
+    from perception.mesh_loading import summary_lines
     from perception.objects import ObjectDatabase
     from perception.pipeline import PerceptionConfig, load_or_train, model_key, tree_key
     from perception.reports import evaluate, write_report
@@ -83,9 +91,17 @@ def run(args: argparse.Namespace) -> int:
     if args.objects:
         if not args.interest:
             raise InputError("--objects needs --interest NAME[,NAME] (the objects of interest among the meshes)")
-        db = ObjectDatabase.from_directory(args.objects, args.interest)
+        try:
+            db = ObjectDatabase.from_directory(args.objects, args.interest, units=args.units)
+        except InputError as exc:
+            raise InputError(f"--objects {args.objects} (--units {args.units}): {exc}") from None
     else:
+        if args.units != "m":
+            raise InputError("--units applies to the meshes of --objects DIR (the shipped database is in metres)")
         db = ObjectDatabase.default(args.interest or "handlebottle,watercan")
+    if args.objects and not args.json:
+        for line in summary_lines(db.reports.values(), changed_only=False):
+            print(f"mesh {line}", file=sys.stderr)
     if args.eval_views < 1:
         raise InputError("--eval-views must be ≥ 1")
     cfg = PerceptionConfig.tiny() if args.tiny else PerceptionConfig()
@@ -120,7 +136,13 @@ def run(args: argparse.Namespace) -> int:
     )
     train_s = time.perf_counter() - t0
     out: dict[str, Any] = {
-        "database": {"source": db.source, "models": list(db.names), "interest": list(db.interest)},
+        "database": {
+            "source": db.source,
+            "models": list(db.names),
+            "interest": list(db.interest),
+            "units": args.units,
+            "meshes": {n: r.as_dict() for n, r in db.reports.items()},
+        },
         "templates": len(db.names) * tree.n_views,
         "template_entries": tree.n_entries,
         "template_noise_sigmas": list(cfg.templates.noise_sigmas),
@@ -154,9 +176,11 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _summary(out: dict[str, Any]) -> str:
+    changed = sum(1 for m in out["database"]["meshes"].values() if m["actions"])
     lines = [
         f"database: {len(out['database']['models'])} models ({out['database']['source']}), "
-        f"interest {', '.join(out['database']['interest'])}",
+        f"interest {', '.join(out['database']['interest'])}; mesh hygiene changed {changed} of "
+        f"{len(out['database']['meshes'])}",
         f"templates: {out['templates']} ({out['template_entries']} entries with noise copies "
         f"σ = {', '.join(f'{100 * s:g}' for s in out['template_noise_sigmas'])} cm)",
         f"VP-Tree: branching {out['vptree']['branching']}, {out['vptree']['levels']} levels, "
