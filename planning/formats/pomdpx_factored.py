@@ -122,6 +122,8 @@ class _Model:
     def gather(self, table: Table, rest: list[str], allowed: set[str], section: str, needs: str) -> FloatArray:
         """The table as an (A, X, *rest) array: observed parents read at x (prev) and at x' (curr).
 
+        Axes the table does not depend on keep size 1 (broadcast them).
+
         Raises:
             ModelFileError: The table has a parent outside ``allowed``; ``needs`` says what is allowed.
         """
@@ -136,9 +138,8 @@ class _Model:
         idx: list[IntArray] = [np.arange(self.na)[:, None] if self.av in table.dims else zero]
         idx += [self.x_vals[k][None, :] if d in table.dims else zero for k, d in enumerate(self.xprev)]
         idx += [self.xc_vals[k] if d in table.dims else zero for k, d in xcurr]
-        out = g[tuple(idx)]
-        shape = (self.na, self.nx) + tuple(len(self.names[d]) for d in rest)
-        return np.broadcast_to(out, shape)
+        out: FloatArray = g[tuple(idx)]
+        return out  # (A or 1, X or 1, *rest or 1)
 
 
 def _tables(root: ET.Element, m: _Model, section: str, tag: str = "CondProb") -> list[Table]:
@@ -178,22 +179,43 @@ def _by_var(tables: list[Table], wanted: list[str], section: str, path: str) -> 
     return out
 
 
-def _product(parts: list[FloatArray], lead: tuple[int, int], axes: int) -> FloatArray:
-    """Multiplies (A, X, …) factors, each contributing the listed trailing axes, into one array."""
-    out: FloatArray = np.ones(lead + (1,) * axes)
-    for p in parts:
-        out = out * p
-    return out
+class _Factors:
+    """A product of conditional tables, each an (A|1, X|1, *axes|1) array; ``axes`` of the joint split
+    into ``rows`` (what it is conditioned on besides a and x) and the rest (its values)."""
+
+    def __init__(self, parts: list[FloatArray], axes: tuple[int, ...], n_rows: int) -> None:
+        self.parts, self.axes = parts, axes
+        self.rows = int(np.prod(axes[:n_rows]))
+        self.cols = int(np.prod(axes[n_rows:]))
+
+    def at(self, a: int, x: int) -> list[FloatArray]:
+        """The factors' slices at (a, x): equal slices give equal joints."""
+        return [p[min(a, p.shape[0] - 1), min(x, p.shape[1] - 1)] for p in self.parts]
+
+    def joint(self, a: int, x: int) -> FloatArray:
+        """(rows, cols) joint table at (a, x)."""
+        out: FloatArray = np.ones((1,) * len(self.axes))
+        for p in self.at(a, x):
+            out = out * p
+        return np.broadcast_to(out, self.axes).reshape(self.rows, self.cols)
+
+    def joint_a(self, a: int, nx: int) -> FloatArray:
+        """(X, rows, cols) joint tables of action a."""
+        out: FloatArray = np.ones((1, 1) + (1,) * len(self.axes))
+        for p in self.parts:
+            out = out * p[min(a, p.shape[0] - 1)][None]
+        return np.broadcast_to(out, (1, nx) + self.axes).reshape(nx, self.rows, self.cols)
+
+
+def _key(parts: list[FloatArray]) -> tuple[tuple[tuple[int, ...], bytes], ...]:
+    """A hashable signature of factor slices (equal to 12 decimals ⇒ equal key)."""
+    return tuple((p.shape, (np.round(p, 12) + 0.0).tobytes()) for p in parts)
 
 
 def read_factored(root: ET.Element, path: str, discount: float) -> Momdp:
     """The MOMDP of a parsed POMDPX document (see the module doc)."""
     m = _Model(root, path)
     na, nx, ny = m.na, m.nx, m.ny
-    if na * nx * ny * ny > MAX_DENSE:
-        raise ModelFileError(
-            f"{na} actions × {nx} observed × {ny}² hidden states is too large for this reader's dense tables", path
-        )
     trans = _by_var(
         _tables(root, m, "StateTransitionFunction"), [s.curr for s in m.svars], "StateTransitionFunction", path
     )
@@ -213,15 +235,15 @@ def read_factored(root: ET.Element, path: str, discount: float) -> Momdp:
         nxt_vals.append(np.asarray(p.argmax(axis=2), np.int64))
     m.xc_vals = nxt_vals
     nxt = np.ravel_multi_index(tuple(nxt_vals), m.xshape) if m.xvars else np.zeros((na, nx), np.int64)
-    # Hidden transition (A, X, Y, Y').
+    # Hidden transition T(y' | a, x, y), one factor per hidden variable.
     hid = set(m.yprev) | {m.av, *m.xprev, *m.xcurr}
     parts = []
     for k, sv in enumerate(m.yvars):
         g = m.gather(trans[sv.curr], m.yprev + [sv.curr], hid | {sv.curr}, "StateTransitionFunction", _NEEDS_Y)
         shape = g.shape[: 2 + len(m.yvars)] + tuple(len(v.values) if j == k else 1 for j, v in enumerate(m.yvars))
         parts.append(g.reshape(shape))
-    ty = np.broadcast_to(_product(parts, (na, nx), 2 * len(m.yvars)), (na, nx) + m.yshape * 2).reshape(na, nx, ny, ny)
-    # Observation (A, X, Y', Z), observed parents read at x and x'.
+    ty = _Factors(parts, m.yshape * 2, len(m.yvars))
+    # Observation O(z | a, x, y'), observed parents read at x and x', one factor per observation variable.
     if m.ovars:
         obs_t = _by_var(_tables(root, m, "ObsFunction"), [o for o, _ in m.ovars], "ObsFunction", path)
         parts = []
@@ -230,23 +252,31 @@ def read_factored(root: ET.Element, path: str, discount: float) -> Momdp:
             g = m.gather(obs_t[o], m.ycurr + [o], allowed | {o}, "ObsFunction", _NEEDS_Z)
             shape = g.shape[: 2 + len(m.yvars)] + tuple(len(vals) if j == k else 1 for j in range(len(m.ovars)))
             parts.append(g.reshape(shape))
-        zshape = tuple(len(v) for _, v in m.ovars)
-        full = (na, nx) + m.yshape + zshape
-        obs = np.broadcast_to(_product(parts, (na, nx), len(m.yvars) + len(m.ovars)), full)
-        obs = obs.reshape(na, nx, ny, int(np.prod(zshape)))
+        obs = _Factors(parts, m.yshape + tuple(len(v) for _, v in m.ovars), len(m.yvars))
         z_names = _joint_names([v for _, v in m.ovars], "none")
     else:
-        obs, z_names = np.ones((na, nx, ny, 1)), ("none",)
+        obs, z_names = (
+            _Factors([np.ones((1, 1) + (1,) * len(m.yvars) + (1,))], m.yshape + (1,), len(m.yvars)),
+            ("none",),
+        )
     # Rewards R[a, x, y] = Σ_y' T(y' | a, x, y) r(a, x, x', y, y').
     reward = np.zeros((na, nx, ny))
     allowed = {m.av, *m.xprev, *m.xcurr, *m.yprev, *m.ycurr}
     for t in _tables(root, m, "RewardFunction", "Func"):
         g = m.gather(t, m.yprev + m.ycurr, allowed, "RewardFunction", _NEEDS_R)
         if any(d in t.dims for d in m.ycurr):
-            r_next = np.broadcast_to(g, (na, nx) + m.yshape * 2).reshape(na, nx, ny, ny)
-            reward += (ty * r_next).sum(axis=3)
+            if nx * ny * ny > MAX_DENSE:
+                raise ModelFileError(
+                    f"RewardFunction: the reward {t.what} depends on hidden variables after the step; with "
+                    f"{nx} observed × {ny}² hidden states that is too large for this reader",
+                    path,
+                )
+            for a in range(na):
+                r_next = np.broadcast_to(g[min(a, g.shape[0] - 1)], (nx,) + m.yshape * 2).reshape(nx, ny, ny)
+                reward[a] += (ty.joint_a(a, nx) * r_next).sum(axis=2)
         else:
-            reward += np.broadcast_to(g[(Ellipsis,) + (0,) * len(m.ycurr)], (na, nx) + m.yshape).reshape(na, nx, ny)
+            r_now = g[(Ellipsis,) + (0,) * len(m.ycurr)]
+            reward += np.broadcast_to(r_now, (na, nx) + m.yshape).reshape(na, nx, ny)
     init_x, init_y = _initial(root, m)
     return _to_momdp(m, discount, nxt, ty, obs, reward, init_x, init_y, z_names)
 
@@ -294,45 +324,51 @@ def _to_momdp(
     m: _Model,
     discount: float,
     nxt: IntArray,
-    ty: FloatArray,
-    obs: FloatArray,
+    ty: _Factors,
+    obs: _Factors,
     reward: FloatArray,
     init_x: FloatArray,
     init_y: FloatArray,
     z_names: tuple[str, ...],
 ) -> Momdp:
-    na, nx, ny, nz = m.na, m.nx, m.ny, obs.shape[3]
+    na, nx, ny, nz = m.na, m.nx, m.ny, obs.cols
     x_names = _joint_names([v.values for v in m.xvars], "s")
     absorbing = {x for x in range(nx) if np.all(nxt[:, x] == x) and np.allclose(reward[:, x, :], 0.0)}
     if len(absorbing) == nx:
         absorbing = set()
     keep = [x for x in range(nx) if x not in absorbing]
     remap = {x: i for i, x in enumerate(keep)}
-    eye, flat = np.eye(ny), np.full((ny, nz), 1.0 / nz)
+    # One MOMDP action per file action and group of observed states with the same T and O slices.
     cols: list[tuple[int, list[int], FloatArray, FloatArray, str]] = []  # (file action, members, T, O, name)
     for a in range(na):
-        groups: list[tuple[list[int], FloatArray, FloatArray]] = []
+        by_key: dict[tuple[tuple[tuple[int, ...], bytes], ...], list[int]] = {}
         ends = []
         for x in keep:
             if int(nxt[a, x]) in absorbing:
                 ends.append(x)
-                continue
-            for members, t, o in groups:
-                if np.allclose(ty[a, x], t, atol=1e-12) and np.allclose(obs[a, x], o, atol=1e-12):
-                    members.append(x)
-                    break
             else:
-                groups.append(([x], ty[a, x], obs[a, x]))
-        if not groups:
-            groups = [([], eye, flat)]
-        groups[0][0].extend(ends)
-        for members, t, o in groups:
+                by_key.setdefault(_key(ty.at(a, x) + obs.at(a, x)), []).append(x)
+        groups = list(by_key.values())  # in the order of their first observed state
+        if (len(cols) + len(groups)) * ny * ny > MAX_DENSE:
+            raise ModelFileError(
+                f"action {m.acts[a]!r} needs {len(groups)} MOMDP actions (its hidden transition or observation "
+                f"depends on the observed state); with {ny} hidden states that is too large for this reader",
+                m.path,
+            )
+        for g, members in enumerate(groups if groups else [[]]):
+            if g == 0:
+                members.extend(ends)
             members.sort()
-            if len(groups) == 1:
+            if len(groups) <= 1:
                 name = m.acts[a]
             else:
                 first = x_names[members[0]]
                 name = f"{m.acts[a]}@{first}" + (f"+{len(members) - 1}" if len(members) > 1 else "")
+            if groups:
+                at = next(x for x in members if int(nxt[a, x]) not in absorbing)
+                t, o = ty.joint(a, at), obs.joint(a, at)
+            else:
+                t, o = np.eye(ny), np.full((ny, nz), 1.0 / nz)
             cols.append((a, members, t, o, name))
     n_cols = len(cols)
     avail = np.zeros((len(keep), n_cols), bool)
