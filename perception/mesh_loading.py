@@ -12,10 +12,11 @@ whatever Open3D fails on, through assimp (shipped with coal, pinocchio's collisi
 
 Hygiene, in this order, each step applied only when it finds something (so a clean mesh comes
 out array-for-array as it went in): merge duplicate vertices, drop degenerate triangles (two
-equal corners) and duplicate triangles, drop triangles on non-manifold edges, make the winding
-consistent within each connected part and outward for closed parts, keep the connected parts
-(``components``: by default every part but loose debris), decimate above ``triangle_budget``
-(Open3D's quadric decimation), drop unreferenced vertices. Meshes need not be watertight.
+equal corners) and duplicate triangles, decimate above ``triangle_budget`` (Open3D's quadric
+decimation; first, so the other steps work on the smaller mesh and clean its output), drop
+triangles on non-manifold edges, make the winding consistent within each connected part and
+outward for closed parts, keep the connected parts (``components``: by default every part but
+loose debris), drop unreferenced vertices. Meshes need not be watertight.
 
 A folder may hold an ``objects.toml`` (see docs/perception.md)::
 
@@ -262,31 +263,29 @@ def _orient(m: _Mesh) -> None:
         if turned:
             m.actions.append(f"made the winding of {turned} triangles consistent")
             m.t = t
-    labels, _ = _parts(m)
-    inward = []
-    for part in np.unique(labels):
-        sel = labels == part
-        tp = m.t[sel]
-        edges = np.sort(np.concatenate([tp[:, [0, 1]], tp[:, [1, 2]], tp[:, [2, 0]]]), axis=1)
-        _, counts = np.unique(edges, axis=0, return_counts=True)
-        if not np.all(counts == 2):
-            continue  # an open part has no inside: its winding stays as made consistent
-        tri = m.v[tp] - m.v[tp].reshape(-1, 3).mean(axis=0)
-        volume = np.einsum("ij,ij->i", tri[:, 0], np.cross(tri[:, 1], tri[:, 2])).sum() / 6.0
-        if volume < 0.0:
-            inward.append(part)
-    if inward:
+
+
+def _turn_outward(m: _Mesh, labels: np.ndarray) -> None:
+    """Every closed part (each edge shared by two of its triangles) with negative volume is flipped."""
+    n_parts = int(labels.max()) + 1
+    edges = np.sort(np.concatenate([m.t[:, [0, 1]], m.t[:, [1, 2]], m.t[:, [2, 0]]]), axis=1)
+    key = edges[:, 0] * len(m.v) + edges[:, 1]
+    _, inverse, counts = np.unique(key, return_inverse=True, return_counts=True)
+    open_edge = (counts[inverse] != 2).reshape(3, -1).any(axis=0)  # per triangle
+    closed = np.bincount(labels, weights=open_edge, minlength=n_parts) == 0
+    tri = m.v[m.t] - m.v.mean(axis=0)  # parts are closed: their volume does not depend on the origin
+    signed = np.einsum("ij,ij->i", tri[:, 0], np.cross(tri[:, 1], tri[:, 2])) / 6.0
+    volume = np.bincount(labels, weights=signed, minlength=n_parts)
+    inward = np.flatnonzero(closed & (volume < 0.0))
+    if len(inward):
         sel = np.isin(labels, inward)
         m.t = m.t.copy()
         m.t[sel] = m.t[sel][:, [0, 2, 1]]
         m.actions.append(f"turned {len(inward)} inside-out closed part(s) outward")
 
 
-def _keep_parts(m: _Mesh, options: LoadOptions) -> None:
-    if options.components == "all":
-        return
-    labels, areas = _parts(m)
-    if len(areas) <= 1:
+def _keep_parts(m: _Mesh, options: LoadOptions, labels: np.ndarray, areas: np.ndarray) -> None:
+    if options.components == "all" or len(areas) <= 1:
         return
     if options.components == "largest":
         keep = np.array([int(np.argmax(areas))])
@@ -306,6 +305,7 @@ def _decimate(m: _Mesh, budget: int) -> None:
     mesh = o3d.geometry.TriangleMesh(o3d.utility.Vector3dVector(m.v), o3d.utility.Vector3iVector(m.t))
     small = mesh.simplify_quadric_decimation(target_number_of_triangles=budget)
     small.remove_degenerate_triangles()
+    small.remove_duplicated_triangles()
     small.remove_unreferenced_vertices()
     m.actions.append(f"decimated {len(m.t)} → {len(small.triangles)} triangles (quadric, budget {budget})")
     m.v, m.t = np.asarray(small.vertices, dtype=float), np.asarray(small.triangles, dtype=np.int64).reshape(-1, 3)
@@ -343,10 +343,12 @@ def clean_mesh(
     _drop_bad_triangles(m)
     if len(m.t) == 0:
         raise InputError("every triangle is degenerate")
+    _decimate(m, options.triangle_budget)
     _drop_non_manifold(m)
     _orient(m)
-    _keep_parts(m, options)
-    _decimate(m, options.triangle_budget)
+    labels, areas = _parts(m)  # the winding does not change which triangles touch
+    _turn_outward(m, labels)
+    _keep_parts(m, options, labels, areas)
     _drop_unreferenced(m)
     return m.v, m.t, tuple(m.actions)
 
