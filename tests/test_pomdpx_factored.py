@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers_rocksample import rock_positions, rocksample_pomdpx
 from helpers_tiger import P, references, tiger
 
 from launch_scripts.cli import main
@@ -323,3 +324,24 @@ def test_episodic_tiger_file_is_the_exactly_solved_tiger_and_its_bounds_bracket_
     res = solve(m, SolverConfig(target_gap=1e-3, time_limit_s=20))
     assert res.lower_bound <= upper[half] + 1e-9 and res.upper_bound >= lower[half] - 1e-9
     assert res.upper_bound - res.lower_bound <= 1e-3
+
+
+def test_generated_rocksample_reads_with_sample_and_checks_split_by_position(tmp_path):
+    n, k = 3, 2
+    path = tmp_path / "rocksample.pomdpx"
+    path.write_text(rocksample_pomdpx(n, k))
+    m = read_pomdpx(path)
+    rocks = rock_positions(n, k)
+    assert (m.n_x, m.n_y, m.n_z) == (n * n, 2**k, 3) and m.x_names[0] == "s0"  # exit is the terminal state
+    names = m.a_names
+    assert sum(a.startswith("sample@") for a in names) == k + 1  # at each rock, elsewhere
+    for i, (r, c) in enumerate(rocks):
+        dists = {round(float(np.hypot(x // n - r, x % n - c)), 9) for x in range(n * n)}
+        assert sum(a.startswith(f"check{i + 1}@") for a in names) == len(dists)
+    east = names.index("east")
+    assert all(m.next_x[r * n + n - 1, east] == TERMINAL and m.reward[r * n + n - 1, east, 0] == 10 for r in range(n))
+    at_rock = names.index(f"sample@s{rocks[0][0] * n + rocks[0][1]}")
+    np.testing.assert_allclose(m.reward[rocks[0][0] * n + rocks[0][1], at_rock], [10, 10, -10, -10])
+    res = solve(m, SolverConfig(target_gap=0.01, time_limit_s=20))
+    assert res.lower_bound >= 10 * 0.95 ** (n - 1) - 1e-9  # at least walking straight out east
+    assert res.lower_bound <= res.upper_bound <= res.lower_bound + 0.01 + 1e-9

@@ -36,7 +36,7 @@ class Table:
     values: FloatArray
 
 
-def value_index(token: str, names: list[str], what: str, path: str) -> int:
+def value_index(token: str, names: list[str], what: str, path: str, where: str = "") -> int:
     """The index of a value named ``token`` (or ``s<i>``, or ``<i>``) of variable ``what``."""
     if token in names:
         return names.index(token)
@@ -44,7 +44,7 @@ def value_index(token: str, names: list[str], what: str, path: str) -> int:
         return int(token[1:])
     if token.isdigit() and int(token) < len(names):
         return int(token)
-    raise ModelFileError(f"unknown value {token!r} of variable {what}; known: {' '.join(names[:12])}", path)
+    raise ModelFileError(f"{where}unknown value {token!r} of variable {what}; known: {' '.join(names[:12])}", path)
 
 
 def parse_table(
@@ -99,7 +99,7 @@ def parse_table(
                 index.append(slice(None))
                 free.append(k)
             else:
-                index.append(value_index(tok, names[d], d, path))
+                index.append(value_index(tok, names[d], d, path, f"{section}, table of {what}: "))
         target_shape = tuple(shape[k] for k in free)
         if text == ["identity"]:
             if len(free) != 2 or target_shape[0] != target_shape[1]:
