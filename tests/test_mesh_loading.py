@@ -347,3 +347,21 @@ def test_cli_units_flag_and_errors_name_the_flags(tmp_path, capsys):
         assert main(argv) == 2
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and "--objects" in err[0] and "units 'mm'" in err[0]
+
+
+def test_units_reach_the_study_workers_and_old_runs_resume_as_metres(tmp_path):
+    from launch_scripts.cmd_benchmark import _check_resume
+    from planning.studies.orientation import OrientationConfig, orientation_tasks
+    from planning.studies.simulation import StudyConfig, study_tasks
+    from planning.studies.tabletop import TabletopConfig, tabletop_tasks
+
+    assert StudyConfig().units == OrientationConfig().units == TabletopConfig().units == "m"
+    assert study_tasks(StudyConfig(reps=1, units="mm"), 1)[0].payload["units"] == "mm"
+    assert orientation_tasks(OrientationConfig(step_deg=180, units="cm"))[0].payload["units"] == "cm"
+    assert tabletop_tasks(TabletopConfig(setups=1, reps=1, units="mm"))[0].payload["units"] == "mm"
+    old = {"study": "simulation", "reps": 2}  # a config.json written before --units existed
+    (tmp_path / "config.json").write_text(json.dumps(old))
+    _check_resume(tmp_path, {**old, "units": "m"}, resume=True)  # accepted
+    (tmp_path / "config.json").write_text(json.dumps(old))
+    with pytest.raises(InputError, match="another configuration"):
+        _check_resume(tmp_path, {**old, "units": "mm"}, resume=True)
