@@ -1,6 +1,7 @@
 """``nvp solve``: solve a POMDP with the package's point-based solver.
 
     nvp solve FILE.pomdp|FILE.pomdpx [--time-limit S] [--target-gap G] [--json] [--policy-out P]
+              [--simulate N [--seed S]]
     nvp solve --default [--model perception|synthetic] [--yaws N --rolls N --viewpoints N] [...]
     nvp solve --default --export-pomdpx PATH
 
@@ -8,6 +9,11 @@
 as for ``nvp episode``); ``--model synthetic`` the seeded synthetic one. Values are printed in
 the file's own convention (a ``values: cost`` file reports costs); the active-detection
 problem reports reward = −cost, like the C++ SARSOP on its POMDPX.
+
+``--simulate N`` then runs N episodes of the solved policy in the same model, from the solver's
+root (start state and belief as in the file), and prints the mean discounted return with its
+95 % interval beside the bounds: the policy's value lies between the bounds, so the interval
+should overlap [lower, upper].
 """
 
 from __future__ import annotations
@@ -72,6 +78,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="stop when upper − lower bound ≤ G (0.05, the authors' SARSOP precision)",
     )
     p.add_argument("--json", action="store_true", help="print the result as JSON")
+    p.add_argument(
+        "--simulate",
+        type=int,
+        metavar="N",
+        help="after solving, run N episodes of the policy in the model and report the mean discounted "
+        "return with its 95 %% interval",
+    )
+    p.add_argument("--seed", type=int, default=0, help="seed of the --simulate episodes (0)")
     p.add_argument("--policy-out", metavar="PATH", help="save the policy (alpha vectors) as .npz")
     p.add_argument("--export-pomdpx", metavar="PATH", help="with --default: write the problem as POMDPX and exit")
     p.add_argument("--yaws", type=int, default=6, help="default problem: yaw bins (6)")
@@ -128,6 +142,8 @@ def run(args: argparse.Namespace) -> int:
 
     if not args.time_limit > 0 or not args.target_gap >= 0:
         raise InputError("--time-limit must be > 0 and --target-gap >= 0")
+    if args.simulate is not None and args.simulate < 1:
+        raise InputError("--simulate needs a number of episodes >= 1")
     problem, model, name = _load(args)
     if args.export_pomdpx:
         assert problem is not None  # _load refuses --export-pomdpx without --default
@@ -164,7 +180,7 @@ def run(args: argparse.Namespace) -> int:
         bar.close()
     # Files are reported in their own convention; the active-detection problem as reward = −cost.
     sign = 1.0 if problem is not None else model.value_sign
-    summary = res.summary(sign)
+    summary: dict[str, object] = dict(res.summary(sign))
     summary.update(
         {
             "problem": name,
@@ -182,6 +198,16 @@ def run(args: argparse.Namespace) -> int:
     if args.policy_out:
         res.policy.save(args.policy_out)
         summary["policy"] = args.policy_out
+    sim = None
+    if args.simulate is not None:
+        # deferred: planning pulls in scipy (about half a second), kept out of `nvp --help`
+        from planning.solver.simulate import simulate
+
+        sim = simulate(model, res.policy, args.simulate, seed=args.seed).summary(sign)
+        lo_b, up_b, mean, ci = summary["lower_bound"], summary["upper_bound"], sim["mean_return"], sim["ci95"]
+        assert isinstance(lo_b, float) and isinstance(up_b, float)
+        sim["overlaps_bounds"] = lo_b <= mean + ci and mean - ci <= up_b
+        summary["simulation"] = sim
     if args.json:
         print(json.dumps(summary))
         return 0
@@ -202,6 +228,12 @@ def run(args: argparse.Namespace) -> int:
     print(f"gap           {summary['gap']:.6g}  (stopped: {res.reason})")
     print(f"time          {res.time_s:.2f} s, {res.trials} trials, {res.backups} backups")
     print(f"alpha vectors {res.alpha_vectors}")
+    if sim is not None:
+        where = "overlaps" if sim["overlaps_bounds"] else "does NOT overlap"
+        print(
+            f"simulated     {sim['mean_return']:.6g} ± {sim['ci95']:.3g} (95 % interval, {sim['episodes']} episodes, "
+            f"seed {sim['seed']}, mean {sim['mean_steps']:.1f} steps; {where} [lower, upper])"
+        )
     if args.policy_out:
         print(f"policy        {args.policy_out}")
     return 0

@@ -88,3 +88,29 @@ def test_bad_input_is_one_error_line(argv, capsys):
     assert main(argv) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("nvp solve: error:")
+
+
+def test_simulate_prints_the_mean_return_beside_the_bounds(capsys):
+    argv = ["solve", str(FIX / "tiger.pomdp"), "--time-limit", "2", "--target-gap", "0.01", "--simulate", "800"]
+    assert main([*argv, "--seed", "1", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    sim = out["simulation"]
+    assert sim["episodes"] == 800 and sim["seed"] == 1 and sim["ci95"] > 0 and sim["overlaps_bounds"] is True
+    assert out["lower_bound"] <= sim["mean_return"] + sim["ci95"]
+    assert out["upper_bound"] >= sim["mean_return"] - sim["ci95"]
+    assert main(argv) == 0
+    text = capsys.readouterr().out
+    assert "simulated" in text and "800 episodes, seed 0" in text and "overlaps [lower, upper]" in text
+
+
+def test_simulated_costs_are_reported_as_costs(capsys):
+    assert main(["solve", str(FIX / "counts_rows.pomdp"), "--time-limit", "2", "--simulate", "500", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["convention"] == "cost" and out["simulation"]["mean_return"] > 0  # costs are positive here
+    assert out["simulation"]["overlaps_bounds"] is True
+
+
+def test_simulate_needs_at_least_one_episode(capsys):
+    assert main(["solve", str(FIX / "tiger.pomdp"), "--simulate", "0"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--simulate" in err[0]
