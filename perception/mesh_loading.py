@@ -354,9 +354,11 @@ def clean_mesh(
 
 
 def load_mesh_file(
-    path: Path, name: str, scale: float, options: LoadOptions | None = None
+    path: Path, name: str, scale: float, options: LoadOptions | None = None, clean: bool = True
 ) -> tuple[np.ndarray, np.ndarray, MeshReport]:
     """Reads, checks and cleans one mesh file; vertices in metres (file units × ``scale``).
+
+    ``clean=False`` skips the hygiene (for files known to be clean: the shipped database).
 
     Raises:
         InputError: one line naming the file (unreadable, no triangles, NaN, bad indices).
@@ -367,7 +369,7 @@ def load_mesh_file(
     if t.min() < 0 or t.max() >= len(v):
         raise InputError(f"mesh file {path} has triangles referencing missing vertices")
     try:
-        v2, t2, actions = clean_mesh(v * scale if scale != 1.0 else v, t, options)
+        v2, t2, actions = clean_mesh(v * scale if scale != 1.0 else v, t, options) if clean else (v * scale, t, ())
     except InputError as exc:
         raise InputError(f"mesh file {path}: {exc}; give a triangle mesh") from None
     extent = float((v2.max(axis=0) - v2.min(axis=0)).max())

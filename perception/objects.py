@@ -132,8 +132,9 @@ class ObjectDatabase:
     def default(interest: Sequence[str] | str = ("handlebottle",)) -> ObjectDatabase:
         """The shipped household database (12 procedural models, see ``perception.shapes``).
 
-        Its meshes pass the same hygiene as a directory's and come out unchanged (they are
-        clean), so their arrays, and every cache key made of them, are those of the files.
+        Its meshes are clean (tests/test_mesh_loading.py runs the hygiene on each and asserts
+        it finds nothing), so they are read without it (4 ms instead of 60 ms) and their
+        arrays, and every cache key made of them, are those of the files.
         """
         manifest = json.loads((DATA_DIR / "database.json").read_text())
         if isinstance(interest, str):
@@ -143,7 +144,7 @@ class ObjectDatabase:
             raise InputError(f"unknown object(s) of interest {unknown}; known models: {manifest['models']}")
         meshes, reports = {}, {}
         for n in manifest["models"]:
-            v, t, reports[n] = load_mesh_file(DATA_DIR / f"{n}.ply", n, 1.0, LoadOptions())
+            v, t, reports[n] = load_mesh_file(DATA_DIR / f"{n}.ply", n, 1.0, LoadOptions(), clean=False)
             meshes[n] = (v, t)
         return ObjectDatabase.from_meshes(meshes, interest, "default", reports)
 
