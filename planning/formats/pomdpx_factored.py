@@ -289,6 +289,9 @@ def _initial(root: ET.Element, m: _Model) -> tuple[FloatArray, FloatArray]:
     prev = m.xprev + m.yprev
     rename = {s.curr: s.prev for s in m.svars}
     joint: FloatArray = np.ones((1,) * len(prev))
+    only_x: FloatArray = np.ones((1,) * len(m.xprev))  # the product of the tables over observed variables only
+    only_y: FloatArray = np.ones((1,) * len(m.yprev))
+    mixed = False
     seen: list[str] = []
     for cp in sec.findall("CondProb"):
         for tag in ("Var", "Parent"):
@@ -305,10 +308,19 @@ def _initial(root: ET.Element, m: _Model) -> tuple[FloatArray, FloatArray]:
             raise ModelFileError(f"InitialStateBelief: two tables of {' '.join(own)}", m.path)
         seen += own
         perm = [t.dims.index(d) for d in prev if d in t.dims]
-        joint = joint * np.transpose(t.values, perm).reshape([len(m.names[d]) if d in t.dims else 1 for d in prev])
+        factor = np.transpose(t.values, perm).reshape([len(m.names[d]) if d in t.dims else 1 for d in prev])
+        joint = joint * factor
+        if set(t.dims) <= set(m.xprev):
+            only_x = only_x * factor[(Ellipsis,) + (0,) * len(m.yprev)]
+        elif set(t.dims) <= set(m.yprev):
+            only_y = only_y * factor[(0,) * len(m.xprev)]
+        else:
+            mixed = True
     for d in prev:
         if d not in seen:
             raise ModelFileError(f"InitialStateBelief: no table of {d}", m.path)
+    if not mixed:  # x and y independent by construction: no sums, the tables as written
+        return np.broadcast_to(only_x, m.xshape).ravel(), np.broadcast_to(only_y, m.yshape).ravel()
     joint = np.broadcast_to(joint, m.xshape + m.yshape).reshape(m.nx, m.ny)
     px, py = joint.sum(axis=1), joint.sum(axis=0)
     if not np.allclose(joint, np.outer(px, py), atol=1e-9):
