@@ -67,7 +67,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    p.add_argument("file", nargs="?", help="a Cassandra .pomdp file or a .pomdpx file (as written by --export-pomdpx)")
+    p.add_argument("file", nargs="?", help="a Cassandra .pomdp file or a POMDPX file (.pomdpx, factored ones too)")
     p.add_argument("--default", action="store_true", help="solve the default active-detection problem")
     p.add_argument("--time-limit", type=float, default=60.0, metavar="S", help="wall-clock limit in seconds (60)")
     p.add_argument(
