@@ -345,3 +345,95 @@ def test_generated_rocksample_reads_with_sample_and_checks_split_by_position(tmp
     res = solve(m, SolverConfig(target_gap=0.01, time_limit_s=20))
     assert res.lower_bound >= 10 * 0.95 ** (n - 1) - 1e-9  # at least walking straight out east
     assert res.lower_bound <= res.upper_bound <= res.lower_bound + 0.01 + 1e-9
+
+
+def _random_factored(rng):
+    """A random factored problem: (POMDPX text, its tables as Python functions for brute force)."""
+    nv = {"x1": 2, "x2": 3, "y1": 2, "y2": 2, "z1": 2, "z2": 3, "a": 3}
+
+    def cpt(*shape):
+        t = rng.random(shape) + 0.05
+        return t / t.sum(axis=-1, keepdims=True)
+
+    f1 = rng.integers(0, 2, (3, 2, 3))  # x1' = f1[a, x1, x2]
+    f2 = rng.integers(0, 3, (3, 3))  # x2' = f2[a, x2]
+    ty1, ty2 = cpt(3, 2, 2, 2, 2), cpt(3, 2, 2)  # P(y1' | a, x1, y1, y2), P(y2' | x2', y2)
+    oz1, oz2 = cpt(3, 2, 2, 2), cpt(3, 2, 2, 3, 3)  # P(z1 | a, y1', x1'), P(z2 | a, y2', y1', x2)
+    # r1(a, x1, y1) (kept away from 0: no absorbing states), r2(a, y2, y2'), r3(a, x2')
+    r1, r2, r3 = rng.normal(size=(3, 2, 2)) + 5, rng.normal(size=(3, 2, 2)), rng.normal(size=(3, 3))
+    ix1, iy1, iy2 = cpt(2), cpt(2), cpt(2)
+    var = {"x1": ("x1_0", "x1_1"), "x2": ("x2_0", "x2_1"), "y1": ("y1_0", "y1_1"), "y2": ("y2_0", "y2_1")}
+
+    def table(tag, var_, parents, arr, value="ProbTable"):
+        rows = []
+        for idx in itertools.product(*[range(n) for n in arr.shape[:-1]]):
+            inst = " ".join(f"{q.split('_')[0]}v{i}" if q != "act" else f"a{i}" for q, i in zip(parents, idx))
+            numbers = " ".join(map(repr, arr[idx].tolist()))
+            rows.append(f"<Entry><Instance>{inst} -</Instance><{value}>{numbers}</{value}></Entry>")
+        head = f"<{tag}><Var>{var_}</Var><Parent>{' '.join(parents) or 'null'}</Parent>"
+        return head + f"<Parameter type='TBL'>{''.join(rows)}</Parameter></{tag}>"
+
+    def onehot(f, n):
+        return np.eye(n)[f]
+
+    values = {k: " ".join(f"{k}v{i}" for i in range(n)) for k, n in nv.items() if k != "a"}
+    xml = ["<pomdpx><Discount>0.9</Discount><Variable>"]
+    for k in ("x1", "x2", "y1", "y2"):
+        obs = "true" if k[0] == "x" else "false"
+        xml.append(
+            f"<StateVar vnamePrev='{var[k][0]}' vnameCurr='{var[k][1]}' fullyObs='{obs}'>"
+            f"<ValueEnum>{values[k]}</ValueEnum></StateVar>"
+        )
+    xml += [f"<ObsVar vname='{z}'><ValueEnum>{values[z]}</ValueEnum></ObsVar>" for z in ("z1", "z2")]
+    xml.append("<ActionVar vname='act'><ValueEnum>a0 a1 a2</ValueEnum></ActionVar>")
+    xml.append("<RewardVar vname='r1'/><RewardVar vname='r2'/><RewardVar vname='r3'/></Variable>")
+    xml.append("<InitialStateBelief>")
+    xml.append(table("CondProb", "x1_0", [], ix1))
+    xml.append(
+        "<CondProb><Var>x2_0</Var><Parent>null</Parent><Parameter><Entry><Instance>x2v1</Instance><ProbTable>1</ProbTable></Entry></Parameter></CondProb>"
+    )
+    xml += [table("CondProb", "y1_0", [], iy1), table("CondProb", "y2_0", [], iy2), "</InitialStateBelief>"]
+    xml.append("<StateTransitionFunction>")
+    xml.append(table("CondProb", "x1_1", ["act", "x1_0", "x2_0"], onehot(f1, 2)))
+    xml.append(table("CondProb", "x2_1", ["act", "x2_0"], onehot(f2, 3)))
+    xml.append(table("CondProb", "y1_1", ["act", "x1_0", "y1_0", "y2_0"], ty1))
+    xml.append(table("CondProb", "y2_1", ["x2_1", "y2_0"], ty2))
+    xml.append("</StateTransitionFunction><ObsFunction>")
+    xml.append(table("CondProb", "z1", ["act", "y1_1", "x1_1"], oz1))
+    xml.append(table("CondProb", "z2", ["act", "y2_1", "y1_1", "x2_0"], oz2))
+    xml.append("</ObsFunction><RewardFunction>")
+    xml.append(table("Func", "r1", ["act", "x1_0", "y1_0"], r1, "ValueTable"))
+    xml.append(table("Func", "r2", ["act", "y2_0", "y2_1"], r2, "ValueTable"))
+    xml.append(table("Func", "r3", ["act", "x2_1"], r3, "ValueTable"))
+    xml.append("</RewardFunction></pomdpx>")
+
+    def brute(a, x1, x2):
+        n1, n2 = int(f1[a, x1, x2]), int(f2[a, x2])
+        ys = list(itertools.product(range(2), range(2)))
+        t = np.array([[ty1[a, x1, y1, y2, u1] * ty2[n2, y2, u2] for u1, u2 in ys] for y1, y2 in ys])
+        zs = list(itertools.product(range(2), range(3)))
+        o = np.array([[oz1[a, u1, n1, z1] * oz2[a, u2, u1, x2, z2] for z1, z2 in zs] for u1, u2 in ys])
+        r = np.array([r1[a, x1, y1] + ty2[n2, y2] @ r2[a, y2] + r3[a, n2] for y1, y2 in ys])
+        return (n1, n2), t, o, r
+
+    return "".join(xml), brute, (ix1, iy1, iy2)
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_random_factored_file_equals_its_brute_force_enumeration(seed, tmp_path):
+    text, brute, (ix1, iy1, iy2) = _random_factored(np.random.default_rng(seed))
+    path = tmp_path / "random.pomdpx"
+    path.write_text(text)
+    m = read_pomdpx(path)
+    assert m.n_x == 6 and m.n_y == 4 and m.n_z == 6
+    np.testing.assert_allclose(m.initial_x, np.outer(ix1, [0, 1, 0]).ravel())
+    np.testing.assert_allclose(m.initial_belief, np.outer(iy1, iy2).ravel())
+    for x, (x1, x2) in enumerate(itertools.product(range(2), range(3))):
+        for a in range(3):
+            (cols,) = np.flatnonzero(m.available[x] & np.array([n.split("@")[0] == f"a{a}" for n in m.a_names]))
+            (n1, n2), t, o, r = brute(a, x1, x2)
+            assert m.next_x[x, cols] == 3 * n1 + n2
+            trans = np.eye(4) if m.transition is None else m.transition[cols]
+            np.testing.assert_allclose(trans, t, atol=1e-12)
+            np.testing.assert_allclose(m.observation[cols], o, atol=1e-12)
+            np.testing.assert_allclose(m.reward[x, cols], r, atol=1e-12)
