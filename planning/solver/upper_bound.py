@@ -25,7 +25,7 @@ import numpy as np
 import numpy.typing as npt
 from scipy import sparse
 
-from nvp.typing import BoolArray, Float32Array, FloatArray
+from nvp.typing import BoolArray, Float32Array, FloatArray, IntArray
 from planning.model.pomdp import Momdp
 
 _CHUNK = 3_000_000  # elements per temporary block
@@ -223,6 +223,27 @@ def _split_fib(q: FloatArray, available: BoolArray) -> tuple[FloatArray, FloatAr
     return const, mat, mem
 
 
+def _transition_observation(t: FloatArray, o: FloatArray) -> tuple[sparse.csr_array, IntArray] | None:
+    """W[(y, z), y'] = T(y, y') O(y', z) as CSR over the rows (y, z) with a non-zero, and each row's y.
+
+    None when W would hold more than a quarter of Y·Y'·Z entries (then the dense path is as fast).
+    """
+    ny, nz = o.shape
+    ti, tj = np.nonzero(t)
+    o_csr = sparse.csr_array(o)
+    counts = np.diff(o_csr.indptr)[tj]  # observations of each transition's end state
+    total = int(counts.sum())
+    if total > 0.25 * ny * ny * nz:
+        return None
+    first = np.repeat(o_csr.indptr[tj] - (np.cumsum(counts) - counts), counts) + np.arange(total)
+    y, y_end = np.repeat(ti, counts), np.repeat(tj, counts)
+    z = o_csr.indices[first]
+    rows, row = np.unique(y * nz + z, return_inverse=True)
+    w = sparse.csr_array((np.repeat(t[ti, tj], counts) * o_csr.data[first], (row, y_end)), shape=(len(rows), ny))
+    row_y: IntArray = rows // nz
+    return w, row_y
+
+
 def fast_informed_bound(model: Momdp, tol: float = 1e-7, max_iter: int = 20000) -> FloatArray:
     """The fast informed bound Q_FIB(x, a, y), (X, A, Y) float64.
 
@@ -237,14 +258,20 @@ def fast_informed_bound(model: Momdp, tol: float = 1e-7, max_iter: int = 20000) 
     nonterm = m.available & (m.next_x >= 0)
     q = np.where(nonterm[:, :, None], vmax, m.reward)
     nxt = np.maximum(m.next_x, 0)
-    # T_a for the actions that move the hidden state, sparse when mostly zeros: a dense (Y, Y', Z)
-    # T·O product per action was 180 MB and about a minute of einsum on an 870-state Tag problem.
+    # Per moving action, W_a[(y, z), y'] = T_a(y, y') O_a(y', z) over the (y, z) it can reach, sparse
+    # (a dense (Y, Y', Z) product per action was 180 MB and a minute of einsum on an 870-state Tag);
+    # T_a alone (sparse or dense) when W_a would not be sparse.
     mats: dict[int, FloatArray | sparse.csr_array] = {}
+    joint: dict[int, tuple[sparse.csr_array, IntArray]] = {}
     if m.transition is not None:
         for moving in np.flatnonzero(~m.static_actions).tolist():
+            w = _transition_observation(m.transition[moving], m.observation[moving])
+            if w is not None:
+                joint[moving] = w
+                continue
             t = m.transition[moving]
             mats[moving] = sparse.csr_array(t) if np.count_nonzero(t) < 0.1 * t.size else t
-    dynamic = list(mats)
+    dynamic = [*joint, *mats]
     scale = max(1.0, abs(vmax), float(np.abs(m.reward[m.available]).max()))
     for _ in range(max_iter):
         qa = np.where(m.available[:, :, None], q, -np.inf)
@@ -253,6 +280,11 @@ def fast_informed_bound(model: Momdp, tol: float = 1e-7, max_iter: int = 20000) 
         for a in dynamic:
             for x in np.flatnonzero(nonterm[:, a]):
                 qn = qa[nxt[x, a]][m.available[nxt[x, a]]]  # (A', Y')
+                if a in joint:
+                    w, w_y = joint[a]
+                    best = np.asarray(w @ qn.T).max(axis=1)  # max_{a'} Σ_{y'} W_a[(y, z), y'] Q(x', a', y')
+                    new[x, a] = m.reward[x, a] + g * np.bincount(w_y, weights=best, minlength=m.n_y)
+                    continue
                 # Σ_{y'} T_a(y, y') O_a(y', z) Q(x', a', y'), (Y, A', Z); max over the middle axis is fast
                 oq = qn.T[:, :, None] * m.observation[a][:, None, :]  # (Y', A', Z)
                 inner = np.asarray(mats[a] @ oq.reshape(len(oq), -1)).reshape(-1, *oq.shape[1:])
