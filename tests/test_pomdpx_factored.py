@@ -13,7 +13,7 @@ from helpers_tiger import P, references, tiger
 from launch_scripts.cli import main
 from nvp.errors import ModelFileError
 from planning.formats.cassandra import read_pomdp
-from planning.formats.pomdpx import read_pomdpx
+from planning.formats.pomdpx import read_pomdpx, read_pomdpx_indexed
 from planning.model.pomdp import TERMINAL
 from planning.solver.point_based import SolverConfig, solve
 
@@ -437,3 +437,11 @@ def test_random_factored_file_equals_its_brute_force_enumeration(seed, tmp_path)
             np.testing.assert_allclose(trans, t, atol=1e-12)
             np.testing.assert_allclose(m.observation[cols], o, atol=1e-12)
             np.testing.assert_allclose(m.reward[x, cols], r, atol=1e-12)
+
+
+def test_file_index_maps_momdp_states_and_split_actions_back_to_the_file():
+    m, index = read_pomdpx_indexed(ROVER)
+    assert index.x_shape == (2, 3) and index.actions == ACTIONS
+    np.testing.assert_array_equal(index.x_index, [0, 1, 3, 4])  # (r0, out) and (r1, out) are terminal
+    assert [ACTIONS[a] for a in index.action_index] == [c[0].split("@")[0] for c in COLUMNS]
+    assert len(index.action_index) == m.n_a

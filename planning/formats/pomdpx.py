@@ -26,7 +26,7 @@ import numpy.typing as npt
 
 from nvp.errors import ModelFileError
 from nvp.io import atomic_write_text
-from planning.formats.pomdpx_factored import read_factored
+from planning.formats.pomdpx_factored import FileIndex, read_factored
 from planning.model.pomdp import ActiveDetectionPomdp, Momdp
 
 MASK_PENALTY = 100.0
@@ -152,6 +152,12 @@ def read_pomdpx(path: str | Path) -> Momdp:
     Raises:
         ModelFileError: Missing, malformed or of an unsupported shape (one line with the file).
     """
+    return read_pomdpx_indexed(path)[0]
+
+
+def read_pomdpx_indexed(path: str | Path) -> tuple[Momdp, FileIndex]:
+    """:func:`read_pomdpx` and the :class:`FileIndex` of the MOMDP's observed states and actions in the
+    file (for writing policies in the file's terms: a split action maps back to its file action)."""
     p = str(path)
     try:
         root = ET.parse(p).getroot()

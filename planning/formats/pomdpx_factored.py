@@ -212,8 +212,26 @@ def _key(parts: list[FloatArray]) -> tuple[tuple[tuple[int, ...], bytes], ...]:
     return tuple((p.shape, (np.round(p, 12) + 0.0).tobytes()) for p in parts)
 
 
-def read_factored(root: ET.Element, path: str, discount: float) -> Momdp:
-    """The MOMDP of a parsed POMDPX document (see the module doc)."""
+@dataclass(frozen=True)
+class FileIndex:
+    """Where the MOMDP's states and actions come from in the file.
+
+    Attributes:
+        x_index: (X,) int64 the file's joint observed value of each MOMDP observed state (the fully
+            observed variables in declaration order, the first slowest; absorbing values left out).
+        x_shape: Number of values of each fully observed variable (``()`` without one).
+        action_index: (A,) int64 the file's action (index into ``actions``) of each MOMDP action.
+        actions: The file's action names.
+    """
+
+    x_index: IntArray
+    x_shape: tuple[int, ...]
+    action_index: IntArray
+    actions: tuple[str, ...]
+
+
+def read_factored(root: ET.Element, path: str, discount: float) -> tuple[Momdp, FileIndex]:
+    """The MOMDP of a parsed POMDPX document (see the module doc) and where its parts come from."""
     m = _Model(root, path)
     na, nx, ny = m.na, m.nx, m.ny
     trans = _by_var(
@@ -342,7 +360,7 @@ def _to_momdp(
     init_x: FloatArray,
     init_y: FloatArray,
     z_names: tuple[str, ...],
-) -> Momdp:
+) -> tuple[Momdp, FileIndex]:
     na, nx, ny, nz = m.na, m.nx, m.ny, obs.cols
     x_names = _joint_names([v.values for v in m.xvars], "s")
     absorbing = {x for x in range(nx) if np.all(nxt[:, x] == x) and np.allclose(reward[:, x, :], 0.0)}
@@ -395,8 +413,9 @@ def _to_momdp(
     ix = init_x[keep]
     if ix.sum() <= 0:
         raise ModelFileError("the initial belief puts no mass on a non-terminal observed state", m.path)
+    index = FileIndex(np.array(keep, np.int64), m.xshape, np.array([c[0] for c in cols], np.int64), tuple(m.acts))
     try:
-        return Momdp(
+        momdp = Momdp(
             r,
             avail,
             next_x,
@@ -413,3 +432,4 @@ def _to_momdp(
         )
     except Exception as exc:  # ConfigError from the model's own checks
         raise ModelFileError(f"inconsistent model: {exc}", m.path) from exc
+    return momdp, index
