@@ -1,8 +1,10 @@
-"""Point-based solver benchmark: Tiger, the default active-detection problem, scaling, policy cost.
+"""Point-based solver benchmark: loading, Tiger, the default active-detection problem, scaling, policy cost.
 
-Run with ``python -m bench solver`` (several minutes). Every problem except Tiger uses the seeded
-**synthetic** observation model (planning.model.synthetic), so the numbers are for *our* synthetic
-instances, not the one the C++ SARSOP reference figures were measured on.
+Run with ``python -m bench solver`` (several minutes); the load part alone with
+``python -c "from bench.bench_solver import load_section; print(load_section())"`` (seconds).
+Every problem except Tiger uses the seeded **synthetic** observation model
+(planning.model.synthetic), so the numbers are for *our* synthetic instances, not the one the C++
+SARSOP reference figures were measured on.
 
 The C++ SARSOP figures below are **reference figures measured elsewhere** (this bench never runs
 ``pomdpsol``); each carries its source. Every verdict is computed from what this bench measured.
@@ -11,18 +13,20 @@ The C++ SARSOP figures below are **reference figures measured elsewhere** (this 
 from __future__ import annotations
 
 import shutil
+import tempfile
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
 
-from bench.common import Timing, peak_rss_mb
+from bench.common import Timing, peak_rss_mb, time_calls
 
 if TYPE_CHECKING:
-    from planning.model.pomdp import ActiveDetectionPomdp
+    from planning.model.pomdp import ActiveDetectionPomdp, Momdp
     from planning.solver.config import SolveResult, TracePoint
 
 TIGER = Path(__file__).resolve().parent.parent / "tests" / "fixtures" / "pomdp" / "tiger.pomdp"
@@ -33,6 +37,7 @@ TIGER_SECONDS = 1.0  # ... within this wall time (p95 over the repeats)
 GAP_GOAL = 0.05  # gap / |lower| ...
 GAP_SECONDS = 60.0  # ... within this wall time, on the default problem
 EARLY_SECONDS, SARSOP_SECONDS = 10.0, 60.0  # our lower bound then vs the C++ SARSOP's at SARSOP_SECONDS
+LOAD_SECONDS = 1.0  # issue 12: a file of the standard problems' size loads in ≤ 1 s (p95 here)
 
 
 @dataclass(frozen=True)
@@ -122,6 +127,61 @@ def _start(problem: ActiveDetectionPomdp) -> str:
     if len(support) == problem.n_viewpoints:
         return f"start viewpoint {kind} over the {problem.n_viewpoints}"
     return f"start viewpoint {kind} over {len(support)} of the {problem.n_viewpoints}"
+
+
+def load_text(rows: Sequence[tuple[str, str, int, str, Timing, Timing]]) -> str:
+    """The load section from (problem, file, bytes, sizes, read timing, read + solver set-up timing) rows."""
+    table = [
+        "| problem | file | size | states / actions / observations | read | read + solver set-up |",
+        "| --- | --- | --- | --- | --- | --- |",
+    ]
+    for name, file, size, sizes, read, ready in rows:
+        table.append(f"| {name} | {file} | {size / 1e3:.0f} kB | {sizes} | {read.ms()} | {ready.ms()} |")
+    worst = max(ready.p95 for *_, ready in rows)
+    return (
+        "### Loading (the file read, then the solver set up: bounds initialised, before the first trial)\n\n"
+        + "\n".join(table)
+        + "\n\n"
+        f"Target: a file of the standard problems' size ready to solve in ≤ {LOAD_SECONDS:g} s — "
+        f"**{_verdict(worst <= LOAD_SECONDS)}** (worst p95 {worst:.2f} s). The Tag-like file is generated "
+        "(`planning/formats/tag.py`: Tag of Pineau et al. 2003 on its 29-cell map, TagAvoid's sizes, one "
+        "single entry per line); the default problem is the synthetic one exported with `write_pomdpx`.\n"
+    )
+
+
+def _set_up(read: Callable[[Path], Momdp], path: Path) -> object:
+    """Reads a file and sets the solver up on it (bounds initialised, no trial yet)."""
+    from planning.solver.point_based import Solver, SolverConfig
+
+    return Solver(read(path), SolverConfig())
+
+
+def load_section(repeats: int = 7) -> str:
+    """Median and p95 of reading Tiger, the exported default problem and the generated Tag problem."""
+    from planning.formats.cassandra import read_pomdp, write_pomdp
+    from planning.formats.pomdpx import read_pomdpx, write_pomdpx
+    from planning.formats.tag import tag_problem
+
+    def flat(path: Path) -> Momdp:
+        return read_pomdp(path).to_momdp()
+
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        tag = write_pomdp(tag_problem(), Path(tmp) / "tag.pomdp", "Tag (Pineau et al. 2003), planning/formats/tag.py")
+        default = write_pomdpx(_problem(), Path(tmp) / "default.pomdpx")
+        cases = [
+            ("Tiger", TIGER, "`tests/fixtures/pomdp/tiger.pomdp`", flat),
+            ("default active-detection problem", default, "exported `.pomdpx` (synthetic model)", read_pomdpx),
+            ("Tag-like (29-cell Tag map)", tag, "generated `.pomdp`", flat),
+        ]
+        for name, path, label, read in cases:
+            model = read(path)
+            read_t = time_calls(partial(read, path), repeats)
+            ready_t = time_calls(partial(_set_up, read, path), repeats)
+            states = f"{model.n_y}" if model.n_x == 1 else f"{model.n_x} × {model.n_y}"
+            sizes = f"{states} / {model.n_a} / {model.n_z}"
+            rows.append((name, label, path.stat().st_size, sizes, read_t, ready_t))
+    return load_text(rows)
 
 
 def tiger_text(
@@ -286,7 +346,7 @@ def policy_section(problem: ActiveDetectionPomdp, res: SolveResult, per_hypothes
 
 
 def run() -> str:
-    parts = [tiger_section()]
+    parts = [load_section(), tiger_section()]
     text, problem, res = default_section()
     parts += [text, policy_section(problem, res), scaling_section()]
     parts.append(f"Peak memory of the benchmark process: {peak_rss_mb():.0f} MiB.\n")
