@@ -47,3 +47,13 @@ def test_bad_grids_are_refused():
         tag_problem(("#..",))
     with pytest.raises(ConfigError, match="probability"):
         tag_problem(away=1.5)
+
+
+def test_the_full_tag_file_reads_back_to_the_same_arrays():
+    m = tag_problem()
+    text = pomdp_text(m)
+    assert 400_000 < len(text) < 1_000_000  # the size of the standard problems' files
+    back = parse_pomdp(text)
+    for field in ("transition", "observation", "reward"):
+        np.testing.assert_array_equal(getattr(back, field), getattr(m, field))
+    np.testing.assert_allclose(back.start, m.start, rtol=1e-15)  # the reader renormalises b₀ (1 ulp)
