@@ -12,8 +12,9 @@ problem reports reward = −cost, like the C++ SARSOP on its POMDPX.
 
 ``--simulate N`` then runs N episodes of the solved policy in the same model, from the solver's
 root (start state and belief as in the file), and prints the mean discounted return with its
-95 % interval beside the bounds: the policy's value lies between the bounds, so the interval
-should overlap [lower, upper].
+95 % interval beside the bounds, and whether the interval overlaps [lower, upper]. The policy's
+value is at most the upper bound; it reaches the lower bound when the policy realises the plans
+behind its vectors, which pruning can prevent (docs/planning.md, Simulation).
 """
 
 from __future__ import annotations
