@@ -11,9 +11,9 @@ at most that.
 
 All N episodes run side by side (numpy over the episodes; a sparse T_a when it is mostly zeros),
 so thousands of episodes of a few-hundred-state problem take seconds. The mean of the returns
-estimates the policy's value V^μ from the root, which lies between the solver's lower bound
-(the policy's vectors are values of real plans) and its upper bound (nothing does better than
-the optimum) — up to sampling error, hence the interval.
+estimates the policy's value V^μ from the root, which is at most the solver's upper bound. It is
+at least the lower bound when μ realises the plans behind its vectors; after pruning it need not
+(docs/planning.md, Simulation: measured once below the bound on an 870-state Tag).
 """
 
 from __future__ import annotations
