@@ -4,6 +4,7 @@ import pytest
 from nvp.errors import ConfigError
 from nvp.geometry import make_transform
 from nvp.scene import PlacedObject, Scene, Table
+from perception.shapes import box as cube
 from planning.motion.arm_stack import build_arm_stack
 from planning.motion.camera_motion import RadiusConfig
 from robot.description import READY_Q
@@ -14,25 +15,9 @@ D = np.array([-0.56, -0.67, 0.49])  # reachable at 0.4 and 0.5 m
 D = D / np.linalg.norm(D)
 
 
-def box(h):
-    v = np.array([[sx * h, sy * h, sz * h] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], float)
-    f = np.array(
-        [
-            [0, 1, 3],
-            [0, 3, 2],
-            [4, 6, 7],
-            [4, 7, 5],
-            [0, 4, 5],
-            [0, 5, 1],
-            [2, 3, 7],
-            [2, 7, 6],
-            [0, 2, 6],
-            [0, 6, 4],
-            [1, 5, 7],
-            [1, 7, 3],
-        ]
-    )
-    return v, f
+def box(h: float) -> tuple[np.ndarray, np.ndarray]:
+    """A cube of half-size ``h`` centred at the origin."""
+    return cube((2 * h, 2 * h, 2 * h))
 
 
 def test_candidates_nearest_first():

@@ -4,31 +4,15 @@ import pytest
 from nvp.errors import ConfigError
 from nvp.geometry import make_transform
 from nvp.scene import PlacedObject, Scene, Table
+from perception.shapes import box as cube
 from robot.description import READY_Q
 from robot.kinematics import ArmKinematics
 from robot.world import PyBulletWorld
 
 
-def box_mesh(half):
-    hx, hy, hz = half
-    v = np.array([[sx * hx, sy * hy, sz * hz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], float)
-    f = np.array(
-        [
-            [0, 1, 3],
-            [0, 3, 2],
-            [4, 6, 7],
-            [4, 7, 5],
-            [0, 4, 5],
-            [0, 5, 1],
-            [2, 3, 7],
-            [2, 7, 6],
-            [0, 2, 6],
-            [0, 6, 4],
-            [1, 5, 7],
-            [1, 7, 3],
-        ]
-    )
-    return v, f
+def box_mesh(half: tuple[float, float, float]) -> tuple[np.ndarray, np.ndarray]:
+    """A box of half-extents ``half`` centred at the origin."""
+    return cube(tuple(2 * h for h in half))
 
 
 @pytest.fixture(scope="module")
