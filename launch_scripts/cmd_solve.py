@@ -2,6 +2,7 @@
 
     nvp solve FILE.pomdp|FILE.pomdpx [--time-limit S] [--target-gap G] [--json] [--policy-out P]
               [--simulate N [--seed S]]
+    nvp solve --evaluate P.policy FILE [--simulate N] [--seed S] [--json]
     nvp solve --default [--model perception|synthetic] [--yaws N --rolls N --viewpoints N] [...]
     nvp solve --default --export-pomdpx PATH
 
@@ -15,6 +16,12 @@ root (start state and belief as in the file), and prints the mean discounted ret
 95 % interval beside the bounds, and whether the interval overlaps [lower, upper]. The policy's
 value is at most the upper bound; it reaches the lower bound when the policy realises the plans
 behind its vectors, which pruning can prevent (docs/planning.md, Simulation).
+
+``--policy-out P.policy`` (a FILE problem) writes the policy as APPL's ``.policy`` XML, in the
+file's own observed-value and action indices, for APPL's ``pomdpsim`` / ``pomdpeval``; any other
+suffix writes the native ``.npz``. ``--evaluate P.policy FILE`` reads such a file (APPL's or
+ours) for FILE, refuses one written for another model, and simulates it (``--simulate N``
+episodes, 1000 if not given) instead of solving.
 """
 
 from __future__ import annotations
@@ -32,7 +39,9 @@ from tqdm import tqdm
 from nvp.errors import InputError
 
 if TYPE_CHECKING:
+    from planning.formats.appl_policy import PolicyIndex
     from planning.model.pomdp import ActiveDetectionPomdp, Momdp
+    from planning.solver.alpha_policy import AlphaPolicy
     from planning.solver.config import TracePoint
 
 
@@ -87,7 +96,16 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "return with its 95 %% interval",
     )
     p.add_argument("--seed", type=int, default=0, help="seed of the --simulate episodes (0)")
-    p.add_argument("--policy-out", metavar="PATH", help="save the policy (alpha vectors) as .npz")
+    p.add_argument(
+        "--policy-out",
+        metavar="PATH",
+        help="save the policy (alpha vectors): APPL's .policy XML if PATH ends in .policy, else .npz",
+    )
+    p.add_argument(
+        "--evaluate",
+        metavar="POLICY",
+        help="do not solve: read an APPL .policy file written for FILE and simulate it (--simulate N, 1000)",
+    )
     p.add_argument("--export-pomdpx", metavar="PATH", help="with --default: write the problem as POMDPX and exit")
     p.add_argument("--yaws", type=int, default=6, help="default problem: yaw bins (6)")
     p.add_argument("--rolls", type=int, default=1, help="default problem: roll bins (1)")
@@ -104,8 +122,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
-def _load(args: argparse.Namespace) -> tuple[ActiveDetectionPomdp | None, Momdp, str]:
-    """The problem (None for a file), its solver form and a name to print."""
+def _load(args: argparse.Namespace) -> tuple[ActiveDetectionPomdp | None, Momdp, str, PolicyIndex | None]:
+    """The problem (None for a file), its solver form, a name to print and where the solver form's
+    observed states and actions are in the file (None for the default problem)."""
     if args.default == bool(args.file):
         raise InputError("give either a problem FILE or --default")
     if args.default:
@@ -120,19 +139,22 @@ def _load(args: argparse.Namespace) -> tuple[ActiveDetectionPomdp | None, Momdp,
         problem = default_problem(
             h, n_yaw=args.yaws, n_roll=args.rolls, n_viewpoints=args.viewpoints, synthetic_seed=args.synthetic_seed
         )
-        return problem, problem.to_momdp(), "default active-detection problem"
+        return problem, problem.to_momdp(), "default active-detection problem", None
     if args.export_pomdpx:
         raise InputError("--export-pomdpx writes the default problem; use it with --default")
     # deferred: planning pulls in scipy (about half a second), kept out of `nvp --help`
+    from planning.formats.appl_policy import PolicyIndex
     from planning.formats.cassandra import read_pomdp
-    from planning.formats.pomdpx import read_pomdpx
+    from planning.formats.pomdpx import read_pomdpx_indexed
 
     path = Path(args.file)
     if not path.exists():
         raise InputError(f"no such file: {path}")
     if path.suffix.lower() == ".pomdpx" or path.suffix.lower() == ".xml":
-        return None, read_pomdpx(path), str(path)
-    return None, read_pomdp(path).to_momdp(), str(path)
+        model, index = read_pomdpx_indexed(path)
+        return None, model, str(path), PolicyIndex.from_file_index(index)
+    model = read_pomdp(path).to_momdp()
+    return None, model, str(path), PolicyIndex.identity(model)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -145,7 +167,18 @@ def run(args: argparse.Namespace) -> int:
         raise InputError("--time-limit must be > 0 and --target-gap >= 0")
     if args.simulate is not None and args.simulate < 1:
         raise InputError("--simulate needs a number of episodes >= 1")
-    problem, model, name = _load(args)
+    appl_out = bool(args.policy_out) and Path(args.policy_out).suffix.lower() == ".policy"
+    if (appl_out or args.evaluate) and args.default:
+        raise InputError(
+            "APPL .policy files are for problem files: export the default problem with --export-pomdpx "
+            "and solve that file"
+        )
+    if args.evaluate and (args.policy_out or args.export_pomdpx):
+        raise InputError("--evaluate only simulates a policy file; it does not solve or write one")
+    problem, model, name, index = _load(args)
+    if args.evaluate:
+        assert index is not None  # _load returns an index for every problem file
+        return _evaluate(args, model, name, index)
     if args.export_pomdpx:
         assert problem is not None  # _load refuses --export-pomdpx without --default
         out = write_pomdpx(problem, args.export_pomdpx)
@@ -196,7 +229,11 @@ def run(args: argparse.Namespace) -> int:
     if problem is not None:
         summary["convention"] = "reward = -cost"
         summary["observation_model"] = problem.source
-    if args.policy_out:
+    if appl_out:
+        assert index is not None  # refused above for the default problem
+        _write_appl(res.policy, model, index, name, args.policy_out)
+        summary["policy"] = args.policy_out
+    elif args.policy_out:
         res.policy.save(args.policy_out)
         summary["policy"] = args.policy_out
     sim = None
@@ -237,4 +274,49 @@ def run(args: argparse.Namespace) -> int:
         )
     if args.policy_out:
         print(f"policy        {args.policy_out}")
+    return 0
+
+
+def _write_appl(policy: AlphaPolicy, model: Momdp, index: PolicyIndex, name: str, out: str) -> None:
+    """Writes the solved policy as APPL's ``.policy`` XML, in the model file's indices."""
+    # deferred: planning pulls in scipy (about half a second), kept out of `nvp --help`
+    from planning.formats.appl_policy import to_file_terms, write_appl_policy
+    from planning.solver.full_vectors import full_vectors
+
+    vectors, xs, actions = full_vectors(policy)
+    write_appl_policy(to_file_terms(model, index, vectors, xs, actions, Path(name).name), out)
+
+
+def _evaluate(args: argparse.Namespace, model: Momdp, name: str, index: PolicyIndex) -> int:
+    """``--evaluate``: reads an APPL policy file for the model and simulates it."""
+    # deferred: planning pulls in scipy (about half a second), kept out of `nvp --help`
+    from planning.formats.appl_policy import read_appl_policy, to_momdp_terms
+    from planning.solver.full_vectors import policy_from_full_vectors
+    from planning.solver.simulate import simulate
+
+    path = Path(args.evaluate)
+    if not path.exists():
+        raise InputError(f"no such policy file: {path}")
+    vectors, xs, actions = to_momdp_terms(read_appl_policy(path), model, index, path)
+    policy = policy_from_full_vectors(model, vectors, xs, actions)
+    sign = model.value_sign
+    episodes = 1000 if args.simulate is None else args.simulate
+    sim: dict[str, object] = dict(simulate(model, policy, episodes, seed=args.seed).summary(sign))
+    summary: dict[str, object] = {
+        "problem": name,
+        "policy": str(path),
+        "alpha_vectors": len(vectors),
+        "convention": "reward" if sign > 0 else "cost",
+        "simulation": sim,
+    }
+    if args.json:
+        print(json.dumps(summary))
+        return 0
+    print(f"problem: {name} ({model.n_x} observed × {model.n_y} hidden states, {model.n_a} actions)")
+    print(f"policy        {path} ({len(vectors)} alpha vectors)")
+    print(f"values as {summary['convention']}")
+    print(
+        f"simulated     {sim['mean_return']:.6g} ± {sim['ci95']:.3g} (95 % interval, {sim['episodes']} episodes, "
+        f"seed {sim['seed']}, mean {sim['mean_steps']:.1f} steps)"
+    )
     return 0

@@ -114,3 +114,25 @@ def test_simulate_needs_at_least_one_episode(capsys):
     assert main(["solve", str(FIX / "tiger.pomdp"), "--simulate", "0"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "--simulate" in err[0]
+
+
+def test_appl_policy_out_and_evaluate_refuse_the_default_problem_and_mixed_use(tmp_path, capsys):
+    base = ["solve", "--default", "--model", "synthetic", "--viewpoints", "8", "--yaws", "3"]
+    assert main([*base, "--policy-out", str(tmp_path / "p.policy")]) == 2
+    assert "--export-pomdpx" in capsys.readouterr().err
+    tiger = str(FIX / "tiger.pomdp")
+    assert main(["solve", "--evaluate", str(tmp_path / "p.policy"), tiger, "--policy-out", "x.npz"]) == 2
+    assert main(["solve", "--evaluate", str(tmp_path / "missing.policy"), tiger]) == 2
+    assert "no such policy file" in capsys.readouterr().err
+
+
+def test_tiger_policy_out_dot_policy_is_appl_xml_and_evaluates_to_the_solved_simulation(tmp_path, capsys):
+    out = tmp_path / "tiger.policy"
+    tiger = str(FIX / "tiger.pomdp")
+    args = ["solve", tiger, "--time-limit", "5", "--policy-out", str(out), "--simulate", "300", "--seed", "2", "--json"]
+    assert main(args) == 0
+    solved = json.loads(capsys.readouterr().out)["simulation"]
+    assert '<AlphaVector vectorLength="2" numObsValue="1"' in out.read_text()
+    assert main(["solve", "--evaluate", str(out), tiger, "--simulate", "300", "--seed", "2", "--json"]) == 0
+    evaluated = json.loads(capsys.readouterr().out)["simulation"]
+    assert evaluated["mean_return"] == pytest.approx(solved["mean_return"], abs=1e-9)
