@@ -1,5 +1,9 @@
 """planning.episode.scenes: the default scene and the studies' scene generators."""
 
+import hashlib
+import shutil
+from pathlib import Path
+
 import numpy as np
 import pytest
 from scipy.spatial import ConvexHull
@@ -7,8 +11,15 @@ from scipy.spatial import ConvexHull
 from nvp.errors import InputError
 from nvp.geometry import rotation_from_euler, transform_points
 from nvp.scene import DEFAULT_INTEREST_XY, PlacedObject, Scene, Table
+from perception import shapes
 from perception.objects import ObjectDatabase
-from planning.episode.scenes import REACH_REGION, default_scene, simulation_scenes, tabletop_scenes
+from planning.episode.scenes import (
+    REACH_REGION,
+    default_scene,
+    simulation_scenes,
+    tabletop_layouts,
+    tabletop_scenes,
+)
 
 
 @pytest.fixture(scope="module")
@@ -136,3 +147,99 @@ def test_bad_input(db: ObjectDatabase) -> None:
         simulation_scenes(no_interest)
     with pytest.raises(InputError, match="could not place"):
         tabletop_scenes(db, n_setups=1, others=(60, 60))
+
+
+def scene_digest(scenes: list[Scene]) -> str:
+    h = hashlib.sha256()
+    for s in scenes:
+        for o in s.objects:
+            h.update(o.name.encode())
+            h.update(np.ascontiguousarray(o.pose, dtype=np.float64).tobytes())
+    return h.hexdigest()[:16]
+
+
+# Computed with the generators before large databases were handled (and with the original code in
+# /tmp/base): the shipped database's scenes must stay the same to the bit, every result depends on them.
+SIM_DIGESTS = ["a2367404fe5acd49", "5f20ab24bb177360", "fa331a31dac82248"]
+TAB_DIGESTS = ["1568aafddd50c89d", "28aa66992aa2a1dd", "05823ce20711d16a"]
+
+
+def test_default_database_scenes_unchanged() -> None:
+    full = ObjectDatabase.default()
+    for seed in range(3):
+        sims = simulation_scenes(full, seed=seed)
+        assert scene_digest([s.scene for s in sims]) == SIM_DIGESTS[seed]
+        assert all(s.skipped == () and s.occluders_placed == s.occluders_asked for s in sims)
+        assert scene_digest(tabletop_scenes(full, seed=seed)) == TAB_DIGESTS[seed]
+        assert all(t.skipped == () for t in tabletop_layouts(full, seed=seed))
+
+
+def _ply(path: Path, v: np.ndarray, t: np.ndarray) -> None:
+    head = ["ply", "format ascii 1.0", f"element vertex {len(v)}"] + [f"property float {c}" for c in "xyz"]
+    head += [f"element face {len(t)}", "property list uchar int vertex_indices", "end_header"]
+    path.write_text(
+        "\n".join(head + [" ".join(f"{c:.6f}" for c in p) for p in v] + [f"3 {a} {b} {c}" for a, b, c in t])
+    )
+
+
+def _stl(path: Path, v: np.ndarray, t: np.ndarray) -> None:
+    out = ["solid m"]
+    for tri in t:
+        out += [
+            "facet normal 0 0 0",
+            "outer loop",
+            *(f"vertex {a} {b} {c}" for a, b, c in v[tri]),
+            "endloop",
+            "endfacet",
+        ]
+    path.write_text("\n".join([*out, "endsolid m"]) + "\n")
+
+
+@pytest.fixture(scope="module")
+def big_db(tmp_path_factory: pytest.TempPathFactory) -> ObjectDatabase:
+    """Real meshes at their real sizes (pybullet_data's bunny, duck, teddy, mug, a 1 m soccer ball) and
+    crates of 0.5–1.4 m, beside the procedural handlebottle as the object of interest."""
+    pybullet_data = pytest.importorskip("pybullet_data")
+    d = tmp_path_factory.mktemp("bigdb")
+    src = Path(pybullet_data.getDataPath())
+    for f in ("bunny.obj", "duck.obj", "teddy2_VHACD_CHs.obj", "soccerball.obj"):
+        shutil.copy(src / f, d / f)
+    shutil.copy(src / "objects" / "mug.obj", d / "mug.obj")
+    _ply(d / "bottle.ply", *shapes.handlebottle())
+    for i, size in enumerate([(0.5, 0.4, 0.6), (0.8, 0.3, 0.5), (1.1, 0.5, 0.3), (1.4, 0.1, 0.1)]):
+        (_ply if i % 2 else _stl)(d / f"crate{i}.{'ply' if i % 2 else 'stl'}", *shapes.box(size))
+    (d / "objects.toml").write_text(
+        "[models.bunny]\nscale = 0.1\n[models.duck]\nscale = 0.05\n"
+        "[models.teddy]\nfile = 'teddy2_VHACD_CHs.obj'\nscale = 0.1\n"
+    )
+    return ObjectDatabase.from_directory(d, ["bottle"])
+
+
+def test_large_objects_place_what_fits(big_db: ObjectDatabase) -> None:
+    assert max(big_db.extent(n)[:2].max() for n in big_db.names) > 1.3
+    table = Table()
+    sims = simulation_scenes(big_db, per_hypothesis=1, seed=0)
+    assert len(sims) == 7 and any(s.skipped for s in sims)
+    for sim in sims:
+        assert sim.occluders_placed <= sim.occluders_asked and 2 <= sim.occluders_asked <= 4
+        assert sim.occluders_placed == sim.occluders_asked - sum(
+            w == "no room left on the table" for _, w in sim.skipped
+        )
+        assert table.contains_xy(sim.scene.objects[0].position)
+        assert_physical(big_db, sim.scene)
+    layouts = tabletop_layouts(big_db, n_setups=2, seed=0)
+    assert any(t.skipped for t in layouts)
+    for t in layouts:
+        assert len(t.scene.objects) <= t.interest_asked + t.others_asked
+        assert sum(o.name == "bottle" for o in t.scene.objects) >= 1
+        for o in t.scene.objects:
+            assert table.contains_xy(o.position)
+        assert_physical(big_db, t.scene)
+
+
+def test_interest_that_does_not_fit_is_one_error(big_db: ObjectDatabase) -> None:
+    huge = big_db.subset(big_db.names, interest=["crate3"])
+    with pytest.raises(InputError, match="does not fit on the"):
+        simulation_scenes(huge, per_hypothesis=1)
+    with pytest.raises(InputError, match="does not fit on the"):
+        tabletop_scenes(huge, n_setups=1)

@@ -23,6 +23,7 @@ from nvp.sweep import Task
 from perception.objects import ObjectDatabase
 from perception.refine import ModelSurface, model_surface, refine_pose
 from planning.episode.detection_stack import DetectionStack, database_and_config, load_detection_stack
+from planning.episode.scenes import check_fits
 from planning.episode.single_object import run_single_object
 from planning.studies.report import mean_ci
 from planning.studies.simulation import make_single_rig
@@ -68,6 +69,7 @@ def _context(
 
     db, config = database_and_config(objects, interest, quick, n_roll, units)
     config = replace(config, n_yaw=n_yaw)
+    check_fits(db, Table(), interest)  # the can stands alone on the table: only its own size can fail
     stack = load_detection_stack(db, config, progress=False)
     stack.ensure_solved()
     return db, stack, model_surface(db.mesh(interest))

@@ -33,6 +33,9 @@ def aggregate(records: Sequence[dict], labels: Sequence[str], methods: Sequence[
     """Per method: confusion (true × predicted, %), per-true-hypothesis means, overall figures."""
     m = len(labels)
     out: dict[str, Any] = {"hypotheses": list(labels), "methods": {}}
+    occluders = scene_counts(records, "scene", "occluders", "occluders_asked")
+    if occluders is not None:  # a simulation study's records: how many occluders each scene got
+        out["occluders"] = occluders
     for method in methods:
         rs = [r for r in records if r["method"] == method]
         if not rs:
@@ -66,6 +69,24 @@ def aggregate(records: Sequence[dict], labels: Sequence[str], methods: Sequence[
             entry["orientation_error_deg"] = mean_ci(errs)
         out["methods"][method] = entry
     return out
+
+
+def scene_counts(records: Sequence[dict], scene_key: str, placed_key: str, asked_key: str) -> dict | None:
+    """How many objects each scene of a study got (``placed_key``) of those asked (``asked_key``): per scene,
+    the mean, and the scenes that got fewer (large objects left out). None for records without them."""
+    per: dict[int, tuple[int, int]] = {}
+    for r in records:
+        if placed_key in r:
+            per[int(r[scene_key])] = (int(r[placed_key]), int(r.get(asked_key, r[placed_key])))
+    if not per:
+        return None
+    placed = [p for p, _ in per.values()]
+    return {
+        "per_scene": {str(k): per[k][0] for k in sorted(per)},
+        "mean": float(np.mean(placed)),
+        "mean_asked": float(np.mean([a for _, a in per.values()])),
+        "scenes_short": sum(p < a for p, a in per.values()),
+    }
 
 
 def _fmt(ci: dict, digits: int = 2) -> str:

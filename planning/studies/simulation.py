@@ -146,4 +146,6 @@ def simulation_worker(payload: dict) -> dict:
         "joint_path_length": res.joint_path_length,
         "forced": res.forced,
         "wall_s": res.wall_s,
+        "occluders": sim.occluders_placed,
+        "occluders_asked": sim.occluders_asked,
     }

@@ -15,15 +15,14 @@ from functools import lru_cache
 import numpy as np
 
 from nvp.defaults import WORKING_RADIUS
-from nvp.scene import Scene
 from nvp.sweep import Task
 from perception.objects import ObjectDatabase
 from planning.episode.detection_stack import DetectionStack, database_and_config, load_detection_stack
 from planning.episode.episode import EpisodeConfig
 from planning.episode.run import SimulationSetup, simulate_episode
-from planning.episode.scenes import tabletop_scenes
+from planning.episode.scenes import TabletopScene, tabletop_layouts
 from planning.motion.camera_motion import RadiusConfig
-from planning.studies.report import aggregate
+from planning.studies.report import aggregate, scene_counts
 
 
 @dataclass(frozen=True)
@@ -50,12 +49,12 @@ def tabletop_tasks(cfg: TabletopConfig) -> list[Task]:
 @lru_cache(maxsize=2)
 def _context(
     objects: str | None, interest: str, quick: bool, seed: int, setups: int, units: str = "m"
-) -> tuple[ObjectDatabase, DetectionStack, list[Scene]]:
+) -> tuple[ObjectDatabase, DetectionStack, list[TabletopScene]]:
 
     db, config = database_and_config(objects, interest, quick, units=units)
     stack = load_detection_stack(db, config, progress=False)
     stack.ensure_solved()
-    return db, stack, tabletop_scenes(db, n_setups=setups, seed=seed)
+    return db, stack, tabletop_layouts(db, n_setups=setups, seed=seed)
 
 
 def tabletop_worker(payload: dict) -> dict:
@@ -69,7 +68,8 @@ def tabletop_worker(payload: dict) -> dict:
         payload["setups"],
         payload.get("units", "m"),
     )
-    scene = scenes[payload["setup"]]
+    layout = scenes[payload["setup"]]
+    scene = layout.scene
     setup = SimulationSetup(use_arm=not payload["free_camera"], radii=RadiusConfig(rho=payload["rho"]))
     results, _ = simulate_episode(
         scene,
@@ -94,6 +94,8 @@ def tabletop_worker(payload: dict) -> dict:
         "missed": results["missed"],
         "summary": results["summary"],
         "totals": results["totals"],
+        "objects_placed": len(scene.objects),
+        "objects_asked": layout.interest_asked + layout.others_asked,
     }
 
 
@@ -134,5 +136,6 @@ def aggregate_tabletop(records: list[dict], stack: DetectionStack) -> dict:
     agg["missed_objects_of_interest"] = sum(bool(m["interest"]) for m in missed)
     agg["episodes"] = len(records)
     agg["mean_episode_wall_s"] = float(np.mean([r["summary"]["wall_s"] for r in records]))
+    agg["scene_objects"] = scene_counts(records, "setup", "objects_placed", "objects_asked")
     agg["mean_explored_fraction"] = float(np.mean([r["summary"]["explored_fraction"] for r in records]))
     return agg
