@@ -245,3 +245,21 @@ def test_a_resumed_study_redoes_nothing_and_gives_the_same_records(tmp_path: Pat
     assert resumed == fresh
     keys = [r["key"] for r in read_jsonl(out)]
     assert sorted(keys) == sorted(t.key for t in tasks)  # every task once: the first three were not redone
+
+
+def test_studies_say_how_many_occluders_each_scene_got() -> None:
+    recs = [
+        record("static", 0, 0, 1, 0.0, 0.0, scene=0, occluders=3, occluders_asked=3),
+        record("nvp", 0, 0, 1, 0.0, 0.0, scene=0, occluders=3, occluders_asked=3),
+        record("static", 1, 1, 1, 0.0, 0.0, scene=1, occluders=1, occluders_asked=4),
+    ]
+    occ = aggregate(recs, LABELS, ["static", "nvp"])["occluders"]
+    assert occ == {"per_scene": {"0": 3, "1": 1}, "mean": 2.0, "mean_asked": 3.5, "scenes_short": 1}
+    assert "occluders" not in aggregate(RECORDS, LABELS, ["static"])  # records without the field: none
+    summary = {"wall_s": 1.0, "explored_fraction": 1.0}
+    tab = [
+        {"setup": s, "objects": [], "missed": [], "summary": summary, "objects_placed": p, "objects_asked": 12}
+        for s, p in ((0, 12), (0, 12), (1, 9))
+    ]
+    got = aggregate_tabletop(tab, fake_stack())["scene_objects"]
+    assert got == {"per_scene": {"0": 12, "1": 9}, "mean": 10.5, "mean_asked": 12.0, "scenes_short": 1}
