@@ -243,3 +243,11 @@ def test_interest_that_does_not_fit_is_one_error(big_db: ObjectDatabase) -> None
         simulation_scenes(huge, per_hypothesis=1)
     with pytest.raises(InputError, match="does not fit on the"):
         tabletop_scenes(huge, n_setups=1)
+
+
+def test_default_database_seed_the_old_search_gave_up_on() -> None:
+    # Seed 10 stopped with "could not place 'watercan'" before; now its scene 47 gets a soda can instead.
+    sims = simulation_scenes(ObjectDatabase.default(), seed=10)
+    short = [(i, s.occluders_asked, s.occluders_placed, s.skipped) for i, s in enumerate(sims) if s.skipped]
+    assert short == [(47, 4, 4, (("watercan", "replaced by 'sodacan'"),))]
+    assert_physical(ObjectDatabase.default(), sims[47].scene)
