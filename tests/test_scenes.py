@@ -251,3 +251,17 @@ def test_default_database_seed_the_old_search_gave_up_on() -> None:
     short = [(i, s.occluders_asked, s.occluders_placed, s.skipped) for i, s in enumerate(sims) if s.skipped]
     assert short == [(47, 4, 4, (("watercan", "replaced by 'sodacan'"),))]
     assert_physical(ObjectDatabase.default(), sims[47].scene)
+
+
+def test_a_large_object_of_interest_moves_in_to_stay_on_the_table(big_db: ObjectDatabase) -> None:
+    crate = big_db.subset(big_db.names, interest=["crate0"])  # 0.5 × 0.4 m: fits, but not 15 cm from the edge
+    table = Table()
+    r = 0.5 * float(np.hypot(*crate.extent("crate0")[:2]))
+    for sim in simulation_scenes(crate, per_hypothesis=1, seed=0):
+        middle = sim.scene.objects[0]
+        assert middle.position[0] > DEFAULT_INTEREST_XY[0]  # moved away from the near edge
+        assert table.contains_xy(middle.position, margin=min(r, 0.05) - 1e-9)
+        if sim.true_class == "crate0":
+            assert table.contains_xy(middle.position, margin=r - 1e-9)
+        assert sim.occluders_placed <= sim.occluders_asked
+        assert_physical(crate, sim.scene)

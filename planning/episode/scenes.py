@@ -188,6 +188,17 @@ def _on_table(db: ObjectDatabase, table: Table, name: str, x: float, y: float) -
     return bool(np.all(np.abs(np.array([x, y]) - np.asarray(table.center_xy)) <= np.asarray(table.size_xy) / 2 - r))
 
 
+def _inward(table: Table, xy: tuple[float, float], r: float) -> tuple[float, float]:
+    """``xy`` moved the least along each axis so a footprint of radius ``r`` there stays on the table
+    (``xy`` itself, unchanged, when it already does)."""
+    c, h = np.asarray(table.center_xy), np.asarray(table.size_xy) / 2
+    if np.all(np.abs(np.asarray(xy) - c) <= h - r):
+        return xy
+    lo, hi = c - np.maximum(h - r, 0.0), c + np.maximum(h - r, 0.0)
+    p = np.clip(np.asarray(xy, dtype=float), lo, hi)
+    return float(p[0]), float(p[1])
+
+
 def check_fits(db: ObjectDatabase, table: Table, name: str) -> None:
     """One clear error when the object of interest ``name`` cannot stand on the empty table at all."""
     e = db.extent(name)
@@ -244,16 +255,18 @@ def simulation_scenes(
 ) -> list[SimulationScene]:
     """The paper's simulation study: ``per_hypothesis`` scenes for every yaw hypothesis of the
     (first) object of interest and as many with a non-interest object in the middle (H(c∅)),
-    each with 2–4 random occluders around it (2–12 cm between their footprints and its).
+    each with 2–4 random occluders around it (2–12 cm between their footprints and its). The
+    object under test stands at ``DEFAULT_INTEREST_XY``, or as little further in as keeps a
+    large one's footprint on the table.
     Occluders too large to fit are searched for longer, replaced by smaller clutter or left out
     (recorded on each scene)."""
     if not db.interest:
         raise InputError("the database has no object of interest")
     table = table or Table()
     rng = np.random.default_rng(seed)
-    x, y = DEFAULT_INTEREST_XY
     interest = db.interest[0]
     check_fits(db, table, interest)
+    x, y = _inward(table, DEFAULT_INTEREST_XY, _footprint(db, interest))
     out = []
     cases = [(interest, k) for k in range(n_yaws) for _ in range(per_hypothesis)]
     cases += [(str(rng.choice(db.clutter)), -1) for _ in range(per_hypothesis)]
