@@ -158,7 +158,8 @@ def _set_up(read: Callable[[Path], Momdp], path: Path) -> object:
 
 def load_section(repeats: int = 7) -> str:
     """Median and p95 of reading Tiger, the exported default problem and the generated Tag problem."""
-    from planning.formats.cassandra import read_pomdp, write_pomdp
+    from planning.formats.cassandra import read_pomdp
+    from planning.formats.flat import write_pomdp
     from planning.formats.pomdpx import read_pomdpx, write_pomdpx
     from planning.formats.tag import tag_problem
 

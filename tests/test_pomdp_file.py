@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 
 from nvp.errors import ModelFileError
-from planning.formats.cassandra import parse_pomdp, pomdp_text, read_pomdp
+from planning.formats.cassandra import parse_pomdp, read_pomdp
+from planning.formats.flat import pomdp_text
 
 FIX = Path(__file__).parent / "fixtures" / "pomdp"
 

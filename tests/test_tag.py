@@ -2,7 +2,8 @@ import numpy as np
 import pytest
 
 from nvp.errors import ConfigError
-from planning.formats.cassandra import parse_pomdp, pomdp_text
+from planning.formats.cassandra import parse_pomdp
+from planning.formats.flat import pomdp_text
 from planning.formats.tag import ACTIONS, TAG_MAP, rectangle, tag_problem
 
 

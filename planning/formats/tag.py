@@ -25,7 +25,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from nvp.errors import ConfigError
-from planning.formats.cassandra import FlatPomdp
+from planning.formats.flat import FlatPomdp
 
 # The Tag map (Pineau et al. 2003, Fig. 2): rows top to bottom; '#' a free cell, '.' a wall.
 TAG_MAP = (
