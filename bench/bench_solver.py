@@ -346,9 +346,70 @@ def policy_section(problem: ActiveDetectionPomdp, res: SolveResult, per_hypothes
     )
 
 
+BOUNDS_AT_S = (1.0, 10.0, 60.0)
+# Reference figure measured elsewhere: C++ SARSOP's 60-s lower bound on APPL's TagAvoid.pomdp, issue 12's
+# table ("measured side by side with a C++ SARSOP built here"). Our Tag file is generated from the published
+# description (planning/formats/tag.py), not APPL's file, so the comparison is indicative only.
+SARSOP_TAGAVOID_LOWER_60S = -6.20
+
+
+def bounds_text(rows: Sequence[tuple[str, str, Sequence[tuple[float, float]]]], times: Sequence[float]) -> str:
+    """A table of the bounds at ``times`` (s) for each (problem, sizes, bounds) row."""
+    head = " | ".join(f"lower / upper at {t:g} s" for t in times)
+    lines = [
+        "### Bounds over time on four problems (issue 12's benchmark)",
+        "",
+        f"Bounds after {', '.join(f'{t:g}' for t in times)} s of one solve each (reward convention:",
+        "higher is better; the default problem's rewards are −costs).",
+        "",
+        f"| problem | states (observed × hidden) / actions / observations | {head} |",
+        "| --- | --- | " + " | ".join("---" for _ in times) + " |",
+    ]
+    for name, sizes, bounds in rows:
+        cells = " | ".join(f"{lo:.3f} / {up:.3f}" for lo, up in bounds)
+        lines.append(f"| {name} | {sizes} | {cells} |")
+    tag = next((b for n, _, b in rows if n.startswith("Tag")), None)
+    if tag is not None and times[-1] == 60.0:
+        lo60 = tag[-1][0]
+        lines += [
+            "",
+            f"Tag-like lower bound at {times[-1]:g} s: {lo60:.2f}; reference figure measured elsewhere: "
+            f"C++ SARSOP {SARSOP_TAGAVOID_LOWER_60S:.2f} on APPL's TagAvoid.pomdp at 60 s "
+            "(issue 12; another file of the same domain, so indicative only)"
+            f": {'at or above' if lo60 >= SARSOP_TAGAVOID_LOWER_60S else 'below'} it.",
+        ]
+    return "\n".join(lines) + "\n"
+
+
+def bounds_section(seconds: float = BOUNDS_AT_S[-1]) -> str:
+    """Solves Tiger, the default problem, the Tag-like problem and RockSample(5, 5) for ``seconds`` each."""
+    from planning.formats.cassandra import read_pomdp
+    from planning.formats.pomdpx import read_pomdpx
+    from planning.formats.rocksample import rocksample_pomdpx
+    from planning.formats.tag import tag_problem
+    from planning.solver.point_based import SolverConfig, solve
+
+    with tempfile.TemporaryDirectory() as tmp:
+        rock = Path(tmp) / "rocksample-5-5.pomdpx"
+        rock.write_text(rocksample_pomdpx(5, 5))
+        cases: list[tuple[str, Momdp]] = [
+            ("Tiger", read_pomdp(TIGER).to_momdp()),
+            ("default active-detection problem (synthetic model)", _problem().to_momdp()),
+            ("Tag-like (29-cell Tag map)", tag_problem().to_momdp()),
+            ("RockSample(5, 5), factored POMDPX", read_pomdpx(rock)),
+        ]
+    times = [t for t in BOUNDS_AT_S if t <= seconds] or [seconds]
+    rows = []
+    for name, model in cases:
+        res = solve(model, SolverConfig(time_limit_s=seconds, target_gap=1e-6, trace_every_s=0.25))
+        sizes = f"{model.n_x} × {model.n_y} / {model.n_a} / {model.n_z}"
+        rows.append((name, sizes, [_at(res.trace, t) for t in times]))
+    return bounds_text(rows, times)
+
+
 def run() -> str:
     parts = [load_section(), tiger_section()]
     text, problem, res = default_section()
-    parts += [text, policy_section(problem, res), scaling_section()]
+    parts += [text, policy_section(problem, res), scaling_section(), bounds_section()]
     parts.append(f"Peak memory of the benchmark process: {peak_rss_mb():.0f} MiB.\n")
     return "## Solver (`bench/bench_solver.py`)\n\n" + "\n".join(parts)

@@ -7,13 +7,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from helpers_rocksample import rock_positions, rocksample_pomdpx
 from helpers_tiger import P, references, tiger
 
 from launch_scripts.cli import main
 from nvp.errors import ModelFileError
 from planning.formats.cassandra import read_pomdp
 from planning.formats.pomdpx import read_pomdpx, read_pomdpx_indexed
+from planning.formats.rocksample import rock_positions, rocksample_pomdpx
 from planning.model.pomdp import TERMINAL
 from planning.solver.point_based import SolverConfig, solve
 

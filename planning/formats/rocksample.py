@@ -1,4 +1,4 @@
-"""RockSample(n, k) (Smith & Simmons 2004) written as a factored POMDPX document, for tests and load timing.
+"""RockSample(n, k) (Smith & Simmons 2004) written as a factored POMDPX document (tests, benchmarks).
 
 The rover's cell ``rover`` (n·n cells ``s<row*n+col>`` plus ``exit``) is fully observed; each rock's
 quality ``rock<i>`` (good, bad) is hidden. Actions: north, south, east, west, sample, check1…checkk.
@@ -8,6 +8,8 @@ sampling elsewhere does nothing. check<i> reads ``sensor`` ∈ {none, good, bad}
 probability η = (1 + 2^(−d/d₀))/2 at Euclidean distance d from rock i. One reward variable for the
 exit and one per rock.
 """
+
+from __future__ import annotations
 
 import numpy as np
 
