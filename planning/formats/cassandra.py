@@ -32,10 +32,9 @@ import numpy as np
 
 from nvp.errors import ModelFileError
 from nvp.typing import FloatArray, IntArray
+from planning.formats.cassandra_tokens import Tokens, matrix_keyword, read_names, read_spec
 from planning.formats.flat import FlatPomdp
 
-KEYWORDS = {"discount", "values", "states", "actions", "observations", "start", "T", "O", "R"}
-_TOKEN = re.compile(r":|[^\s:]+")
 # A whole single-entry line: ``T: a : s : s' p``, ``O: a : s' : z p`` or ``R: a : s : s' : z r``.
 _SINGLE = re.compile(r"\s*([TOR])\s*:\s*([^\s:]+)\s*:\s*([^\s:]+)\s*:\s*([^\s:]+)(?:\s*:\s*([^\s:]+))?\s+([^\s:]+)\s*")
 _FULL_R_LIMIT = 20_000_000
@@ -43,122 +42,6 @@ _SUM_TOL = 1e-4
 
 # An R entry as read: actions, start states, end states (None: all), observations (None: all), values.
 _REntry: TypeAlias = tuple[list[int], list[int], list[int] | None, list[int] | None, FloatArray]
-
-
-class _Tokens:
-    """The tokens of some lines of the file (``:`` and runs of other non-blank characters)."""
-
-    def __init__(self, lines: list[tuple[int, str]], path: str | None) -> None:
-        self.path = path
-        self.words: list[str] = []
-        self.lines: list[int] = []
-        for lineno, line in lines:
-            found = _TOKEN.findall(line)
-            self.words += found
-            self.lines += [lineno] * len(found)
-        self.i = 0
-
-    def error(self, msg: str, line: int | None = None) -> ModelFileError:
-        return ModelFileError(msg, self.path, self.line() if line is None else line)
-
-    def peek(self, k: int = 0) -> str | None:
-        j = self.i + k
-        return self.words[j] if j < len(self.words) else None
-
-    def line(self) -> int:
-        return self.lines[min(self.i, len(self.lines) - 1)] if self.lines else 1
-
-    def exhausted(self) -> bool:
-        return self.i >= len(self.words)
-
-    def next(self, what: str = "a value") -> str:
-        if self.i >= len(self.words):
-            raise self.error(f"unexpected end of file, expected {what}")
-        tok = self.words[self.i]
-        self.i += 1
-        return tok
-
-    def expect_colon(self) -> None:
-        tok = self.next("':'")
-        if tok != ":":
-            self.i -= 1
-            raise self.error(f"expected ':' but found {tok!r}")
-
-    def at_entry_start(self) -> bool:
-        tok = self.peek()
-        return tok is None or (
-            tok in KEYWORDS and (self.peek(1) == ":" or (tok == "start" and self.peek(1) in ("include", "exclude")))
-        )
-
-    def number(self) -> float:
-        tok = self.next("a number")
-        try:
-            v = float(tok)
-        except ValueError:
-            self.i -= 1
-            raise self.error(f"expected a number but found {tok!r}") from None
-        if not np.isfinite(v):
-            self.i -= 1
-            raise self.error(f"number {tok!r} is not finite")
-        return v
-
-    def numbers(self, n: int, what: str, line: int | None = None) -> FloatArray:
-        """n numbers; too few before the next entry is an error at the entry's line."""
-        chunk = self.words[self.i : self.i + n]
-        if len(chunk) == n and ":" not in chunk:  # fast path: n numbers in a row, none an entry's start
-            try:
-                out = np.array(chunk, dtype=float)
-            except ValueError:
-                pass
-            else:
-                if np.all(np.isfinite(out)):
-                    self.i += n
-                    return out
-        out = np.empty(n)  # the slow path finds the token that is wrong and says so
-        for k in range(n):
-            if self.at_entry_start():
-                raise self.error(f"{what}: expected {n} numbers, found only {k}", line)
-            out[k] = self.number()
-        return out
-
-
-def _names(tok: _Tokens, what: str) -> list[str]:
-    tok.expect_colon()
-    first = tok.peek()
-    if first is None or tok.at_entry_start():
-        raise tok.error(f"'{what}:' needs a count or a list of names")
-    if re.fullmatch(r"\d+", first):
-        tok.next()
-        if tok.at_entry_start():
-            n = int(first)
-            if n < 1:
-                raise tok.error(f"'{what}:' count must be >= 1")
-            return [str(i) for i in range(n)]
-        tok.i -= 1
-    names = []
-    while not tok.at_entry_start():
-        names.append(tok.next())
-    if len(set(names)) != len(names):
-        raise tok.error(f"duplicate names in '{what}:'")
-    return names
-
-
-def _spec(tok: _Tokens, names: list[str], what: str) -> list[int]:
-    t = tok.next(f"a {what}")
-    if t == "*":
-        return list(range(len(names)))
-    if t in names:
-        return [names.index(t)]
-    if re.fullmatch(r"\d+", t) and int(t) < len(names):
-        return [int(t)]
-    tok.i -= 1
-    raise tok.error(f"unknown {what} {t!r}; known: {' '.join(names[:20])}{' …' if len(names) > 20 else ''}")
-
-
-def _matrix_keyword(tok: _Tokens) -> str | None:
-    if tok.peek() in ("identity", "uniform") and not tok.at_entry_start():
-        return tok.next()
-    return None
 
 
 @dataclass
@@ -181,7 +64,7 @@ def _last(*keys: IntArray, shape: tuple[int, ...]) -> IntArray:
 
 
 def _index(names: list[str]) -> dict[str, int]:
-    """Word → index as :func:`_spec` reads it (``*`` → −1, a name, or a number below the count)."""
+    """Word → index as :func:`read_spec` reads it (``*`` → −1, a name, or a number below the count)."""
     index = {str(k): k for k in range(len(names))}
     index.update({name: k for k, name in enumerate(names)})
     index["*"] = -1
@@ -195,7 +78,7 @@ class _Parser:
         self.path = path
         self.lines = [line.split("#", 1)[0] for line in text.splitlines()]
         self.last_line = next((k + 1 for k in range(len(self.lines) - 1, -1, -1) if self.lines[k].strip()), 1)
-        self.tok = _Tokens([], path)
+        self.tok = Tokens([], path)
         self.discount: float | None = None
         self.sign = 1.0
         self.S: list[str] = []
@@ -219,13 +102,13 @@ class _Parser:
         chunks = self._chunks()
         start = 0
         if chunks and not chunks[0][0]:
-            self.tok = _Tokens(chunks[0][1], self.path)
+            self.tok = Tokens(chunks[0][1], self.path)
             start = 1
         tok = self.tok
         while tok.peek() is not None and tok.peek() not in ("T", "O", "R"):
             self._preamble()
         if tok.exhausted() and start < len(chunks):  # the preamble ends where the first single entry starts
-            tok = self.tok = _Tokens([chunks[start][1][0]], self.path)
+            tok = self.tok = Tokens([chunks[start][1][0]], self.path)
         if self.discount is None:
             raise tok.error("missing 'discount:' in the preamble")
         for what, names in (("states", self.S), ("actions", self.A), ("observations", self.Z)):
@@ -249,7 +132,7 @@ class _Parser:
                     self._single(lineno, line)
             else:
                 self._flush()
-                self.tok = _Tokens(lines, self.path)
+                self.tok = Tokens(lines, self.path)
                 self._entries()
         self._flush()
         self._check(self.T, self.T_line, "T", "start state")
@@ -322,7 +205,7 @@ class _Parser:
 
     def _by_tokens(self, lineno: int, line: str) -> None:
         self._flush()
-        self.tok = _Tokens([(lineno, line)], self.path)
+        self.tok = Tokens([(lineno, line)], self.path)
         self._entries()
 
     def _flush(self, kinds: str = "TOR") -> None:
@@ -367,7 +250,7 @@ class _Parser:
                 raise tok.error(f"'values:' must be reward or cost, got {v!r}", line)
             self.sign = 1.0 if v == "reward" else -1.0
         elif kw in ("states", "actions", "observations"):
-            names = _names(tok, kw)
+            names = read_names(tok, kw)
             setattr(self, {"states": "S", "actions": "A", "observations": "Z"}[kw], names)
         elif kw == "start":
             mode = "dist"
@@ -433,19 +316,19 @@ class _Parser:
     def _t(self) -> None:
         tok, nS = self.tok, len(self.S)
         line = tok.line()
-        acts = _spec(tok, self.A, "action")
+        acts = read_spec(tok, self.A, "action")
         if tok.peek() == ":":
             tok.expect_colon()
-            ss = _spec(tok, self.S, "state")
+            ss = read_spec(tok, self.S, "state")
             if tok.peek() == ":":
                 tok.expect_colon()
-                ee = _spec(tok, self.S, "state")
+                ee = read_spec(tok, self.S, "state")
                 v = tok.number()
                 for a in acts:
                     self.T[np.ix_([a], ss, ee)] = v
                     self.T_line[a, ss] = line
                 return
-            kw = _matrix_keyword(tok)
+            kw = matrix_keyword(tok)
             if kw == "identity":
                 raise tok.error("'identity' is a matrix form; a T row needs numbers or 'uniform'", line)
             row = np.full(nS, 1.0 / nS) if kw == "uniform" else tok.numbers(nS, "T row", line)
@@ -453,7 +336,7 @@ class _Parser:
                 self.T[a, ss] = row
                 self.T_line[a, ss] = line
             return
-        kw = _matrix_keyword(tok)
+        kw = matrix_keyword(tok)
         mat = (
             np.eye(nS)
             if kw == "identity"
@@ -468,19 +351,19 @@ class _Parser:
     def _o(self) -> None:
         tok, nS, nZ = self.tok, len(self.S), len(self.Z)
         line = tok.line()
-        acts = _spec(tok, self.A, "action")
+        acts = read_spec(tok, self.A, "action")
         if tok.peek() == ":":
             tok.expect_colon()
-            ee = _spec(tok, self.S, "state")
+            ee = read_spec(tok, self.S, "state")
             if tok.peek() == ":":
                 tok.expect_colon()
-                zz = _spec(tok, self.Z, "observation")
+                zz = read_spec(tok, self.Z, "observation")
                 v = tok.number()
                 for a in acts:
                     self.O[np.ix_([a], ee, zz)] = v
                     self.O_line[a, ee] = line
                 return
-            kw = _matrix_keyword(tok)
+            kw = matrix_keyword(tok)
             if kw == "identity":
                 raise tok.error("'identity' is a matrix form; an O row needs numbers or 'uniform'", line)
             row = np.full(nZ, 1.0 / nZ) if kw == "uniform" else tok.numbers(nZ, "O row", line)
@@ -488,7 +371,7 @@ class _Parser:
                 self.O[a, ee] = row
                 self.O_line[a, ee] = line
             return
-        kw = _matrix_keyword(tok)
+        kw = matrix_keyword(tok)
         if kw == "identity" and nS != nZ:
             raise tok.error("O 'identity' needs as many observations as states", line)
         mat = (
@@ -505,21 +388,21 @@ class _Parser:
     def _r(self) -> None:
         tok, nS, nZ = self.tok, len(self.S), len(self.Z)
         line = tok.line()
-        acts = _spec(tok, self.A, "action")
+        acts = read_spec(tok, self.A, "action")
         tok.expect_colon()
-        ss = _spec(tok, self.S, "state")
+        ss = read_spec(tok, self.S, "state")
         if tok.peek() != ":":  # R: a : s  → matrix over (s', z)
             vals = tok.numbers(nS * nZ, "R matrix", line).reshape(nS, nZ)
             self._r_store(acts, ss, None, None, vals, line)
             return
         tok.expect_colon()
-        ee = _spec(tok, self.S, "state")
+        ee = read_spec(tok, self.S, "state")
         if tok.peek() != ":":  # R: a : s : s'  → row over z
             vals = tok.numbers(nZ, "R row", line)
             self._r_store(acts, ss, ee, None, vals[None, :], line)
             return
         tok.expect_colon()
-        zz = _spec(tok, self.Z, "observation")
+        zz = read_spec(tok, self.Z, "observation")
         v = tok.number()
         self._r_store(acts, ss, ee, zz, np.array([[v]]), line)
 
