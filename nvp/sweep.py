@@ -5,7 +5,10 @@ One engine, two entry points:
 * :func:`map_tasks` — an in-memory map: ``fn(context, task)`` for every task, results returned
   in task order, with a tqdm progress bar. Training uses it (template renders, the nominal
   observation model, detector evaluation). ``context`` is what every task shares (meshes,
-  configurations, a trained tree); it is pickled once and handed to every task.
+  configurations, a trained tree); it is pickled once and handed to every task. With a
+  ``store`` directory every finished task's result is also written there (one pickle per task,
+  atomically, as it arrives), and a re-run with the same store runs only the missing tasks:
+  an interrupted training resumes where it stopped.
 * :func:`run_sweep` — a resumable sweep: a list of :class:`Task` (a unique key and a JSON-able
   payload) and a worker function referenced by its import path (``"package.module:function"``),
   called as ``function(payload) -> dict``. Results go to a JSONL file, one line per task,
@@ -26,10 +29,12 @@ from __future__ import annotations
 
 import contextlib
 import importlib
+import json
 import multiprocessing as mp
 import os
 import pickle
 import sys
+import warnings
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from dataclasses import dataclass
@@ -39,7 +44,7 @@ from typing import Any, TypeVar
 from tqdm import tqdm
 
 from nvp.errors import InputError, MissingDependencyError, NvpError
-from nvp.io import append_jsonl, read_jsonl
+from nvp.io import append_jsonl, atomic_write_bytes, atomic_write_json, read_jsonl
 
 C = TypeVar("C")
 T = TypeVar("T")
@@ -243,6 +248,69 @@ def _with_pickled_context(fn: Callable[[Any, Any], Any], context: bytes, task: A
     return fn(pickle.loads(context), task)
 
 
+class _TaskStore:
+    """A directory of finished map tasks: ``task-000007.pkl`` per task, ``store.json`` its fingerprint.
+
+    The fingerprint is the number of tasks, the map's ``desc`` and the caller's key; a store whose
+    fingerprint differs (or is missing) is cleared before use, so stale results are never reused.
+    """
+
+    META = "store.json"
+
+    def __init__(self, root: Path, n_tasks: int, desc: str, key: str):
+        self.root = Path(root)
+        self.fingerprint: dict[str, Any] = {"tasks": n_tasks, "desc": desc, "key": key}
+
+    def _path(self, i: int) -> Path:
+        return self.root / f"task-{i:06d}.pkl"
+
+    def _task_files(self) -> list[Path]:
+        return sorted(self.root.glob("task-*.pkl")) if self.root.is_dir() else []
+
+    def open(self) -> dict[int, Any]:
+        """Checks the fingerprint (clearing a mismatched store) and returns the stored results by index."""
+        meta = self.root / self.META
+        found: Any = None
+        if meta.exists():
+            try:
+                found = json.loads(meta.read_text(encoding="utf-8"))
+            except (OSError, ValueError):
+                found = None
+        if found != self.fingerprint:
+            files = self._task_files()
+            if files or meta.exists():
+                warnings.warn(
+                    f"task store {self.root} holds results of other tasks ({found}, not {self.fingerprint}); "
+                    f"clearing its {len(files)} results",
+                    stacklevel=3,
+                )
+            for f in files:
+                f.unlink(missing_ok=True)
+            self.root.mkdir(parents=True, exist_ok=True)
+            atomic_write_json(meta, self.fingerprint)
+            return {}
+        stored: dict[int, Any] = {}
+        unreadable = 0
+        for f in self._task_files():
+            try:
+                i = int(f.stem.removeprefix("task-"))
+            except ValueError:
+                continue
+            if not 0 <= i < self.fingerprint["tasks"]:
+                continue
+            try:
+                stored[i] = pickle.loads(f.read_bytes())
+            except Exception:  # a result that no longer unpickles (changed code): run the task again
+                unreadable += 1
+        if unreadable:
+            warnings.warn(f"task store {self.root}: {unreadable} unreadable results will be recomputed", stacklevel=3)
+        return stored
+
+    def put(self, i: int, result: Any) -> None:
+        """Writes one finished task's result (temporary file, then a rename)."""
+        atomic_write_bytes(self._path(i), pickle.dumps(result, protocol=pickle.HIGHEST_PROTOCOL))
+
+
 def map_tasks(
     fn: Callable[[C, T], R],
     tasks: Sequence[T],
@@ -253,6 +321,8 @@ def map_tasks(
     progress: bool = False,
     desc: str = "",
     initializer: Callable[[], None] | None = None,
+    store: Path | None = None,
+    store_key: str = "",
 ) -> list[R]:
     """``[fn(context, t) for t in tasks]``, computed by the workers, in task order.
 
@@ -265,38 +335,51 @@ def map_tasks(
         ray_address: Address of a running Ray cluster (default: start a local instance).
         progress: Show a tqdm bar (``desc`` labels it).
         initializer: Set-up run in every worker process before its tasks (not inline).
+        store: A directory that keeps every finished task's result (pickled, one file per task,
+            written atomically as it arrives). A re-run with the same store loads them and runs
+            only the missing tasks. The caller deletes it once the results are safe elsewhere.
+        store_key: What identifies the tasks besides their number and ``desc`` (e.g. a hash of
+            the configuration): a store made under another key, count or desc is cleared, with
+            a warning, instead of reused.
 
     Returns:
         The results, ``results[i]`` for ``tasks[i]``.
 
     Raises:
-        TaskError: a task raised (the message says which, e.g. "templates task 3 of 24").
+        TaskError: a task raised (the message says which, e.g. "templates task 3 of 24"); with a
+            store, what finished before is kept there.
     """
     _check_backend(backend)
     n = resolve_workers(workers)
-    results: dict[int, R] = {}
-    bar = tqdm(total=len(tasks), desc=desc, disable=not progress, unit="task", leave=False)
+    kept = _TaskStore(store, len(tasks), desc, store_key) if store is not None else None
+    results: dict[int, R] = kept.open() if kept is not None else {}
+    todo = [i for i in range(len(tasks)) if i not in results]
+    bar = tqdm(total=len(tasks), initial=len(results), desc=desc, disable=not progress, unit="task", leave=False)
 
-    def done(i: int, result: R) -> None:
-        results[i] = result
+    def done(j: int, result: R) -> None:
+        if kept is not None:
+            kept.put(todo[j], result)
+        results[todo[j]] = result
         bar.update()
 
-    def describe(i: int) -> str:
-        return f"{desc + ' ' if desc else ''}task {i + 1} of {len(tasks)}"
+    def describe(j: int) -> str:
+        return f"{desc + ' ' if desc else ''}task {todo[j] + 1} of {len(tasks)}"
 
     try:
-        if backend == "process" and (n <= 1 or len(tasks) <= 1):
-            _execute(fn, [(context, t) for t in tasks], done, describe, 1, backend, None, None, False)
+        if not todo:
+            pass
+        elif backend == "process" and (n <= 1 or len(todo) <= 1):
+            _execute(fn, [(context, tasks[i]) for i in todo], done, describe, 1, backend, None, None, False)
         elif backend == "process":
             blob = pickle.dumps(context, protocol=pickle.HIGHEST_PROTOCOL)
-            pickled = [(fn, blob, t) for t in tasks]
+            pickled = [(fn, blob, tasks[i]) for i in todo]
             _execute(
                 _with_pickled_context, pickled, done, describe, n, backend, None, initializer, not _lives_in_main(fn)
             )
         else:
             with _ray_session(ray_address, n) as ray:
                 shared = ray.put(context)  # once in the object store; resolved for every task
-                calls = [(shared, t) for t in tasks]
+                calls = [(shared, tasks[i]) for i in todo]
                 _execute(fn, calls, done, describe, n, backend, ray_address, initializer, False)
     finally:
         bar.close()

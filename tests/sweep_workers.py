@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 import time
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -29,3 +30,13 @@ def fail_on(context: int, task: int) -> int:
     if task == context:
         raise ValueError(f"task value {task} is bad")
     return task
+
+
+def counted(context: dict[str, Any], task: int) -> dict[str, Any]:
+    """Touches a file per call in ``context["dir"]`` (calls are counted), fails on ``context["fail"]``."""
+    calls = Path(context["dir"])
+    calls.mkdir(parents=True, exist_ok=True)
+    (calls / f"{task}-{os.getpid()}-{time.monotonic_ns()}").touch()
+    if task == context.get("fail"):
+        raise ValueError(f"task value {task} is bad")
+    return {"task": task, "value": np.random.default_rng(task).normal(size=3)}

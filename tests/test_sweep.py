@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from sweep_workers import fail_on, scaled
+from sweep_workers import counted, fail_on, scaled
 
 from nvp.errors import InputError, NvpError
 from nvp.io import read_jsonl
@@ -154,3 +154,69 @@ def test_a_script_without_a_main_guard_can_use_worker_processes(tmp_path):
     done = subprocess.run([sys.executable, str(script)], cwd=tmp_path, capture_output=True, text=True, timeout=120)
     assert done.returncode == 0, done.stderr
     assert done.stdout.splitlines() == ["[0.0, 2.0, 4.0, 6.0]"]
+
+
+# ---------------------------------------------------------------- kept results (resumable training)
+def _calls(d: Path) -> list[int]:
+    return sorted(int(f.name.split("-")[0]) for f in d.iterdir()) if d.exists() else []
+
+
+def _same(a, b):
+    assert [r["task"] for r in a] == [r["task"] for r in b]
+    for x, y in zip(a, b):
+        np.testing.assert_array_equal(x["value"], y["value"])
+
+
+@pytest.mark.parametrize("workers", [1, 2])
+def test_an_interrupted_map_resumes_from_its_store_and_recomputes_only_the_missing_tasks(tmp_path, workers):
+    store = tmp_path / "store"
+    first, second, fresh = tmp_path / "calls1", tmp_path / "calls2", tmp_path / "calls0"
+    with pytest.raises(TaskError, match="demo task 6 of 8 failed"):
+        map_tasks(counted, list(range(8)), {"dir": str(first), "fail": 5}, workers=workers, desc="demo", store=store)
+    kept = sorted(int(f.stem.split("-")[1]) for f in store.glob("task-*.pkl"))
+    assert 5 not in kept and len(kept) >= 1
+    if workers == 1:
+        assert kept == [0, 1, 2, 3, 4]  # inline: every task before the failing one
+    resumed = map_tasks(counted, list(range(8)), {"dir": str(second)}, workers=workers, desc="demo", store=store)
+    assert _calls(second) == [i for i in range(8) if i not in kept]  # nothing kept is run again
+    uninterrupted = map_tasks(counted, list(range(8)), {"dir": str(fresh)}, workers=workers, desc="demo")
+    _same(resumed, uninterrupted)
+    assert len(list(store.glob("task-*.pkl"))) == 8
+    # A third run with the same store runs nothing.
+    again = tmp_path / "calls3"
+    _same(map_tasks(counted, list(range(8)), {"dir": str(again)}, workers=workers, desc="demo", store=store), resumed)
+    assert _calls(again) == []
+
+
+def test_a_store_of_other_tasks_is_cleared_with_a_warning_not_reused(tmp_path):
+    store = tmp_path / "store"
+    map_tasks(
+        counted, list(range(4)), {"dir": str(tmp_path / "c0")}, workers=1, desc="demo", store=store, store_key="a"
+    )
+    for kwargs, label in (
+        ({"store_key": "b", "desc": "demo"}, "c1"),  # another key
+        ({"store_key": "b", "desc": "other"}, "c2"),  # another desc
+    ):
+        with pytest.warns(UserWarning, match="clearing its 4 results"):
+            map_tasks(counted, list(range(4)), {"dir": str(tmp_path / label)}, workers=1, store=store, **kwargs)
+        assert _calls(tmp_path / label) == [0, 1, 2, 3]
+    with pytest.warns(UserWarning, match="clearing its 4 results"):  # another number of tasks
+        map_tasks(counted, list(range(3)), {"dir": str(tmp_path / "c3")}, workers=1, desc="other", store=store)
+    assert _calls(tmp_path / "c3") == [0, 1, 2]
+    assert len(list(store.glob("task-*.pkl"))) == 3
+
+
+@pytest.mark.ray
+@pytest.mark.slow
+def test_ray_map_resumes_from_its_store(tmp_path):
+    pytest.importorskip("ray")
+    store = tmp_path / "store"
+    with pytest.raises(TaskError, match="task 4 of 6 failed"):
+        map_tasks(
+            counted, list(range(6)), {"dir": str(tmp_path / "c1"), "fail": 3}, workers=2, backend="ray", store=store
+        )
+    kept = sorted(int(f.stem.split("-")[1]) for f in store.glob("task-*.pkl"))
+    assert 3 not in kept
+    resumed = map_tasks(counted, list(range(6)), {"dir": str(tmp_path / "c2")}, workers=2, backend="ray", store=store)
+    assert _calls(tmp_path / "c2") == [i for i in range(6) if i not in kept]
+    _same(resumed, map_tasks(counted, list(range(6)), {"dir": str(tmp_path / "c0")}, workers=1))
