@@ -159,6 +159,20 @@ def _assimp_reason(message: str) -> str:
     return lines[-1] if lines else "unknown error"
 
 
+def _obj_has_polygons(path: Path) -> bool:
+    """Whether an OBJ file has faces of more than three corners.
+
+    Open3D 0.20 reads only an OBJ's triangles and silently skips its quads and polygons
+    (pybullet's mug keeps 48 of its 456 faces), so such files are read through assimp, which
+    triangulates them.
+    """
+    try:
+        with path.open("rb") as f:
+            return any(line.startswith(b"f ") and len(line.split()) > 4 for line in f)
+    except OSError:
+        return False
+
+
 def _read_arrays(path: Path) -> tuple[np.ndarray, np.ndarray]:
     """(V, 3) float64 and (T, 3) int64 as the file gives them, or a one-line InputError."""
     suffix = path.suffix.lower()
@@ -175,7 +189,7 @@ def _read_arrays(path: Path) -> tuple[np.ndarray, np.ndarray]:
             v, t = np.asarray(m.vertices, dtype=float), np.asarray(m.triangles, dtype=np.int64).reshape(-1, 3)
         except Exception as exc:  # Open3D raises RuntimeError on some files
             errors.append(f"open3d: {exc}")
-    if v is None or t is None or len(t) == 0:
+    if v is None or t is None or len(t) == 0 or (suffix == ".obj" and _obj_has_polygons(path)):
         try:
             # assimp reads COLLADA and some files Open3D cannot; heavy, so only then
             import coal

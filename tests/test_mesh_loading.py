@@ -288,8 +288,13 @@ def test_pybullet_meshes_at_their_real_sizes(tmp_path):
     sizes = {n: float(db.extent(n).max()) for n in db.names}
     assert 0.19 < sizes["bunny"] < 0.2 and 0.08 < sizes["duck"] < 0.09 and 0.05 < sizes["domino"] < 0.052
     assert 0.21 < sizes["soccerball"] < 0.23 and 0.09 < sizes["teddy"] < 0.1
-    # the teddy's 15 convex pieces and the football's 362 patches are all kept (not debris)
-    assert len(db.mesh("teddy")[1]) == 2432 and len(db.mesh("soccerball")[1]) == 1914
+    # the teddy's 15 convex pieces are all kept (not debris); the football's 1914 triangles and
+    # 3567 quads are all read (Open3D alone skips an OBJ's quads: 1914 triangles in 362 patches)
+    assert len(db.mesh("teddy")[1]) == 2432 and len(db.mesh("soccerball")[1]) == 1914 + 2 * 3567
+    # pybullet's mug: 48 triangles and 408 quads, 12.2 cm across (its bottom disk alone is 0.9 cm tall)
+    shutil.copy(PB / "objects" / "mug.obj", tmp_path)
+    mug = ObjectDatabase.from_directory(tmp_path, "bunny")
+    assert len(mug.mesh("mug")[1]) == 48 + 2 * 408 and 0.12 < mug.extent("mug").max() < 0.125
     assert "merged" in db.reports["l_finger"].line() and len(db.mesh("l_finger")[0]) < 1000
 
 
