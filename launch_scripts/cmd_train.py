@@ -3,14 +3,16 @@
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import json
+import shutil
 import sys
 import time
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
-from nvp.errors import InputError
+from nvp.errors import InputError, MissingDependencyError
 from nvp.paths import cache_dir
 
 
@@ -23,7 +25,10 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
             "VP-Tree, builds the nominal observation model h°(z | v, c, ψ) on the 128 fine viewpoints, "
             "and evaluates the detector on fresh renders from the fine viewpoints (none of them a "
             "template viewpoint): clean, noisy (σ = 0.5 cm) and at the viewing radii the arm can reach. "
-            "Artefacts are cached by configuration hash; a second run only evaluates."
+            "Artefacts are cached by configuration hash; a second run only evaluates. Training runs on "
+            "local worker processes or, with --backend ray, on Ray (a local instance or a cluster at "
+            "--ray-address); an interrupted training resumes where it stopped (finished render tasks "
+            "are kept in the cache until the artefact is saved)."
         ),
     )
     p.add_argument(
@@ -45,7 +50,25 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
         help="objects of interest I (default: handlebottle,watercan for the shipped database; required with --objects)",
     )
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
-    p.add_argument("--workers", type=int, default=0, help="worker processes (default 0 = all cores)")
+    p.add_argument(
+        "--workers",
+        type=int,
+        default=0,
+        help="worker processes, or Ray CPUs of a local instance (default 0 = all cores)",
+    )
+    p.add_argument(
+        "--backend",
+        choices=("process", "ray"),
+        default="process",
+        help="where training's render tasks run: local processes (default) or Ray (needs the ray extra)",
+    )
+    p.add_argument(
+        "--ray-address",
+        metavar="A",
+        default=None,
+        help="address of a running Ray cluster, e.g. ray://head:10001 or auto (with --backend ray; "
+        "default: start a local instance)",
+    )
     p.add_argument("--seed", type=int, default=0, help="training seed (default 0)")
     p.add_argument(
         "--tiny",
@@ -85,9 +108,10 @@ def run(args: argparse.Namespace) -> int:
     # so that `nvp --help` stays fast
     from perception.mesh_loading import summary_lines
     from perception.objects import ObjectDatabase
-    from perception.pipeline import PerceptionConfig, load_or_train, model_key, tree_key
+    from perception.pipeline import PerceptionConfig, load_or_train, model_key, partial_dir, tree_key
     from perception.reports import evaluate, write_report
 
+    _check_backend(args)
     if args.objects:
         if not args.interest:
             raise InputError("--objects needs --interest NAME[,NAME] (the objects of interest among the meshes)")
@@ -128,11 +152,21 @@ def run(args: argparse.Namespace) -> int:
     progress = not args.json and sys.stderr.isatty()
     if args.force:
         folder = cache_dir("perception")
-        for path in (folder / f"vptree-{tree_key(db, cfg)}.npz", folder / f"obsmodel-{model_key(db, cfg)}.npz"):
+        tk, mk = tree_key(db, cfg), model_key(db, cfg)
+        for path in (folder / f"vptree-{tk}.npz", folder / f"obsmodel-{mk}.npz"):
             path.unlink(missing_ok=True)
+        for key in (tk, mk):  # and what an interrupted training kept: --force starts afresh
+            shutil.rmtree(partial_dir(key), ignore_errors=True)
     t0 = time.perf_counter()
     tree, model, info = load_or_train(
-        db, cfg, progress=progress, workers=args.workers, with_info=True, vptree_only=args.vptree_only
+        db,
+        cfg,
+        progress=progress,
+        workers=args.workers,
+        with_info=True,
+        vptree_only=args.vptree_only,
+        backend=args.backend,
+        ray_address=args.ray_address,
     )
     train_s = time.perf_counter() - t0
     out: dict[str, Any] = {
@@ -153,6 +187,7 @@ def run(args: argparse.Namespace) -> int:
         },
         "n_observations": None if model is None else model.n_observations,
         "occlusion_states": None if model is None else len(model.occlusion_states),
+        "backend": args.backend,
         "train_s": round(train_s, 2),
         "vptree_s": round(info.tree_s, 2),
         "observation_model_s": round(info.model_s, 2),
@@ -173,6 +208,14 @@ def run(args: argparse.Namespace) -> int:
     else:
         print(_summary(out))
     return 0
+
+
+def _check_backend(args: argparse.Namespace) -> None:
+    """One line for a Ray address without the Ray backend, or the Ray backend without Ray."""
+    if args.ray_address and args.backend != "ray":
+        raise InputError("--ray-address needs --backend ray")
+    if args.backend == "ray" and importlib.util.find_spec("ray") is None:
+        raise MissingDependencyError("--backend ray needs Ray: pip install 'nvp[ray]' (./run.sh setup installs it)")
 
 
 def _summary(out: dict[str, Any]) -> str:

@@ -6,14 +6,21 @@ them. Keys: the VP-Tree by a hash of the database geometry, the camera, the feat
 templates, the tree configuration and the seed; the observation model additionally by its
 own configuration. A corrupt or outdated cache file is rebuilt with a warning.
 
+Training runs on the task engine (``backend="process"`` or ``"ray"``, optionally on a Ray
+cluster at ``ray_address``). While an artefact is built, every finished task is kept in
+``cache_dir("perception") / "partial-<key>"`` (:func:`partial_dir`); an interrupted training
+resumes from there, and the folder is deleted once the artefact is saved.
+
 Use the same :class:`CameraConfig` (resolution, field of view) at run time as in training.
 """
 
 from __future__ import annotations
 
+import shutil
 import time
 import warnings
 from dataclasses import dataclass, field, replace
+from pathlib import Path
 from typing import Literal, overload
 
 from nvp.errors import CacheError
@@ -76,6 +83,11 @@ def model_key(db: ObjectDatabase, cfg: PerceptionConfig) -> str:
     return config_hash("obsmodel", OM_VERSION, tree_key(db, cfg), cfg.observation)
 
 
+def partial_dir(key: str) -> Path:
+    """Where the finished tasks of the artefact with cache key ``key`` are kept while it is built."""
+    return cache_dir("perception") / f"partial-{key}"
+
+
 @overload
 def load_or_train(
     db: ObjectDatabase,
@@ -85,6 +97,8 @@ def load_or_train(
     workers: int = 0,
     with_info: Literal[False] = False,
     vptree_only: Literal[False] = False,
+    backend: str = "process",
+    ray_address: str | None = None,
 ) -> tuple[VPTree, ObservationModel]: ...
 
 
@@ -98,6 +112,8 @@ def load_or_train(
     *,
     with_info: Literal[True],
     vptree_only: Literal[False] = False,
+    backend: str = "process",
+    ray_address: str | None = None,
 ) -> tuple[VPTree, ObservationModel, TrainingInfo]: ...
 
 
@@ -110,6 +126,8 @@ def load_or_train(
     workers: int = 0,
     with_info: bool = False,
     vptree_only: bool = False,
+    backend: str = "process",
+    ray_address: str | None = None,
 ) -> tuple[VPTree, ObservationModel | None] | tuple[VPTree, ObservationModel | None, TrainingInfo]: ...
 
 
@@ -121,6 +139,8 @@ def load_or_train(
     workers: int = 0,
     with_info: bool = False,
     vptree_only: bool = False,
+    backend: str = "process",
+    ray_address: str | None = None,
 ) -> tuple[VPTree, ObservationModel | None] | tuple[VPTree, ObservationModel | None, TrainingInfo]:
     """The trained VP-Tree and observation model of ``db``, cached by configuration hash.
 
@@ -132,6 +152,8 @@ def load_or_train(
         workers: Processes for training (0 = all cores).
         with_info: Also return a :class:`TrainingInfo`.
         vptree_only: Skip the observation model (returned as None); for detector studies.
+        backend: The task engine's backend for training, ``"process"`` or ``"ray"``.
+        ray_address: A running Ray cluster's address (default: a local Ray instance).
 
     Returns:
         (VPTree, ObservationModel), or (VPTree, ObservationModel, TrainingInfo) with ``with_info``.
@@ -152,8 +174,24 @@ def load_or_train(
         except CacheError as exc:
             warnings.warn(f"rebuilding the VP-Tree: {exc}", stacklevel=2)
     if tree is None:
-        tree = train_vptree(db, cfg.templates, cfg.camera, cfg.features, cfg.vptree, cfg.seed, workers, progress, tk)
+        partial = partial_dir(tk)
+        tree = train_vptree(
+            db,
+            cfg.templates,
+            cfg.camera,
+            cfg.features,
+            cfg.vptree,
+            cfg.seed,
+            workers,
+            progress,
+            tk,
+            backend=backend,
+            ray_address=ray_address,
+            store=partial,
+            store_key=tk,
+        )
         tree.save(tree_path)
+        shutil.rmtree(partial, ignore_errors=True)
     tree_s = time.perf_counter() - t0
 
     t0 = time.perf_counter()

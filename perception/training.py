@@ -7,15 +7,18 @@ image up = model z). Each viewpoint is rendered once per σ in
 (l, g)), which makes the tree robust to sensor noise. Evaluation queries are always fresh
 renders (new noise, and by default the fine viewpoints, none of which is a template one).
 
-Work is spread over processes by the task engine (:func:`nvp.sweep.map_tasks`; ``workers``,
-0 = all cores, 1 = in this process) with a tqdm progress bar; each worker process limits
-Open3D to one thread. A task is a :class:`RenderTask`; what the tasks share (meshes, camera,
-features, a trained tree) is passed to each as an argument, never kept in module state.
+Work is spread by the task engine (:func:`nvp.sweep.map_tasks`; ``workers``, 0 = all cores,
+1 = in this process; ``backend="ray"`` for a Ray cluster at ``ray_address``) with a tqdm
+progress bar; each worker process limits Open3D to one thread. A task is a
+:class:`RenderTask`; what the tasks share (meshes, camera, features, a trained tree) is passed
+to each as an argument, never kept in module state. With a ``store`` directory each finished
+task's result is kept there, so an interrupted run resumes where it stopped.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -141,8 +144,25 @@ def train_vptree(
     workers: int = 0,
     progress: bool = True,
     key: str = "",
+    backend: str = "process",
+    ray_address: str | None = None,
+    store: Path | None = None,
+    store_key: str = "",
 ) -> VPTree:
-    """Renders the templates of every model and trains the VP-Tree on their features."""
+    """Renders the templates of every model and trains the VP-Tree on their features.
+
+    Args:
+        db: The object database D.
+        templates, camera, features, tree_cfg: The training configuration.
+        seed: Training seed (every render task's seed derives from it).
+        workers: Parallel workers (0 = all cores, 1 = in this process).
+        progress: Show a tqdm bar.
+        key: The cache key stored with the tree.
+        backend: ``"process"`` or ``"ray"`` (the task engine's backends).
+        ray_address: A running Ray cluster's address (default: a local instance).
+        store: A directory keeping each finished render task (an interrupted run resumes).
+        store_key: What identifies this training in the store (e.g. the tree's cache key).
+    """
     tasks, labels = template_tasks(db, templates, seed)
     setup = RenderSetup.of(db, camera, features)
     res = map_tasks(
@@ -150,9 +170,13 @@ def train_vptree(
         tasks,
         setup,
         workers,
+        backend=backend,
+        ray_address=ray_address,
         progress=progress,
         desc="templates",
         initializer=single_threaded_open3d,
+        store=store,
+        store_key=store_key,
     )
     descs: list[np.ndarray] = []
     entry_of: list[np.ndarray] = []
@@ -202,8 +226,27 @@ def classify_renders(
     workers: int = 0,
     progress: bool = True,
     desc: str = "queries",
+    backend: str = "process",
+    ray_address: str | None = None,
+    store: Path | None = None,
+    store_key: str = "",
 ) -> np.ndarray:
     """Top matches of fresh renders of every model from every direction.
+
+    Args:
+        tree: The trained VP-Tree.
+        db: The object database D.
+        camera, features: As in training.
+        directions: (K, 3) unit directions object → camera.
+        radius: Query viewing radius ρ, metres.
+        sigma: Range noise σ, metres.
+        seed: Seed of the query renders.
+        workers: Parallel workers (0 = all cores, 1 = in this process).
+        progress: Show a tqdm bar (``desc`` labels it).
+        backend: ``"process"`` or ``"ray"``.
+        ray_address: A running Ray cluster's address (default: a local instance).
+        store: A directory keeping each finished query task (an interrupted run resumes).
+        store_key: What identifies these queries in the store.
 
     Returns:
         (|D|, len(directions), 2) int64 (model index, view index) of the top template; −1 = no observation.
@@ -215,7 +258,19 @@ def classify_renders(
             tasks.append(RenderTask(m, directions[s : s + chunk], radius, float(sigma), task_seed(seed, 3, m, s)))
             labels.append((m, s))
     context = (RenderSetup.of(db, camera, features), tree)
-    res = map_tasks(classify, tasks, context, workers, progress=progress, desc=desc, initializer=single_threaded_open3d)
+    res = map_tasks(
+        classify,
+        tasks,
+        context,
+        workers,
+        backend=backend,
+        ray_address=ray_address,
+        progress=progress,
+        desc=desc,
+        initializer=single_threaded_open3d,
+        store=store,
+        store_key=store_key,
+    )
     out = np.full((len(db.names), len(directions), 2), -1, np.int64)
     for (m, s), r in zip(labels, res):
         out[m, s : s + len(r)] = np.array(r, dtype=np.int64).reshape(-1, 2)

@@ -1,8 +1,14 @@
+import importlib.util
 import json
 import shutil
 
+import numpy as np
+
 from launch_scripts.cli import main
+from perception import training
 from perception.objects import DATA_DIR
+
+RENDER_FEATURES = training.render_features
 
 
 def test_nvp_train_tiny_json(tmp_path, monkeypatch, capsys):
@@ -43,3 +49,55 @@ def test_nvp_train_bad_input_is_one_line_error(tmp_path, monkeypatch, capsys):
     assert "--interest" in capsys.readouterr().err
     assert main(["train", "--objects", str(tmp_path / "missing"), "--interest", "a"]) == 2
     assert "does not exist" in capsys.readouterr().err
+
+
+def _interrupt_after(n_calls, counter):
+    """A stand-in for the template worker that counts its calls and presses Ctrl-C on call ``n_calls + 1``."""
+    real = RENDER_FEATURES
+
+    def worker(setup, task):
+        if len(counter) == n_calls:
+            raise KeyboardInterrupt
+        counter.append(task.seed)
+        return real(setup, task)
+
+    return worker
+
+
+def test_an_interrupted_nvp_train_resumes_where_it_stopped(tmp_path, monkeypatch, capsys):
+    args = ["train", "--tiny", "--interest", "handlebottle", "--workers", "1", "--vptree-only", "--no-eval", "--json"]
+    cache = tmp_path / "cache"
+    monkeypatch.setenv("NVP_CACHE_DIR", str(cache))
+    first: list[int] = []
+    monkeypatch.setattr(training, "render_features", _interrupt_after(5, first))
+    assert main(args) == 130
+    assert "interrupted" in capsys.readouterr().err
+    (partial,) = (cache / "perception").glob("partial-*")
+    assert len(list(partial.glob("task-*.pkl"))) == 5  # every finished render task is kept
+    assert not list((cache / "perception").glob("vptree-*.npz"))
+    second: list[int] = []
+    monkeypatch.setattr(training, "render_features", _interrupt_after(10**6, second))
+    assert main(args) == 0
+    out = json.loads(capsys.readouterr().out)
+    n_tasks = 12 * 2  # 12 models, 12 template views in chunks of 8, one σ
+    assert len(second) == n_tasks - 5 and not set(first) & set(second)  # only the missing tasks ran
+    assert not partial.exists()  # deleted once the tree is saved
+    # The resumed tree is the tree of an uninterrupted training.
+    monkeypatch.setenv("NVP_CACHE_DIR", str(tmp_path / "fresh"))
+    assert main(args) == 0
+    fresh = json.loads(capsys.readouterr().out)
+    a, b = np.load(out["artefacts"]["vptree"]), np.load(fresh["artefacts"]["vptree"])
+    assert a.files == b.files
+    for k in a.files:
+        np.testing.assert_array_equal(a[k], b[k], err_msg=k)
+
+
+def test_nvp_train_backend_options_are_checked(tmp_path, monkeypatch, capsys):
+    monkeypatch.setenv("NVP_CACHE_DIR", str(tmp_path))
+    assert main(["train", "--tiny", "--ray-address", "auto"]) == 2
+    assert capsys.readouterr().err.strip() == "nvp train: error: --ray-address needs --backend ray"
+    real = importlib.util.find_spec
+    monkeypatch.setattr(importlib.util, "find_spec", lambda name, *a: None if name == "ray" else real(name, *a))
+    assert main(["train", "--tiny", "--backend", "ray"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "needs Ray: pip install 'nvp[ray]'" in err[0]
