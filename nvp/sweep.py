@@ -173,8 +173,16 @@ def _lives_in_main(fn: Callable[..., Any]) -> bool:
 
 
 @contextlib.contextmanager
-def _ray_session(address: str | None, workers: int) -> Iterator[Any]:
-    """The ``ray`` module, initialised (and shut down afterwards) unless it already was."""
+def ray_session(address: str | None, workers: int) -> Iterator[Any]:
+    """The ``ray`` module, initialised (and shut down afterwards) unless it already was.
+
+    Every map or sweep on the ray backend opens one; a caller running several of them opens
+    one around them all, so Ray starts once (``workers``: the CPUs of a local instance; with
+    ``address``, the cluster's CPUs are used).
+
+    Raises:
+        MissingDependencyError: Ray is not installed.
+    """
     try:
         import ray  # optional: the ray extra
     except ImportError as exc:
@@ -214,7 +222,7 @@ def _execute_ray(
     address: str | None,
     initializer: Callable[[], None] | None,
 ) -> None:
-    with _ray_session(address, workers) as ray:
+    with ray_session(address, workers) as ray:
         prefix: tuple[Any, ...] = ()
         if initializer is None:
             remote = ray.remote(fn)
@@ -226,11 +234,12 @@ def _execute_ray(
             while pending:
                 ready, pending = ray.wait(pending, num_returns=1)
                 for ref in ready:
+                    i = index.pop(ref)  # dropping the reference lets Ray free its copy of the result
                     try:
                         result = ray.get(ref)
                     except Exception as exc:
-                        raise TaskError(describe(index[ref]), exc) from exc
-                    on_done(index[ref], result)
+                        raise TaskError(describe(i), exc) from exc
+                    on_done(i, result)
         except BaseException:
             for ref in pending:
                 ray.cancel(ref)
@@ -377,7 +386,7 @@ def map_tasks(
                 _with_pickled_context, pickled, done, describe, n, backend, None, initializer, not _lives_in_main(fn)
             )
         else:
-            with _ray_session(ray_address, n) as ray:
+            with ray_session(ray_address, n) as ray:
                 shared = ray.put(context)  # once in the object store; resolved for every task
                 calls = [(shared, tasks[i]) for i in todo]
                 _execute(fn, calls, done, describe, n, backend, ray_address, initializer, False)

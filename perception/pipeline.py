@@ -16,6 +16,7 @@ Use the same :class:`CameraConfig` (resolution, field of view) at run time as in
 
 from __future__ import annotations
 
+import contextlib
 import shutil
 import time
 import warnings
@@ -26,6 +27,7 @@ from typing import Literal, overload
 from nvp.errors import CacheError
 from nvp.io import config_hash
 from nvp.paths import cache_dir
+from nvp.sweep import ray_session, resolve_workers
 from perception.camera import CameraConfig
 from perception.features import FeatureConfig
 from perception.nominal_model import build_observation_model
@@ -165,52 +167,67 @@ def load_or_train(
     tk, mk = tree_key(db, cfg), model_key(db, cfg)
     tree_path, model_path = folder / f"vptree-{tk}.npz", folder / f"obsmodel-{mk}.npz"
 
-    t0 = time.perf_counter()
-    tree: VPTree | None = None
-    tree_cached = False
-    if tree_path.exists():
-        try:
-            tree, tree_cached = VPTree.load(tree_path, expected_key=tk), True
-        except CacheError as exc:
-            warnings.warn(f"rebuilding the VP-Tree: {exc}", stacklevel=2)
-    if tree is None:
-        partial = partial_dir(tk)
-        tree = train_vptree(
-            db,
-            cfg.templates,
-            cfg.camera,
-            cfg.features,
-            cfg.vptree,
-            cfg.seed,
-            workers,
-            progress,
-            tk,
-            backend=backend,
-            ray_address=ray_address,
-            store=partial,
-            store_key=tk,
-        )
-        tree.save(tree_path)
-        shutil.rmtree(partial, ignore_errors=True)
-    tree_s = time.perf_counter() - t0
+    with contextlib.ExitStack() as stack:
+        started = False
 
-    t0 = time.perf_counter()
-    model: ObservationModel | None = None
-    model_cached = False
-    if vptree_only:
-        info = TrainingInfo(tree_cached, False, tree_s, 0.0, str(tree_path), "")
-        return (tree, None, info) if with_info else (tree, None)
-    if model_path.exists():
-        try:
-            model, model_cached = ObservationModel.load(model_path, expected_key=mk), True
-        except CacheError as exc:
-            warnings.warn(f"rebuilding the observation model: {exc}", stacklevel=2)
-    if model is None:
-        model = build_observation_model(
-            tree, db, cfg.camera, cfg.features, cfg.observation, cfg.seed, workers, progress, mk
-        )
-        model.save(model_path)
-    model_s = time.perf_counter() - t0
-    if with_info:
-        return tree, model, TrainingInfo(tree_cached, model_cached, tree_s, model_s, str(tree_path), str(model_path))
+        def engine_ready() -> None:
+            """Starts Ray (the ray backend) before the first build, once for every build of this call."""
+            nonlocal started
+            if backend == "ray" and not started:
+                stack.enter_context(ray_session(ray_address, resolve_workers(workers)))
+                started = True
+
+        t0 = time.perf_counter()
+        tree: VPTree | None = None
+        tree_cached = False
+        if tree_path.exists():
+            try:
+                tree, tree_cached = VPTree.load(tree_path, expected_key=tk), True
+            except CacheError as exc:
+                warnings.warn(f"rebuilding the VP-Tree: {exc}", stacklevel=2)
+        if tree is None:
+            engine_ready()
+            partial = partial_dir(tk)
+            tree = train_vptree(
+                db,
+                cfg.templates,
+                cfg.camera,
+                cfg.features,
+                cfg.vptree,
+                cfg.seed,
+                workers,
+                progress,
+                tk,
+                backend=backend,
+                ray_address=ray_address,
+                store=partial,
+                store_key=tk,
+            )
+            tree.save(tree_path)
+            shutil.rmtree(partial, ignore_errors=True)
+        tree_s = time.perf_counter() - t0
+
+        t0 = time.perf_counter()
+        model: ObservationModel | None = None
+        model_cached = False
+        if vptree_only:
+            info = TrainingInfo(tree_cached, False, tree_s, 0.0, str(tree_path), "")
+            return (tree, None, info) if with_info else (tree, None)
+        if model_path.exists():
+            try:
+                model, model_cached = ObservationModel.load(model_path, expected_key=mk), True
+            except CacheError as exc:
+                warnings.warn(f"rebuilding the observation model: {exc}", stacklevel=2)
+        if model is None:
+            model = build_observation_model(
+                tree, db, cfg.camera, cfg.features, cfg.observation, cfg.seed, workers, progress, mk
+            )
+            model.save(model_path)
+        model_s = time.perf_counter() - t0
+        if with_info:
+            return (
+                tree,
+                model,
+                TrainingInfo(tree_cached, model_cached, tree_s, model_s, str(tree_path), str(model_path)),
+            )
     return tree, model
