@@ -134,6 +134,8 @@ def _execute(
                     finished, pending = wait(pending, return_when=FIRST_COMPLETED)
                     for f in sorted(finished, key=index.__getitem__):
                         error = f.exception()
+                        if isinstance(error, KeyboardInterrupt):  # Ctrl-C reached the workers too
+                            raise KeyboardInterrupt
                         if error is not None:
                             raise TaskError(describe(index[f]), error) from error
                         on_done(index[f], f.result())
