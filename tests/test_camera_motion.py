@@ -65,3 +65,26 @@ def test_unreachable_viewpoint_reports_every_radius():
     assert np.isnan(move.radius) and "ρ=0.50 m" in move.reason
     np.testing.assert_allclose(move.q, READY_Q)
     stack.close()
+
+
+def test_min_rho_is_the_lower_end_of_the_candidates():
+    r = RadiusConfig(rho=0.5, rho_min=0.3, rho_max=0.8, step=0.1)
+    assert r.candidates(0.6, min_rho=0.6) == [0.6, 0.7, 0.8]
+    assert r.candidates(1.2, min_rho=1.2) == [1.2]  # beyond the range: only the object's own radius
+    assert r.candidates(0.5, min_rho=None) == r.candidates(0.5)
+    with pytest.raises(ConfigError):
+        r.candidates(0.5, min_rho=float("nan"))
+
+
+def test_a_large_object_view_adapts_only_outwards():
+    # The block of the test above sits where the camera would be at 0.5 m; with 0.5 m as the
+    # lower end the arm must go farther out, never nearer.
+    block_at = camera_pose_for(CENTER, D, 0.5)[:3, 3]
+    scene = Scene(Table(), (PlacedObject("block", make_transform(translation=block_at)),))
+    stack = build_arm_stack(scene, {"block": box(0.08)}, radii=RadiusConfig(rho=0.5, step=0.1))
+    move = stack.mover.move_camera_to(CENTER, D, READY_Q, rho=0.5, min_rho=0.5, execute=False)
+    assert move.success and move.radius > 0.5, move.reason
+    assert all(a.radius >= 0.5 for a in move.attempts)
+    free = stack.mover.move_camera_to(CENTER, D, READY_Q, rho=0.5, execute=False)
+    assert any(a.radius < 0.5 for a in free.attempts)  # without the lower end it tries nearer too
+    stack.close()

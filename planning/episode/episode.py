@@ -11,7 +11,9 @@ Loop (one iteration t per capture), with :class:`Episode`'s methods named after 
    scene, or stop when it is explored (lines 23–27).
 3. :meth:`~Episode.act` (lines 29–32): x_{t+1} ← μ̂(v^i, p^i); :meth:`~Episode.decide` (then
    the next object, without a new capture) or :meth:`~Episode.move` the sensor there (an
-   unreachable viewpoint is masked for this object and the policy asked again).
+   unreachable viewpoint is masked for this object and the policy asked again). A move is made at
+   the object's viewing radius: the preferred ρ, or more for an object too large for the view at
+   ρ (``perception.viewing``; the arm then adapts the radius only outwards from there).
 
 Where observations come from is an :class:`ObservationSource`: rendered clouds through
 segmentation, the occupancy grid and the VP-Tree on a whole table
@@ -113,6 +115,11 @@ class ObservationSource(Protocol):
         """(3,) the centre of object ``oid``'s viewsphere."""
         ...
 
+    def view_radius(self, oid: int, rho: float) -> float:
+        """The radius to view object ``oid`` from, m: the viewing rule (``perception.viewing``)
+        applied to what is known of the object, never below the preferred ``rho``."""
+        ...
+
     def explore(self, episode: Episode) -> str | None:
         """Lines 23–27: moves the sensor over an unexplored part of the scene; returns None after
         a move, or why the episode stops (nothing left to explore)."""
@@ -135,7 +142,8 @@ class Episode:
         rig: how the sensor moves (None: the model-sampled mode, the sensor is wherever the
             policy says and moves always succeed).
         directions: (X, 3) planning viewpoint directions (needed with a rig).
-        rho: preferred viewsphere radius of the rig's moves, m.
+        rho: preferred viewsphere radius of the rig's moves, m (an object the source says needs
+            more is viewed from its own radius, ``ObservationSource.view_radius``).
         max_iterations: captures per episode (a safety bound).
         max_measurements: measurements of one object before its decision is forced.
         mask: (X,) bool viewpoints offered to the policies at the start of every object
@@ -310,12 +318,19 @@ class Episode:
             ev.moved(target, distance)
             return True
         t_move = time.perf_counter()
-        move = self.rig.move_to_viewpoint(self.source.centroid(ev.oid), self.directions[target], self.rho)
+        # An object larger than the view at ρ is viewed from its own radius, and the arm adapts
+        # only outwards from there; smaller objects keep ρ and the arm's whole range.
+        rho = self.source.view_radius(ev.oid, self.rho)
+        large = rho > self.rho
+        move = self.rig.move_to_viewpoint(
+            self.source.centroid(ev.oid), self.directions[target], rho, rho if large else None
+        )
         move_s = round(time.perf_counter() - t_move, 4)
         self.joint_path_length += move.joint_path_length
+        extra = {"view_radius": round(rho, 6)} if large else {}
         if not move.success:
             ev.mark_unreachable(target)
-            self.record("unreachable", object=ev.oid, viewpoint=int(target), reason=move.reason, move_s=move_s)
+            self.record("unreachable", object=ev.oid, viewpoint=int(target), reason=move.reason, move_s=move_s, **extra)
             return False
         ev.moved(target, distance)
         self.record(
@@ -328,6 +343,7 @@ class Episode:
             radii_tried=list(move.radii_tried),
             movement=round(ev.movement, 6),
             move_s=move_s,
+            **extra,
         )
         return True
 

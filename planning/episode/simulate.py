@@ -82,6 +82,10 @@ class ModelSampledObservations:
         """The model has no geometry: the origin."""
         return np.zeros(3)
 
+    def view_radius(self, oid: int, rho: float) -> float:
+        """No geometry, no camera: the preferred radius."""
+        return rho
+
     def explore(self, episode: Episode) -> str | None:
         return "object decided"
 

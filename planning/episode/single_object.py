@@ -20,6 +20,7 @@ from nvp.defaults import WORKING_RADIUS
 from nvp.scene import Table
 from nvp.sphere import great_circle_distances
 from perception.segmentation import segment
+from perception.viewing import model_bounding_radius, viewing_radius
 from planning.episode.detection_stack import DetectionStack
 from planning.episode.episode import Episode
 from planning.episode.evaluation import ObjectEvaluation
@@ -73,7 +74,9 @@ def object_cloud(points_world: np.ndarray, center: np.ndarray, table: Table) -> 
 class KnownObject:
     """Observations of one object at a known centre c: the cluster at c through the VP-Tree.
 
-    The viewpoint of a measurement is the one the sensor was sent to.
+    The viewpoint of a measurement is the one the sensor was sent to. The object is viewed from
+    the preferred ρ, or from its own viewing radius when it is too large for the view at ρ
+    (``perception.viewing`` on the known model's bounding sphere).
 
     Args:
         rig: the sensor.
@@ -81,6 +84,7 @@ class KnownObject:
         table: the table (segmentation).
         center: (3,) the object's centroid c.
         keep_points: keep every measured cloud (for ICP refinement afterwards).
+        model: the name of the object's model in ``stack.db`` (None: unknown, viewed from ρ).
 
     Attributes:
         zs, psis: every observation (z, ψ), in order.
@@ -88,17 +92,30 @@ class KnownObject:
     """
 
     def __init__(
-        self, rig: Rig, stack: DetectionStack, table: Table, center: np.ndarray, keep_points: bool = False
+        self,
+        rig: Rig,
+        stack: DetectionStack,
+        table: Table,
+        center: np.ndarray,
+        keep_points: bool = False,
+        model: str | None = None,
     ) -> None:
         self.rig, self.stack, self.table = rig, stack, table
         self.center = np.asarray(center, dtype=float)
         self.keep_points = keep_points
+        self.extent = None if model is None else model_bounding_radius(stack.db, model)
         self.zs: list[int | None] = []
         self.psis: list[int] = []
         self.points: list[np.ndarray] = []
 
     def centroid(self, oid: int) -> np.ndarray:
         return self.center
+
+    def view_radius(self, oid: int, rho: float) -> float:
+        """The known model's viewing radius (never below ρ); ρ when the model is not given."""
+        if self.extent is None:
+            return rho
+        return viewing_radius(self.extent, self.stack.config.perception.camera, base=rho)
 
     def sense(self, episode: Episode) -> None:
         ev = episode.evaluation(OBJECT)
@@ -126,8 +143,10 @@ class KnownObject:
         reachable one; False when none is reachable (each unreachable one is masked)."""
         dirs = self.stack.directions
         order = [int(start)] + [int(i) for i in np.argsort(great_circle_distances(dirs)[start])[1:]]
+        view = self.view_radius(OBJECT, rho)
+        floor = view if view > rho else None
         for cand in order:
-            move = self.rig.move_to_viewpoint(self.center, dirs[cand], rho)
+            move = self.rig.move_to_viewpoint(self.center, dirs[cand], view, floor)
             episode.joint_path_length += move.joint_path_length
             if move.success:
                 ev.target = cand
@@ -147,6 +166,7 @@ def run_single_object(
     rho: float = WORKING_RADIUS,
     max_measurements: int = 15,
     keep_points: bool = False,
+    model: str | None = None,
 ) -> SingleObjectResult:
     """Runs one policy on one object from the start viewpoint ``start``.
 
@@ -158,12 +178,14 @@ def run_single_object(
         start: index of the start viewpoint in ``stack.directions``.
         policy: a fresh policy (reset here).
         rng: the policy's randomness.
-        rho: viewsphere radius, m.
+        rho: viewsphere radius, m (a ``model`` too large for the view at ρ is viewed from its own
+            viewing radius, ``perception.viewing``).
         max_measurements: decide (least expected cost) after this many measurements.
         keep_points: keep every measured cloud (for ICP refinement afterwards).
+        model: the object's model name in ``stack.db`` (the protocol knows the object under test).
     """
     t0 = time.perf_counter()
-    source = KnownObject(rig, stack, table, center, keep_points)
+    source = KnownObject(rig, stack, table, center, keep_points, model)
     episode = Episode(
         source,
         stack.problem,

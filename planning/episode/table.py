@@ -8,6 +8,8 @@ table episode:
   the sensor to face its centroid (a separate capture, as the observation model was trained
   facing centroids), ρ ← distance, v^j ← nearest planning viewpoint, VP-Tree observation z^j
   and occlusion state ψ^j, and fold them into p^j.
+* view radius: an object is viewed from ρ, or from farther when its observed extent does not fit
+  the view at ρ (``perception.viewing``).
 * explore (lines 23–27): move the sensor over an unexplored part of the table; stop when the
   table is explored (or the exploration budget is spent).
 * conclude: after a decision of an object of interest, align its accumulated surfaces with the
@@ -28,6 +30,7 @@ from nvp.scene import Table
 from nvp.sphere import great_circle_distances, nearest_direction
 from perception.refine import ModelSurface, model_surface, refine_pose
 from perception.segmentation import Cluster, TableOccupancyGrid, segment
+from perception.viewing import bounding_radius, viewing_radius
 from planning.episode.detection_stack import DetectionStack
 from planning.episode.episode import Episode, EpisodeConfig, EpisodeLog, Reporter
 from planning.episode.evaluation import ObjectEvaluation
@@ -59,6 +62,12 @@ class TableObservations:
 
     def centroid(self, oid: int) -> np.ndarray:
         return self.grid.object_centroid(oid)
+
+    def view_radius(self, oid: int, rho: float) -> float:
+        """The class is unknown: the viewing rule applied to the object's observed extent (the
+        bounding sphere of its accumulated points about its centroid estimate), never below ρ."""
+        extent = bounding_radius(self.grid.object_points(oid), self.grid.object_centroid(oid))
+        return viewing_radius(extent, self.stack.config.perception.camera, base=rho)
 
     def clusters(self, capture: Capture) -> list[tuple[int, Cluster]]:
         """Line 8: the capture's clusters with their object ids; the grid is updated (data

@@ -8,7 +8,9 @@ unreachable with the reason for every radius tried, so the view planner can mask
 another.
 
 The paper's default radius is 1 m; the PR2 arm cannot hold the camera that far from a
-table-top object (see docs/robot.md), so the default here is 0.5 m within [0.3, 0.8] m.
+table-top object (see docs/robot.md), so the default here is 0.5 m within [0.3, 0.8] m. An
+object too large for the view at ρ is viewed from its own viewing radius (``perception.viewing``),
+which is then the lower end of the adaptation (``min_rho``): the arm only moves farther out.
 """
 
 from __future__ import annotations
@@ -45,12 +47,22 @@ class RadiusConfig:
         if not self.rho_min <= self.rho_max:
             raise ConfigError(f"need rho_min <= rho_max, got {self.rho_min} > {self.rho_max}")
 
-    def candidates(self, rho: float | None = None) -> list[float]:
-        """The radii to try: ``rho`` first, then the grid of [ρ_min, ρ_max] nearest first."""
+    def candidates(self, rho: float | None = None, min_rho: float | None = None) -> list[float]:
+        """The radii to try: ``rho`` first, then the grid of [ρ_min, ρ_max] nearest first.
+
+        Args:
+            rho: the preferred radius (default: the configuration's ρ).
+            min_rho: the lower end for this viewpoint (an object that fits the view only from
+                there): grid radii below it are not tried; None: ρ_min.
+        """
         rho = self.rho if rho is None else float(rho)
         if not np.isfinite(rho) or rho <= 0:
             raise ConfigError(f"viewsphere radius must be positive, got {rho}")
+        if min_rho is not None and not (np.isfinite(min_rho) and min_rho > 0):
+            raise ConfigError(f"the smallest viewsphere radius must be positive, got {min_rho}")
         grid = np.arange(self.rho_min, self.rho_max + 1e-9, self.step)
+        if min_rho is not None:
+            grid = grid[grid >= min_rho - 1e-9]
         others = sorted((float(r) for r in grid if abs(r - rho) > 1e-6), key=lambda r: (abs(r - rho), r))
         return [rho] + [round(r, 6) for r in others]
 
@@ -116,6 +128,7 @@ class CameraMover:
         execute: bool = True,
         rng: np.random.Generator | None = None,
         max_radii: int | None = None,
+        min_rho: float | None = None,
     ) -> CameraMove:
         """Moves the camera to the viewpoint (c, d) at the nearest reachable radius.
 
@@ -127,11 +140,13 @@ class CameraMover:
             execute: move the simulated arm along the plan when one is found.
             rng: random restarts of the IK.
             max_radii: try at most this many radii (default: all candidates).
+            min_rho: try no radius below this (an object that fits the view only from there);
+                None: the configuration's ρ_min.
         """
         q_current = np.asarray(q_current, dtype=float)
         attempts: list[RadiusAttempt] = []
         last_ik = None
-        for radius in self.radii.candidates(rho)[:max_radii]:
+        for radius in self.radii.candidates(rho, min_rho)[:max_radii]:
             ik = self.ik.solve_viewpoint(center, direction, radius, q_start=q_current, rng=rng)
             last_ik = ik
             if not ik.success:

@@ -83,13 +83,17 @@ class Rig(Protocol):
         """A depth capture from the current pose."""
         ...
 
-    def move_to_viewpoint(self, center: np.ndarray, direction: np.ndarray, rho: float) -> RigMove:
+    def move_to_viewpoint(
+        self, center: np.ndarray, direction: np.ndarray, rho: float, min_rho: float | None = None
+    ) -> RigMove:
         """Moves the sensor to the viewpoint c + ρ·d facing c (an arm may adapt ρ).
 
         Args:
             center: (3,) the viewsphere centre c (an object's centroid).
             direction: (3,) unit viewpoint direction d from c.
             rho: the preferred radius ρ, m.
+            min_rho: an arm adapting ρ tries no radius below this (an object that only fits the
+                view from there); None: its whole range.
         """
         ...
 
@@ -128,7 +132,10 @@ class FreeCameraRig(Generic[M]):
         """A free camera has no joints."""
         return None
 
-    def move_to_viewpoint(self, center: np.ndarray, direction: np.ndarray, rho: float) -> RigMove:
+    def move_to_viewpoint(
+        self, center: np.ndarray, direction: np.ndarray, rho: float, min_rho: float | None = None
+    ) -> RigMove:
+        """Exactly at ρ (a free camera never adapts it, so ``min_rho`` changes nothing)."""
         self.pose = camera_pose_for(center, direction, rho)
         return RigMove(True, self.pose.copy(), float(rho), radii_tried=(float(rho),))
 
@@ -174,9 +181,13 @@ class ArmRig:
         self.stack.world.set_configuration(self.arm.configuration())
         return ok, "" if ok else "the arm did not complete the trajectory"
 
-    def move_to_viewpoint(self, center: np.ndarray, direction: np.ndarray, rho: float) -> RigMove:
+    def move_to_viewpoint(
+        self, center: np.ndarray, direction: np.ndarray, rho: float, min_rho: float | None = None
+    ) -> RigMove:
         q = self.arm.configuration()
-        move = self.stack.mover.move_camera_to(center, direction, q, rho=rho, execute=False, rng=self.rng)
+        move = self.stack.mover.move_camera_to(
+            center, direction, q, rho=rho, execute=False, rng=self.rng, min_rho=min_rho
+        )
         tried = tuple(a.radius for a in move.attempts)
         if not move.success or move.plan is None:
             return RigMove(False, self.camera_pose, reason=move.reason, radii_tried=tried)
