@@ -6,9 +6,14 @@ import pytest
 from nvp.errors import InputError
 from nvp.scene import Scene, Table
 from nvp.sphere import planning_directions
+from perception.camera import CameraConfig
+from perception.objects import ObjectDatabase
+from perception.shapes import box as box_mesh
+from perception.viewing import model_bounding_radius, viewing_radius
 from planning.motion.arm_stack import build_arm_stack
+from planning.motion.object_reach import ObjectView, object_reachability
 from planning.motion.reachability import reachability_at, summarize, validate_position
-from planning.motion.reachability_report import write_position_report
+from planning.motion.reachability_report import object_table, write_position_report
 
 
 @pytest.fixture(scope="module")
@@ -81,3 +86,55 @@ def test_cli_bad_input_is_one_line(capsys):
     assert main(["reachability", "--position", "5,5"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "off the table" in err[0]
+
+
+def _write_box(path, size):
+    import open3d as o3d  # heavy: only the tests that write mesh files
+
+    v, t = box_mesh(size)
+    m = o3d.geometry.TriangleMesh(o3d.utility.Vector3dVector(v), o3d.utility.Vector3iVector(t))
+    assert o3d.io.write_triangle_mesh(str(path), m)
+
+
+@pytest.fixture(scope="module")
+def large_objects(tmp_path_factory):
+    """A folder with a 1.4 m box (a broom's size) and a 10 cm one, in centimetres."""
+    d = tmp_path_factory.mktemp("large")
+    _write_box(d / "broom.ply", (140.0, 8.0, 8.0))
+    _write_box(d / "block.ply", (10.0, 10.0, 10.0))
+    return d
+
+
+def test_object_table_says_the_arm_cannot_see_a_large_object_whole(stack, large_objects):
+    db = ObjectDatabase.from_directory(large_objects, (), units="cm")
+    cam = CameraConfig()
+    views = [
+        ObjectView(n, db.mesh(n)[0], model_bounding_radius(db, n), viewing_radius(model_bounding_radius(db, n), cam))
+        for n in db.names
+    ]
+    dirs = planning_directions()[::3]
+    block, broom = sorted(object_reachability(stack, Table(), (0.55, -0.30), views, dirs), key=lambda o: o.name)
+    assert broom.size_m == pytest.approx(1.4) and broom.viewing_radius > 1.0
+    assert broom.reach_percent == 0.0 and not broom.sees_whole and broom.verdict == "cannot see whole"
+    assert block.viewing_radius == 0.5 and block.sees_whole and block.reach_percent > 0
+    assert block.center[2] == pytest.approx(Table().height + 0.05)  # resting on the table
+    # The object boxes were taken away again.
+    assert not any(o.name.startswith("perceived") for o in stack.ik.obstacles)
+    md = object_table([block, broom], "large")
+    assert "| broom | 1.400 |" in md and "cannot see whole" in md
+
+
+def test_cli_object_table_for_a_folder(large_objects, tmp_path, capsys):
+    from launch_scripts.cli import main
+
+    out = tmp_path / "r"
+    argv = ["reachability", "--radii", "0.5", "--objects", str(large_objects), "--units", "cm", "--out", str(out)]
+    assert main([*argv, "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    rows = {o["name"]: o for o in summary["objects"]}
+    assert rows["broom"]["verdict"] == "cannot see whole" and rows["broom"]["viewing_radius_m"] > 1.0
+    assert rows["block"]["sees_whole"] and rows["block"]["viewing_radius_m"] == 0.5
+    assert "## Objects of the database" in (out / "summary.md").read_text()
+    assert main(["reachability", "--objects", str(large_objects)]) == 2  # in metres the broom is 140 m: refused
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--objects" in err[0]

@@ -6,7 +6,8 @@ IK onto the viewpoint (mink), then a collision check of the solution in the pybu
 reachable and collision-free, the mean manipulability of the reachable ones; per viewpoint,
 the smallest reachable radius and the best one (the reachable radius with the highest
 manipulability) — the figures a REACH or Reuleaux report gives — and, for a grid of positions,
-the reachable fraction across the table.
+the reachable fraction across the table. (``planning.motion.object_reach`` does the same for
+the objects of a database at their viewing radii.)
 """
 
 from __future__ import annotations

@@ -9,6 +9,7 @@ import numpy as np
 
 from nvp.io import atomic_write_json, atomic_write_text, to_jsonable
 from nvp.scene import Table
+from planning.motion.object_reach import ObjectReach
 from planning.motion.reachability import ViewpointReach
 
 
@@ -42,6 +43,28 @@ def markdown_summary(summary: dict, rows: Sequence[ViewpointReach], center: np.n
         b, s = summary["best_radius_by_viewpoint"][str(i)], summary["smallest_radius_by_viewpoint"][str(i)]
         best, smallest = "-" if b is None else b, "-" if s is None else s
         lines.append(f"| {i} | {r0.azimuth_deg:.0f} | {r0.elevation_deg:.0f} | {best} | {smallest} |")
+    return "\n".join(lines) + "\n"
+
+
+def object_table(objects: Sequence[ObjectReach], database: str = "") -> str:
+    """The Markdown table of which objects the arm can see whole, at their viewing radii."""
+    if not objects:
+        return ""
+    lines = [
+        "## Objects of the database" + (f" ({database})" if database else ""),
+        "",
+        "Each object resting upright at the position (its own centroid height), viewed from its viewing "
+        "radius (the distance at which its bounding sphere fits the camera's narrower field of view, "
+        "with the margin, and never below the working radius); its bounding box is an obstacle.",
+        "",
+        "| object | size (m) | bounding radius (m) | viewing radius (m) | upper viewsphere reached (%) | verdict |",
+        "| --- | --- | --- | --- | --- | --- |",
+    ]
+    for o in objects:
+        lines.append(
+            f"| {o.name} | {o.size_m:.3f} | {o.bounding_radius:.3f} | {o.viewing_radius:.3f} "
+            f"| {o.reach_percent:.1f} | {o.verdict} |"
+        )
     return "\n".join(lines) + "\n"
 
 
@@ -113,14 +136,40 @@ def plot_heatmap(grid_xy: np.ndarray, values: np.ndarray, table: Table, path: Pa
     plt.close(fig)
 
 
+def object_summary(o: ObjectReach) -> dict:
+    """One object's row of the JSON report."""
+    return {
+        "name": o.name,
+        "size_m": o.size_m,
+        "bounding_radius_m": o.bounding_radius,
+        "viewing_radius_m": o.viewing_radius,
+        "center": list(o.center),
+        "reach_percent": o.reach_percent,
+        "reachable_viewpoints": list(o.reachable),
+        "within_depth_range": o.within_depth_range,
+        "sees_whole": o.sees_whole,
+        "verdict": o.verdict,
+    }
+
+
 def write_position_report(
-    out: Path, rows: Sequence[ViewpointReach], summary: dict, center: np.ndarray, header: str
+    out: Path,
+    rows: Sequence[ViewpointReach],
+    summary: dict,
+    center: np.ndarray,
+    header: str,
+    objects: Sequence[ObjectReach] = (),
+    database: str = "",
 ) -> None:
+    """reachability.json, summary.md (with the objects' table when ``objects`` are given) and viewsphere.png."""
     out.mkdir(parents=True, exist_ok=True)
     atomic_write_json(
         out / "reachability.json", {"center": center, "summary": summary, "rows": [to_jsonable(r) for r in rows]}
     )
-    atomic_write_text(out / "summary.md", markdown_summary(summary, rows, center, header))
+    text = markdown_summary(summary, rows, center, header)
+    if objects:
+        text += "\n" + object_table(objects, database)
+    atomic_write_text(out / "summary.md", text)
     plot_viewsphere(
         rows,
         summary["radii"],
