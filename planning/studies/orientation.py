@@ -105,6 +105,7 @@ def orientation_worker(payload: dict) -> dict:
             rng,
             payload["rho"],
             keep_points=True,
+            model=name,
         )
     finally:
         close()

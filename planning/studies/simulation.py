@@ -126,6 +126,7 @@ def simulation_worker(payload: dict) -> dict:
             stack.policy(payload["method"]),
             rng,
             payload["rho"],
+            model=sim.scene.objects[0].name,
         )
     finally:
         close()
