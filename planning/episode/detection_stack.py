@@ -121,11 +121,21 @@ class DetectionStack:
 
 
 def load_detection_stack(
-    db: ObjectDatabase, config: DetectionConfig | None = None, progress: bool = True, workers: int = 0
+    db: ObjectDatabase,
+    config: DetectionConfig | None = None,
+    progress: bool = True,
+    workers: int = 0,
+    backend: str = "process",
+    ray_address: str | None = None,
 ) -> DetectionStack:
-    """Trains or loads everything for ``db`` (the NVP policy is solved lazily, on first use)."""
+    """Trains or loads everything for ``db`` (the NVP policy is solved lazily, on first use).
+
+    ``backend`` and ``ray_address`` say where training's tasks run (:func:`load_or_train`).
+    """
     config = config or DetectionConfig()
-    tree, model = load_or_train(db, config.perception, progress=progress, workers=workers)
+    tree, model = load_or_train(
+        db, config.perception, progress=progress, workers=workers, backend=backend, ray_address=ray_address
+    )
     detector = Detector(tree, db, config.perception.features, config.perception.observation.occlusion)
     hyps = HypothesisSet.from_config(HypothesisConfig(tuple(db.interest), config.n_yaw, config.n_roll))
     dirs = planning_directions(config.n_viewpoints)
