@@ -33,7 +33,12 @@ def _common(p: argparse.ArgumentParser, reps: int) -> None:
     p.add_argument(
         "--workers", type=int, default=os.cpu_count() or 1, help="parallel worker processes (default: cores)"
     )
-    p.add_argument("--backend", choices=("process", "ray"), default="process", help="sweep backend (default process)")
+    p.add_argument(
+        "--backend",
+        choices=("process", "ray"),
+        default="process",
+        help="where training and the sweep run (default process)",
+    )
     p.add_argument("--ray-address", help="address of a running Ray cluster (default: a local instance)")
     p.add_argument("--seed", type=int, default=0, help="seed of scenes, start viewpoints and noise")
     p.add_argument(
@@ -216,7 +221,7 @@ def run_simulation(args: argparse.Namespace) -> int:
         raise InputError("the simulation study has exactly one object of interest (--interest NAME)")
     out = _out_dir(args, "simulation")
     _check_resume(out, {"study": "simulation", **asdict(cfg), "methods": list(methods)}, args.resume)
-    stack = load_detection_stack(db, dconfig, progress=True)
+    stack = load_detection_stack(db, dconfig, progress=True, backend=args.backend, ray_address=args.ray_address)
     if "nvp" in methods:
         stack.ensure_solved(progress=True)
     n_scenes = (dconfig.n_yaw + 1) * cfg.scenes_per_hypothesis
@@ -262,7 +267,7 @@ def run_orientation(args: argparse.Namespace) -> int:
     dconfig = replace(dconfig, n_yaw=cfg.n_yaw)
     out = _out_dir(args, "orientation")
     _check_resume(out, {"study": "orientation", **asdict(cfg)}, args.resume)
-    stack = load_detection_stack(db, dconfig, progress=True)
+    stack = load_detection_stack(db, dconfig, progress=True, backend=args.backend, ray_address=args.ray_address)
     stack.ensure_solved(progress=True)
     records = _sweep(orientation_tasks(cfg), "planning.studies.orientation:orientation_worker", out, args)
     summary = summarize(records, cfg)
@@ -312,7 +317,7 @@ def run_tabletop(args: argparse.Namespace) -> int:
     db, dconfig = _database(args, cfg.objects, cfg.interest, cfg.quick)
     out = _out_dir(args, "tabletop")
     _check_resume(out, {"study": "tabletop", **asdict(cfg)}, args.resume)
-    stack = load_detection_stack(db, dconfig, progress=True)
+    stack = load_detection_stack(db, dconfig, progress=True, backend=args.backend, ray_address=args.ray_address)
     if cfg.method == "nvp":
         stack.ensure_solved(progress=True)
     records = _sweep(tabletop_tasks(cfg), "planning.studies.tabletop:tabletop_worker", out, args)
