@@ -35,18 +35,29 @@ RAY_AGENTS = ("ray::DashboardAgent", "ray::RuntimeEnvAgent")  # Ray's per-node s
 
 @dataclass
 class Peaks:
-    """Peak RSS (MiB) per process started by one command, by kind."""
+    """Peak memory (MiB) of every process one command started, by kind.
+
+    RSS counts shared pages too (Ray's object store is shared memory mapped into its workers and
+    the driver, so objects they read or write show up in their RSS); *private* is the USS, the
+    memory only that process holds.
+    """
 
     main: float = 0.0
+    main_private: float = 0.0
     workers: dict[int, float] = field(default_factory=dict)
+    private: dict[int, float] = field(default_factory=dict)
     services: dict[int, float] = field(default_factory=dict)
-    series: dict[int, list[float]] = field(default_factory=dict)  # each worker's RSS, sample by sample
+    series: dict[int, list[float]] = field(default_factory=dict)  # a worker's private MiB while it works
+
+    def worker(self) -> tuple[float, float]:
+        """The largest worker's peak RSS and peak private memory, MiB."""
+        return max(self.workers.values(), default=0.0), max(self.private.values(), default=0.0)
 
     def growth(self) -> tuple[float, float]:
-        """The largest worker's RSS (MiB) a quarter into its working life and at its end (growth: a rise)."""
+        """The largest worker's private MiB a quarter into its working life and at its end (growth: a rise)."""
         if not self.series:
             return 0.0, 0.0
-        s = self.series[max(self.series, key=lambda p: self.workers.get(p, 0.0))]
+        s = self.series[max(self.series, key=lambda p: self.private.get(p, 0.0))]
         return s[len(s) // 4], s[-1]
 
 
@@ -75,17 +86,22 @@ def _sample(pid: int, peaks: Peaks, stop: threading.Event) -> None:
             return
         for p in procs:
             try:
-                rss = p.memory_info().rss / 2**20
                 cmd = p.cmdline()
                 kind = _kind(cmd, p.pid, pid)
+                if kind == "service":
+                    rss, uss = p.memory_info().rss / 2**20, 0.0
+                else:
+                    full = p.memory_full_info()
+                    rss, uss = full.rss / 2**20, full.uss / 2**20
             except (psutil.NoSuchProcess, psutil.AccessDenied, psutil.ZombieProcess):
                 continue
             if kind == "main":
-                peaks.main = max(peaks.main, rss)
+                peaks.main, peaks.main_private = max(peaks.main, rss), max(peaks.main_private, uss)
             elif kind == "worker":
                 peaks.workers[p.pid] = max(peaks.workers.get(p.pid, 0.0), rss)
+                peaks.private[p.pid] = max(peaks.private.get(p.pid, 0.0), uss)
                 if cmd[:1] != ["ray::IDLE"]:  # samples while it runs a task (or, in a pool, lives)
-                    peaks.series.setdefault(p.pid, []).append(rss)
+                    peaks.series.setdefault(p.pid, []).append(uss)
             elif p.pid not in peaks.workers:  # a worker's start-up looks like a service's
                 peaks.services[p.pid] = max(peaks.services.get(p.pid, 0.0), rss)
         stop.wait(0.1)
@@ -114,33 +130,24 @@ def train(backend: str, workers: int, vptree_only: bool = True) -> tuple[dict[st
     return summary, wall, peaks
 
 
-def _mib(values: dict[int, float]) -> str:
-    return f"{max(values.values()):.0f} MiB" if values else "–"
-
-
 def run() -> str:
     load0 = os.getloadavg()[0]
-    rows: list[tuple[str, int, Timing, Timing, float, float, float, tuple[float, float]]] = []
+    rows = []
     for backend, workers in CONFIGS:
-        tree_s, walls, main, worker, services = [], [], [], [], []
-        growth = (0.0, 0.0)
+        tree_s, walls, runs = [], [], []
         for _ in range(REPEATS):
             summary, wall, peaks = train(backend, workers)
             tree_s.append(summary["vptree_s"])
             walls.append(wall)
-            main.append(peaks.main)
-            worker.append(max(peaks.workers.values(), default=0.0))
-            services.append(sum(peaks.services.values()))
-            growth = peaks.growth()
-        stats = (Timing.of(tree_s), Timing.of(walls), max(main), max(worker), max(services), growth)
-        rows.append((backend, workers, *stats))
+            runs.append(peaks)
+        rows.append((backend, workers, Timing.of(tree_s), Timing.of(walls), runs))
     full = []
     for backend, workers in FULL_TRAINING:
         summary, _wall, peaks = train(backend, workers, vptree_only=False)
         full.append((backend, workers, summary, peaks))
     load1 = os.getloadavg()[0]
 
-    one_ray_worker = next(r[2].median for r in rows if r[:2] == ("ray", 1))
+    one_ray_worker = next(t.median for b, w, t, _, _ in rows if (b, w) == ("ray", 1))
     lines = [
         "## Training on Ray (issue 11)",
         "",
@@ -148,30 +155,39 @@ def run() -> str:
         "G = 48, 3 noise copies: 216 template render tasks of 8 views), from scratch in a fresh cache, "
         f"{REPEATS} runs each. *VP-Tree* is the time `nvp train` reports for the tree (the render tasks, "
         "Ray's start-up included, then k-means in the main process, which no backend spreads); *command* is "
-        "the whole command's wall time (imports, Ray's shut-down). Peak RSS: sampled ten times a second "
-        "(short spikes can be missed), the largest over the runs.",
+        "the whole command's wall time (imports, Ray's shut-down). Memory, sampled ten times a second (short "
+        "spikes can be missed), the largest over the runs: RSS, and in brackets the private memory (USS; "
+        "RSS also counts shared pages, e.g. Ray's object store mapped into its workers). With one process "
+        "worker the tasks run in the main process.",
         "",
-        "| backend | workers | VP-Tree (median, p95) | command (median) | peak RSS, a worker "
-        "| a worker ¼ into its life → at its end | main process | Ray's services (sum) |",
+        "| backend | workers | VP-Tree (median, p95) | command (median) | a worker's peak | a worker's private "
+        "memory ¼ into its work → at its end | main process's peak | Ray's services (sum) |",
         "| --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
-    for backend, workers, t, t_wall, main_mb, worker_mb, services_mb, (quarter, end) in rows:
+    for backend, workers, t, t_wall, runs in rows:
         speed = f" (×{one_ray_worker / t.median:.2f} of 1 worker)" if backend == "ray" and workers > 1 else ""
+        rss, uss = max(p.worker()[0] for p in runs), max(p.worker()[1] for p in runs)
+        quarter, end = runs[-1].growth()
+        worker = f"{rss:.0f} ({uss:.0f}) MiB" if rss else "–"
+        change = f"{quarter:.0f} → {end:.0f} MiB" if rss else "–"
+        main = f"{max(p.main for p in runs):.0f} ({max(p.main_private for p in runs):.0f}) MiB"
+        services = max(sum(p.services.values()) for p in runs)
         lines.append(
             f"| {backend} | {workers} | {t.median:.1f} s ({t.p95:.1f} s){speed} | {t_wall.median:.1f} s | "
-            f"{worker_mb:.0f} MiB | {quarter:.0f} → {end:.0f} MiB | {main_mb:.0f} MiB | {services_mb:.0f} MiB |"
+            f"{worker} | {change} | {main} | {services:.0f} MiB |"
         )
     lines += [
         "",
         "Full training (templates, then the h° tasks), one run each:",
         "",
-        "| backend | workers | VP-Tree | h° | peak RSS, a worker | main process |",
+        "| backend | workers | VP-Tree | h° | a worker's peak | main process's peak |",
         "| --- | --- | --- | --- | --- | --- |",
     ]
     for backend, workers, summary, peaks in full:
+        rss, uss = peaks.worker()
         lines.append(
             f"| {backend} | {workers} | {summary['vptree_s']:.1f} s | {summary['observation_model_s']:.1f} s | "
-            f"{_mib(peaks.workers)} | {peaks.main:.0f} MiB |"
+            f"{rss:.0f} ({uss:.0f}) MiB | {peaks.main:.0f} ({peaks.main_private:.0f}) MiB |"
         )
     lines += [
         "",
