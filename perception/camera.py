@@ -150,14 +150,8 @@ class MeshRenderer:
             self._label_of[gid] = label
         self._invalid = int(o3d.t.geometry.RaycastingScene.INVALID_ID)
 
-    def cast(
-        self,
-        config: CameraConfig,
-        dirs_cam: np.ndarray,
-        camera_pose: np.ndarray,
-        rng: np.random.Generator | None,
-        noise_sigma: float,
-    ) -> Cloud:
+    def hits(self, config: CameraConfig, dirs_cam: np.ndarray, camera_pose: np.ndarray) -> RayHits:
+        """The rays of one image that hit a surface within [near, far] (the noise-free part of a render)."""
         T = camera_pose
         R, p = T[:3, :3], T[:3, 3]
         dirs_world = dirs_cam @ R.T
@@ -170,18 +164,52 @@ class MeshRenderer:
         depth = t * dirs_cam[:, 2]
         hit = np.isfinite(t) & (depth >= config.near) & (depth <= config.far)
         idx = np.flatnonzero(hit)
-        r = t[idx]
+        g = gid[idx]
+        g = np.where((g == self._invalid) | (g >= len(self._label_of) - 1), len(self._label_of) - 1, g)
+        pix = np.column_stack([idx % config.width, idx // config.width]).astype(np.int32)
+        return RayHits(dirs_cam[idx], t[idx], self._label_of[g], pix, T)
+
+    def cast(
+        self,
+        config: CameraConfig,
+        dirs_cam: np.ndarray,
+        camera_pose: np.ndarray,
+        rng: np.random.Generator | None,
+        noise_sigma: float,
+    ) -> Cloud:
+        return self.hits(config, dirs_cam, camera_pose).cloud(rng, noise_sigma)
+
+
+@dataclass(frozen=True)
+class RayHits:
+    """The noise-free hits of one render; :meth:`cloud` adds range noise (one draw per hit).
+
+    Rendering the same view many times with fresh noise (the observation model's training
+    renders) casts the rays once and calls :meth:`cloud` per sample: the same clouds, in the
+    same random stream, as casting every time.
+
+    Attributes:
+        dirs_cam: (N, 3) unit ray directions of the hit pixels, optical frame.
+        ranges: (N,) true ranges along them, metres.
+        object_index, pixels, camera_pose: As in :class:`Cloud`.
+    """
+
+    dirs_cam: np.ndarray
+    ranges: np.ndarray
+    object_index: np.ndarray
+    pixels: np.ndarray
+    camera_pose: np.ndarray
+
+    def cloud(self, rng: np.random.Generator | None = None, noise_sigma: float = 0.0) -> Cloud:
+        """The render with N(0, σ²) range noise along each ray (σ = 0: the clean render)."""
+        r = self.ranges
         if noise_sigma > 0.0:
             rng = rng if rng is not None else np.random.default_rng()
             r = r + rng.normal(0.0, noise_sigma, size=r.shape)
             r = np.maximum(r, 1e-4)
-        pc = dirs_cam[idx] * r[:, None]
-        pw = pc @ R.T + p
-        g = gid[idx]
-        g = np.where((g == self._invalid) | (g >= len(self._label_of) - 1), len(self._label_of) - 1, g)
-        label = self._label_of[g]
-        pix = np.column_stack([idx % config.width, idx // config.width]).astype(np.int32)
-        return Cloud(pc, pw, label, pix, T)
+        pc = self.dirs_cam * r[:, None]
+        R, p = self.camera_pose[:3, :3], self.camera_pose[:3, 3]
+        return Cloud(pc, pc @ R.T + p, self.object_index, self.pixels, self.camera_pose)
 
 
 class DepthCamera:
@@ -276,3 +304,18 @@ class DepthCamera:
         sigma = self.config.noise_sigma if noise_sigma is None else float(noise_sigma)
         r = self._renderer(key, lambda: MeshRenderer([(vertices, triangles, pose, 0)]))
         return r.cast(self.config, self._dirs, T, rng, sigma)
+
+    def model_hits(
+        self,
+        vertices: np.ndarray,
+        triangles: np.ndarray,
+        camera_pose: np.ndarray,
+        model_pose: np.ndarray | None = None,
+    ) -> RayHits:
+        """The noise-free hits of :meth:`render_model` (``hits.cloud(rng, σ)`` is the same render)."""
+        T = _check_pose(camera_pose)
+        pose = np.eye(4) if model_pose is None else np.asarray(model_pose, float)
+        key = ("model", id(vertices), id(triangles), pose.tobytes())
+        return self._renderer(key, lambda: MeshRenderer([(vertices, triangles, pose, 0)])).hits(
+            self.config, self._dirs, T
+        )

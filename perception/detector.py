@@ -131,14 +131,23 @@ class Detector:
         pc = self.camera_frame_points(points_world, camera_pose, centroid)
         return self.observe_camera_points(pc)
 
-    def observe_camera_points(self, points_cam: np.ndarray) -> Observation:
-        """Like :meth:`observe` for points already in a sensor frame facing the object."""
+    def _gridded(self, points_cam: np.ndarray) -> tuple[np.ndarray, int]:
         pc = clean_points(points_cam)
         n = len(pc)
+        if n and self.occlusion.voxel_size == self.features.voxel_size:
+            pc = voxel_downsample(pc, self.features.voxel_size)  # one grid serves both (same counts)
+        return pc, n
+
+    def measure_state(self, points_cam: np.ndarray) -> int:
+        """The occlusion state ψ the detector measures on points in a sensor frame facing the object."""
+        pc, n = self._gridded(points_cam)
+        return occlusion_state(pc, self.occlusion) if n else FULL
+
+    def observe_camera_points(self, points_cam: np.ndarray) -> Observation:
+        """Like :meth:`observe` for points already in a sensor frame facing the object."""
+        pc, n = self._gridded(points_cam)
         if n == 0:
             return self._none(0)
-        if self.occlusion.voxel_size == self.features.voxel_size:
-            pc = voxel_downsample(pc, self.features.voxel_size)  # one grid serves both (same counts)
         psi = occlusion_state(pc, self.occlusion)
         if psi == FULL:
             return self._none(n)

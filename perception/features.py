@@ -22,6 +22,7 @@ Interface::
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from scipy.spatial import cKDTree
@@ -94,14 +95,14 @@ def voxel_downsample(points: np.ndarray, voxel: float) -> np.ndarray:
     """Centroid of the points in each occupied voxel: (M, 3) float64, M ≤ N."""
     if voxel <= 0.0 or len(points) == 0:
         return points
-    keys = _cell_keys(np.floor(points / voxel).astype(np.int64))
+    keys = cell_keys(np.floor(points / voxel).astype(np.int64))
     _, inverse, counts = np.unique(keys, return_inverse=True, return_counts=True)
     inverse = inverse.ravel()
     out = np.column_stack([np.bincount(inverse, weights=points[:, k], minlength=len(counts)) for k in range(3)])
     return out / counts[:, None]
 
 
-def _cell_keys(cells: np.ndarray) -> np.ndarray:
+def cell_keys(cells: np.ndarray) -> np.ndarray:
     """One int64 key per (N, 3) integer cell (cells offset to be non-negative, 21 bits each)."""
     c = cells - cells.min(axis=0)
     return (c[:, 0] << 42) | (c[:, 1] << 21) | c[:, 2]
@@ -117,7 +118,7 @@ def uniform_keypoints(points: np.ndarray, radius: float) -> np.ndarray:
         return np.zeros(0, np.int64)
     cell = np.floor(points / radius)
     d = np.linalg.norm(points - (cell + 0.5) * radius, axis=1)
-    keys = _cell_keys(cell.astype(np.int64))
+    keys = cell_keys(cell.astype(np.int64))
     order = np.lexsort((d, keys))
     k = keys[order]
     first = np.ones(len(order), bool)
@@ -146,8 +147,6 @@ def extract_features(
         :class:`Features`; empty (K = 0) when the cloud has fewer than ``min_points`` points
         after downsampling or no keypoint passes the filters. Never raises on bad clouds.
     """
-    import open3d as o3d  # heavy (seconds to import): only when features are computed
-
     cfg = config or FeatureConfig()
     p = voxel_downsample(clean_points(points), cfg.voxel_size)
     if len(p) < cfg.min_points:
@@ -159,14 +158,44 @@ def extract_features(
     kp = kp[(n_fpfh > cfg.min_fpfh_neighbors) & (n_norm > cfg.min_normal_neighbors)]
     if len(kp) == 0:
         return Features(EMPTY.descriptors, EMPTY.keypoints, len(p))
-    pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(p))
-    pcd.estimate_normals(o3d.geometry.KDTreeSearchParamRadius(cfg.normal_radius))
-    pcd.orient_normals_towards_camera_location(np.zeros(3) if viewpoint is None else np.asarray(viewpoint, float))
+    desc, ok = fpfh_at(p, kp, cfg, viewpoint)
+    return Features(desc[ok], p[kp[ok]], len(p))
+
+
+def fpfh_at(
+    points: np.ndarray, keypoints: np.ndarray, config: FeatureConfig, viewpoint: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """Open3D normals (radius search, oriented towards the viewpoint) and FPFH at the keypoints.
+
+    Args:
+        points: (N, 3) a cleaned, downsampled cloud.
+        keypoints: (K,) indices into ``points``.
+
+    Returns:
+        (K, 33) float32 descriptors and (K,) bool: finite and non-empty (the usable ones).
+    """
+    import open3d as o3d  # heavy (seconds to import): only when features are computed
+
+    pcd = _with_normals(points, config.normal_radius, viewpoint)
     f = o3d.pipelines.registration.compute_fpfh_feature(
-        pcd, o3d.geometry.KDTreeSearchParamRadius(cfg.fpfh_radius), kp.tolist()
+        pcd, o3d.geometry.KDTreeSearchParamRadius(config.fpfh_radius), keypoints.tolist()
     )
     desc = np.asarray(f.data).T
-    if len(desc) != len(kp):  # an Open3D without keypoint indices returns every point
-        desc = desc[kp]
+    if len(desc) != len(keypoints):  # an Open3D without keypoint indices returns every point
+        desc = desc[keypoints]
     ok = np.all(np.isfinite(desc), axis=1) & (desc.sum(axis=1) > 1e-6)
-    return Features(np.ascontiguousarray(desc[ok], dtype=np.float32), p[kp[ok]], len(p))
+    return np.ascontiguousarray(desc, dtype=np.float32), ok
+
+
+def _with_normals(points: np.ndarray, radius: float, viewpoint: np.ndarray | None) -> Any:
+    import open3d as o3d  # heavy (seconds to import): only when features are computed
+
+    pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points))
+    pcd.estimate_normals(o3d.geometry.KDTreeSearchParamRadius(radius))
+    pcd.orient_normals_towards_camera_location(np.zeros(3) if viewpoint is None else np.asarray(viewpoint, float))
+    return pcd
+
+
+def estimate_normals(points: np.ndarray, radius: float, viewpoint: np.ndarray | None = None) -> np.ndarray:
+    """(N, 3) Open3D normals of a cloud (radius search), turned towards the viewpoint (default the origin)."""
+    return np.asarray(_with_normals(points, radius, viewpoint).normals)

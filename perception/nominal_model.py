@@ -1,12 +1,21 @@
 """Building the nominal observation model h°(z | v, c, ψ) from renders.
 
-For every model c ∈ D and fine viewpoint v ∈ V° (radius ``config.radius``): one clean render
-is kept (voxel-thinned to at most ``max_stored_points``) for the planning model's occlusion
-mapping, and ``renders_per_view`` noisy renders are each cropped to every partial occlusion
-state ψ (:func:`perception.occlusion.occlude`) and passed through the run-time detector
-(occlusion check, features, VP-Tree), so a crop the detector would call "no observation" is
-counted as such (:func:`perception.observation_space.count_slot`). The counts are smoothed
-into h° by :meth:`perception.observation_model.ObservationModel.from_counts`.
+For every model c ∈ D and fine viewpoint v ∈ V° (radius ``config.radius``) the rays are cast
+once: one clean render is kept (voxel-thinned to at most ``max_stored_points``) for the planning
+model's occlusion mapping, and ``renders_per_view`` noisy renders (fresh range noise on the same
+hits) are each cropped to every partial occlusion state ψ (:func:`perception.occlusion.occlude`)
+and classified:
+
+* ``crop_features="shared"`` (default): all crops of a render at once
+  (:func:`perception.crop_detection.detect_crops`: one voxel grid, each crop's own keypoints and
+  neighbour filters, features of the whole render, one scoring pass);
+* ``crop_features="per-crop"``: the run-time detector on each crop (the original build).
+
+Each crop's count goes to the occlusion state the detector measures on it (``file_under=
+"measured"``, what a run-time update looks up) or to the state it was cropped to
+(``"intended"``, the original build); a crop measured fully occluded is not counted, one with
+nothing to classify counts as "no observation" (:func:`perception.observation_space.count_slot`).
+The counts are smoothed into h° by :meth:`perception.observation_model.ObservationModel.from_counts`.
 
 The renders run as tasks of the task engine (:func:`nvp.sweep.map_tasks`), four viewpoints of
 one model per task, each task seeded from (seed, model, first viewpoint).
@@ -15,18 +24,20 @@ one model per task, each task seeded from (seed, model, first viewpoint).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
 from nvp.sphere import fine_directions
 from nvp.sweep import map_tasks
 from perception.camera import CameraConfig, DepthCamera
+from perception.crop_detection import detect_crops
 from perception.detector import Detector
 from perception.features import FeatureConfig
 from perception.objects import ObjectDatabase
 from perception.observation_model import ObservationModel, ObservationModelConfig
 from perception.observation_space import count_slot, n_observations
-from perception.occlusion import N_STATES, occlude
+from perception.occlusion import FULL, N_STATES, occlude
 from perception.training import RenderSetup, RenderTask, single_threaded_open3d, task_seed, view_pose
 from perception.vptree import VPTree
 
@@ -57,6 +68,10 @@ class NominalSetup:
 def count_observations(setup: NominalSetup, task: RenderTask) -> tuple[np.ndarray, np.ndarray]:
     """Worker: the counts and clean clouds of one model from the task's fine viewpoints.
 
+    Each viewpoint's rays are cast once; the clean cloud and the ``renders_per_view`` noisy
+    ones are drawn from those hits (:class:`perception.camera.RayHits`, the same clouds as
+    rendering each time).
+
     Returns:
         counts (K, |Ψ|, |Z| + 1) int32 (last slot: no observation; ψ = full stays 0) and
         clouds (K, max_stored_points, 3) float32 clean points in the v-camera frame (NaN padded).
@@ -69,9 +84,10 @@ def count_observations(setup: NominalSetup, task: RenderTask) -> tuple[np.ndarra
     rng = np.random.default_rng(task.seed)
     counts = np.zeros((len(task.directions), N_STATES, nz + 1), np.int32)
     clouds = np.full((len(task.directions), cfg.max_stored_points, 3), np.nan, np.float32)
+    states = range(N_STATES - 1)
     for i, d in enumerate(task.directions):
-        pose = view_pose(d, task.radius)
-        clean = cam.render_model(v, t, pose, rng, noise_sigma=0.0).points_cam
+        hits = cam.model_hits(v, t, view_pose(d, task.radius))
+        clean = hits.cloud().points_cam
         if len(clean):
             cells = np.unique(np.floor(clean / cfg.occlusion.voxel_size).astype(np.int64), axis=0, return_index=True)[1]
             keep = clean[cells]
@@ -79,10 +95,19 @@ def count_observations(setup: NominalSetup, task: RenderTask) -> tuple[np.ndarra
                 keep = keep[rng.choice(len(keep), cfg.max_stored_points, replace=False)]
             clouds[i, : len(keep)] = keep
         for _ in range(cfg.renders_per_view):
-            pts = cam.render_model(v, t, pose, rng, noise_sigma=task.sigma).points_cam
-            for psi in range(N_STATES - 1):
-                obs = det.observe_camera_points(occlude(pts, psi, cfg.occlusion) if psi else pts)
-                counts[i, psi, count_slot(obs.z, nz)] += 1
+            pts = hits.cloud(rng, task.sigma).points_cam
+            if cfg.crop_features == "shared":
+                crops = detect_crops(pts, states, setup.tree, det.features, cfg.occlusion, setup.n_interest)
+            else:
+                crops = []
+                for psi in states:
+                    crop = occlude(pts, psi, cfg.occlusion) if psi else pts
+                    obs = det.observe_camera_points(crop)
+                    crops.append((obs.z, obs.psi if obs.z is not None else det.measure_state(crop)))
+            for psi, (z, measured) in zip(states, crops):
+                row = measured if cfg.file_under == "measured" else psi
+                if row != FULL:
+                    counts[i, row, count_slot(z, nz)] += 1
     return counts, clouds
 
 
@@ -96,6 +121,10 @@ def build_observation_model(
     workers: int = 0,
     progress: bool = True,
     key: str = "",
+    backend: str = "process",
+    ray_address: str | None = None,
+    store: Path | None = None,
+    store_key: str = "",
 ) -> ObservationModel:
     """Renders, crops and classifies every (v, c, ψ) in worker processes and smooths the counts.
 
@@ -108,6 +137,9 @@ def build_observation_model(
         workers: Processes (0 = all cores, 1 = in this process).
         progress: Show a tqdm bar.
         key: The cache key stored with the model.
+        backend, ray_address: The task engine's backend (:func:`nvp.sweep.map_tasks`).
+        store: A directory keeping each finished render task (an interrupted build resumes).
+        store_key: What identifies this build in the store (e.g. the model's cache key).
     """
     fine = fine_directions(config.n_fine_views)
     setup = NominalSetup(RenderSetup.of(db, camera, features), tree, len(db.interest), config)
@@ -126,6 +158,10 @@ def build_observation_model(
         progress=progress,
         desc="observation model",
         initializer=single_threaded_open3d,
+        backend=backend,
+        ray_address=ray_address,
+        store=store,
+        store_key=store_key,
     )
     counts = np.zeros((len(fine), len(db.names), N_STATES, nz + 1), np.int32)
     clouds = np.full((len(fine), len(db.names), config.max_stored_points, 3), np.nan, np.float32)

@@ -41,7 +41,7 @@ from pathlib import Path
 import numpy as np
 
 from nvp.defaults import WORKING_RADIUS
-from nvp.errors import CacheError, InputError
+from nvp.errors import CacheError, ConfigError, InputError
 from nvp.geometry import look_at_rotation, rotation_from_euler
 from nvp.io import load_npz, save_npz_atomic
 from perception.occlusion import (
@@ -74,6 +74,12 @@ class ObservationModelConfig:
         n_null_yaws: Yaws of the clutter mixture of the null hypothesis.
         max_stored_points: Points kept per (v, c) clean cloud for the occlusion mapping.
         occlusion: ε, E and the crop of the occlusion states.
+        crop_features: ``"shared"``: every crop of a render is classified from one feature
+            computation on the whole render (:mod:`perception.crop_detection`, about 10× faster);
+            ``"per-crop"``: each crop runs the detector on its own (the original build).
+        file_under: ``"measured"``: a crop's count goes to the occlusion state the detector
+            measures on it (what run-time updates look up); ``"intended"``: to the state it was
+            cropped to (the original build).
     """
 
     n_fine_views: int = 128
@@ -84,6 +90,14 @@ class ObservationModelConfig:
     n_null_yaws: int = 12
     max_stored_points: int = 512
     occlusion: OcclusionConfig = field(default_factory=OcclusionConfig)
+    crop_features: str = "shared"
+    file_under: str = "measured"
+
+    def __post_init__(self) -> None:
+        if self.crop_features not in ("shared", "per-crop"):
+            raise ConfigError(f"crop_features must be 'shared' or 'per-crop', got {self.crop_features!r}")
+        if self.file_under not in ("measured", "intended"):
+            raise ConfigError(f"file_under must be 'measured' or 'intended', got {self.file_under!r}")
 
 
 class ObservationModel:
@@ -260,6 +274,8 @@ class ObservationModel:
                 raise CacheError(f"{path}: observation model built for {key}, expected {expected_key}")
             raw = json.loads(str(a["config"]))
             raw["occlusion"] = OcclusionConfig(**raw["occlusion"])
+            raw.setdefault("crop_features", "per-crop")  # files from before the two options were built so
+            raw.setdefault("file_under", "intended")
             return ObservationModel.from_counts(
                 a["counts"],
                 a["clouds"],

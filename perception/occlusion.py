@@ -112,6 +112,23 @@ def occlusion_state(points_cam: np.ndarray, config: OcclusionConfig | None = Non
     return psi
 
 
+def occlusion_sides(points_cam: np.ndarray, config: OcclusionConfig | None = None) -> np.ndarray:
+    """(N,) int64: the bit mask of the sides whose crop region each point lies in.
+
+    A point survives the crop of a partial state ψ exactly when ``sides & ψ == 0`` (as
+    :func:`occlusion_mask`).
+    """
+    cfg = config or OcclusionConfig()
+    p = np.asarray(points_cam, dtype=float).reshape(-1, 3)
+    c = cfg.crop
+    return (
+        np.where(p[:, 0] < -c, LEFT, 0)
+        | np.where(p[:, 0] > c, RIGHT, 0)
+        | np.where(p[:, 1] < -c, TOP, 0)
+        | np.where(p[:, 1] > c, BOTTOM, 0)
+    ).astype(np.int64)
+
+
 def occlusion_mask(points_cam: np.ndarray, psi: int, config: OcclusionConfig | None = None) -> np.ndarray:
     """(N,) bool: True for the points that survive occlusion state ψ (outside its region)."""
     cfg = config or OcclusionConfig()

@@ -36,6 +36,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
+from numba import njit
 from scipy.cluster.vq import kmeans2, vq
 from scipy.sparse import csc_matrix
 
@@ -114,6 +115,7 @@ class VPTree:
         self.config = config
         self.key = key
         self._center_sq: np.ndarray | None = None
+        self._inverted: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None
 
     # ------------------------------------------------------------------ training
     @staticmethod
@@ -288,6 +290,36 @@ class VPTree:
         contrib = np.abs(qv - dv) - qv - dv
         return 2.0 + np.bincount(rows, weights=contrib, minlength=self.desc.shape[0])
 
+    def top_of_subsets(self, paths: np.ndarray, subsets: Sequence[np.ndarray]) -> list[tuple[int, int, float] | None]:
+        """:meth:`top` of several queries made of subsets of one set of features, in one compiled pass.
+
+        The observation model's training classifies every occlusion crop of a render: the crops'
+        features are subsets of one feature set, so their tree paths are computed once and all
+        crops are scored together (the same sums, in the same order, as :meth:`entry_scores`).
+
+        Args:
+            paths: (F, levels) the features' :meth:`paths`.
+            subsets: Per query, the (k,) int indices of its features (rows of ``paths``).
+        """
+        sizes = np.array([len(x) for x in subsets], np.int64)
+        ptr = np.zeros(len(subsets) + 1, np.int64)
+        np.cumsum(sizes, out=ptr[1:])
+        members = np.concatenate([np.asarray(x, np.int64) for x in subsets]) if len(subsets) else np.zeros(0, np.int64)
+        if self._inverted is None:
+            self._inverted = (
+                self.weights.astype(np.float64),
+                self.desc.indptr.astype(np.int64),
+                self.desc.indices.astype(np.int64),
+                self.desc.data.astype(np.float64),
+            )
+        best, score = _top_of_subsets(
+            np.ascontiguousarray(paths, np.int64), ptr, members, *self._inverted, self.desc.shape[0]
+        )
+        return [
+            None if b < 0 else (int(self.entry_model[b]), int(self.entry_view[b]), float(sc))
+            for b, sc in zip(best, score)
+        ]
+
     def query(self, descriptors: np.ndarray, top: int | None = None) -> Ranking | None:
         """Templates (l, g) ranked by their best entry's score; None when the query has no features.
 
@@ -402,3 +434,49 @@ def _initial_centres(
         cent.append(X[c])
         d2 = np.minimum(d2, ((X - X[c]) ** 2).sum(axis=1))
     return np.vstack(cent)
+
+
+@njit(cache=True)
+def _top_of_subsets(paths, ptr, members, weights, indptr, indices, data, n_entries):  # type: ignore[no-untyped-def]
+    """Best entry and its score per subset of features (−1 when the subset gives no query)."""
+    n_q = len(ptr) - 1
+    best = np.full(n_q, -1, np.int64)
+    best_score = np.full(n_q, 2.0)
+    count = np.zeros(len(weights), np.int64)
+    scores = np.zeros(n_entries)
+    for j in range(n_q):
+        touched = []
+        for a in range(ptr[j], ptr[j + 1]):
+            f = members[a]
+            for level in range(paths.shape[1]):
+                nd = paths[f, level]
+                if nd < 0:
+                    break
+                if count[nd] == 0:
+                    touched.append(nd)
+                count[nd] += 1
+        if len(touched) == 0:
+            continue
+        nodes = np.sort(np.array(touched))
+        total = 0.0
+        for nd in nodes:
+            total += count[nd] * weights[nd]
+        if total > 0.0:
+            scores[:] = 0.0
+            for nd in nodes:
+                q = count[nd] * weights[nd]
+                if q <= 0.0:
+                    continue
+                q /= total
+                for pos in range(indptr[nd], indptr[nd + 1]):
+                    d = data[pos]
+                    scores[indices[pos]] += abs(q - d) - q - d
+            e_best = 0
+            for e in range(n_entries):
+                if scores[e] < scores[e_best]:
+                    e_best = e
+            best[j] = e_best
+            best_score[j] = 2.0 + scores[e_best]
+        for nd in nodes:
+            count[nd] = 0
+    return best, best_score

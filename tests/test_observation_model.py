@@ -36,8 +36,11 @@ def test_nominal_model_rows_sum_to_one_without_zeros(tiny_trained):
     np.testing.assert_allclose(model.nominal.sum(axis=-1), 1.0)
     assert model.nominal.min() > 0
     np.testing.assert_allclose(model.nominal[:, :, FULL], 1.0 / model.n_observations)
-    # every partial state was measured from renders_per_view renders each
-    assert np.all(model.counts[:, :, :FULL].sum(axis=-1) == cfg.observation.renders_per_view)
+    # every crop (15 states × renders_per_view per (v, c)) is filed once, under the state the detector
+    # measures on it, unless it is measured fully occluded; most uncropped renders measure ψ∅
+    filed = model.counts[:, :, :FULL].sum(axis=(-1, -2))
+    assert np.all(filed <= FULL * cfg.observation.renders_per_view) and filed.min() > 0
+    assert model.counts[:, :, NONE].sum() >= 0.5 * V * D * cfg.observation.renders_per_view
 
 
 def test_nominal_model_prefers_the_right_model(tiny_trained):
