@@ -219,10 +219,25 @@ def load_or_train(
             except CacheError as exc:
                 warnings.warn(f"rebuilding the observation model: {exc}", stacklevel=2)
         if model is None:
+            engine_ready()
+            partial = partial_dir(mk)
             model = build_observation_model(
-                tree, db, cfg.camera, cfg.features, cfg.observation, cfg.seed, workers, progress, mk
+                tree,
+                db,
+                cfg.camera,
+                cfg.features,
+                cfg.observation,
+                cfg.seed,
+                workers,
+                progress,
+                mk,
+                backend=backend,
+                ray_address=ray_address,
+                store=partial,
+                store_key=mk,
             )
             model.save(model_path)
+            shutil.rmtree(partial, ignore_errors=True)
         model_s = time.perf_counter() - t0
         if with_info:
             return (

@@ -5,7 +5,7 @@ import shutil
 import numpy as np
 
 from launch_scripts.cli import main
-from perception import training
+from perception import nominal_model, training
 from perception.objects import DATA_DIR
 
 RENDER_FEATURES = training.render_features
@@ -101,3 +101,43 @@ def test_nvp_train_backend_options_are_checked(tmp_path, monkeypatch, capsys):
     assert main(["train", "--tiny", "--backend", "ray"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "needs Ray: pip install 'nvp[ray]'" in err[0]
+
+
+def test_an_interrupted_observation_model_build_resumes_where_it_stopped(tmp_path, monkeypatch, capsys):
+    real = nominal_model.count_observations
+    calls: list[int] = []
+
+    def worker(setup, task):
+        if stop_after is not None and len(calls) == stop_after:
+            raise KeyboardInterrupt
+        calls.append(task.seed)
+        return real(setup, task)
+
+    monkeypatch.setattr(nominal_model, "count_observations", worker)
+    objects = tmp_path / "objects"
+    objects.mkdir()
+    for name in ("handlebottle", "mug", "cerealbox"):
+        shutil.copy(DATA_DIR / f"{name}.ply", objects)
+    args = ["train", "--tiny", "--objects", str(objects), "--interest", "handlebottle", "--workers", "1"]
+    args += ["--no-eval", "--json"]
+    cache = tmp_path / "cache"
+    monkeypatch.setenv("NVP_CACHE_DIR", str(cache))
+    stop_after: int | None = 5
+    assert main(args) == 130
+    capsys.readouterr()
+    (partial,) = (cache / "perception").glob("partial-*")  # the tree's folder went when the tree was saved
+    assert len(list(partial.glob("task-*.pkl"))) == 5 and len(list((cache / "perception").glob("vptree-*"))) == 1
+    stop_after, first = None, set(calls)
+    calls.clear()
+    assert main(args) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["cached"] == {"vptree": True, "observation_model": False}
+    assert len(calls) == 3 * 4 - 5 and not first & set(calls)  # 3 models × 16 fine views in tasks of 4
+    assert not partial.exists()
+    monkeypatch.setenv("NVP_CACHE_DIR", str(tmp_path / "fresh"))
+    assert main(args) == 0
+    fresh = json.loads(capsys.readouterr().out)
+    a, b = np.load(out["artefacts"]["observation_model"]), np.load(fresh["artefacts"]["observation_model"])
+    assert a.files == b.files
+    for k in a.files:
+        np.testing.assert_array_equal(a[k], b[k], err_msg=k)
