@@ -17,8 +17,8 @@ on. The viewing radius of the object is
 centroid estimate off by a few centimetres and the range noise). Every model of the shipped
 database keeps ρ_base with it (the largest, the watering can, R = 0.162 m, needs 0.466 m; any
 margin up to 1.18 would do), and so do the extents the episodes observe of them (at most 0.171 m
-in 39 free-camera and 13 arm tabletop episodes, where 1.1 binds from 0.174 m on; a margin of 1.15
-would have moved one of them), so the default behaviour is unchanged (docs/perception.md).
+in 39 free-camera and 39 arm tabletop episodes, where 1.1 binds from 0.174 m on; a margin of 1.15
+would have moved some of them), so the default behaviour is unchanged (docs/perception.md).
 
 Interface::
 
