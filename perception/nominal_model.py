@@ -1,6 +1,7 @@
 """Building the nominal observation model h°(z | v, c, ψ) from renders.
 
-For every model c ∈ D and fine viewpoint v ∈ V° (radius ``config.radius``) the rays are cast
+For every model c ∈ D and fine viewpoint v ∈ V° (radius ``config.radius``, or the model's viewing radius
+when it is too large to fit the view from there: :mod:`perception.viewing`) the rays are cast
 once: one clean render is kept (voxel-thinned to at most ``max_stored_points``) for the planning
 model's occlusion mapping, and ``renders_per_view`` noisy renders (fresh range noise on the same
 hits) are each cropped to every partial occlusion state ψ (:func:`perception.occlusion.occlude`)
@@ -23,6 +24,7 @@ one model per task, each task seeded from (seed, model, first viewpoint).
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -39,6 +41,7 @@ from perception.observation_model import ObservationModel, ObservationModelConfi
 from perception.observation_space import count_slot, n_observations
 from perception.occlusion import FULL, N_STATES, occlude
 from perception.training import RenderSetup, RenderTask, single_threaded_open3d, task_seed, view_pose
+from perception.viewing import model_bounding_radius, viewing_radius
 from perception.vptree import VPTree
 
 VIEWS_PER_TASK = 4
@@ -141,15 +144,56 @@ def build_observation_model(
         store: A directory keeping each finished render task (an interrupted build resumes).
         store_key: What identifies this build in the store (e.g. the model's cache key).
     """
+    counts, clouds = nominal_counts(
+        tree, db, camera, features, config, seed, workers, progress, None, backend, ray_address, store, store_key
+    )
+    fine = fine_directions(config.n_fine_views)
+    radii = model_radii(db, camera, config)
+    return ObservationModel.from_counts(
+        counts, clouds, fine, db.names, len(db.interest), tree.n_views, config, key, radii
+    )
+
+
+def model_radii(db: ObjectDatabase, camera: CameraConfig, config: ObservationModelConfig) -> np.ndarray:
+    """(|D|,) each model's fine viewsphere radius: ``config.radius`` or its viewing radius if larger."""
+    return np.array([viewing_radius(model_bounding_radius(db, n), camera, base=config.radius) for n in db.names])
+
+
+def nominal_counts(
+    tree: VPTree,
+    db: ObjectDatabase,
+    camera: CameraConfig,
+    features: FeatureConfig,
+    config: ObservationModelConfig,
+    seed: int = 0,
+    workers: int = 0,
+    progress: bool = True,
+    models: Sequence[int] | None = None,
+    backend: str = "process",
+    ray_address: str | None = None,
+    store: Path | None = None,
+    store_key: str = "",
+) -> tuple[np.ndarray, np.ndarray]:
+    """The counts and clean clouds of :func:`build_observation_model`, optionally of some models only.
+
+    Args:
+        models: Indices into ``db.names`` (default: all); a model's tasks and seeds do not depend
+            on which others are built, so its counts are the same as in the whole build.
+
+    Returns:
+        counts (V°, len(models), |Ψ|, |Z| + 1) int32 and clouds (V°, len(models), P, 3) float32.
+    """
     fine = fine_directions(config.n_fine_views)
     setup = NominalSetup(RenderSetup.of(db, camera, features), tree, len(db.interest), config)
     nz = setup.n_observations
+    chosen = list(range(len(db.names))) if models is None else [int(m) for m in models]
+    radii = model_radii(db, camera, config)
     tasks, labels = [], []
-    for m in range(len(db.names)):
+    for k, m in enumerate(chosen):
         for s in range(0, len(fine), VIEWS_PER_TASK):
             directions = fine[s : s + VIEWS_PER_TASK]
-            tasks.append(RenderTask(m, directions, config.radius, config.noise_sigma, task_seed(seed, 4, m, s)))
-            labels.append((m, s))
+            tasks.append(RenderTask(m, directions, float(radii[m]), config.noise_sigma, task_seed(seed, 4, m, s)))
+            labels.append((k, s))
     res = map_tasks(
         count_observations,
         tasks,
@@ -163,9 +207,9 @@ def build_observation_model(
         store=store,
         store_key=store_key,
     )
-    counts = np.zeros((len(fine), len(db.names), N_STATES, nz + 1), np.int32)
-    clouds = np.full((len(fine), len(db.names), config.max_stored_points, 3), np.nan, np.float32)
-    for (m, s), (c, cl) in zip(labels, res):
-        counts[s : s + len(c), m] = c
-        clouds[s : s + len(c), m] = cl
-    return ObservationModel.from_counts(counts, clouds, fine, db.names, len(db.interest), tree.n_views, config, key)
+    counts = np.zeros((len(fine), len(chosen), N_STATES, nz + 1), np.int32)
+    clouds = np.full((len(fine), len(chosen), config.max_stored_points, 3), np.nan, np.float32)
+    for (k, s), (c, cl) in zip(labels, res):
+        counts[s : s + len(c), k] = c
+        clouds[s : s + len(c), k] = cl
+    return counts, clouds

@@ -114,6 +114,7 @@ class ObservationModel:
         n_views: int,
         config: ObservationModelConfig,
         key: str = "",
+        radii: np.ndarray | None = None,
     ):
         self.nominal = nominal  # (V°, |D|, |Ψ|, |Z|) float64
         self.counts = counts  # (V°, |D|, |Ψ|, |Z| + 1) int32, last = no observation
@@ -124,6 +125,8 @@ class ObservationModel:
         self.n_views = int(n_views)
         self.config = config
         self.key = key
+        # each model's fine viewsphere radius: config.radius, or more for a model too large to fit the view
+        self.radii = np.full(len(self.model_names), config.radius) if radii is None else np.asarray(radii, float)
         self._fine_rot = np.stack([look_at_rotation(d, np.zeros(3)) for d in fine])
 
     @property
@@ -144,6 +147,7 @@ class ObservationModel:
         n_views: int,
         config: ObservationModelConfig,
         key: str = "",
+        radii: np.ndarray | None = None,
     ) -> ObservationModel:
         """Smooths the histogram counts (see the module docstring) into h°."""
         c = counts[..., :-1].astype(float)
@@ -151,7 +155,7 @@ class ObservationModel:
         nz = c.shape[-1]
         h = (c + a) / (c.sum(axis=-1, keepdims=True) + a * nz)
         h[:, :, FULL, :] = 1.0 / nz
-        return ObservationModel(h, counts, clouds, fine, model_names, n_interest, n_views, config, key)
+        return ObservationModel(h, counts, clouds, fine, model_names, n_interest, n_views, config, key, radii)
 
     # ------------------------------------------------------------------ the planning model
     def _model_index(self, name: str) -> int:
@@ -177,7 +181,7 @@ class ObservationModel:
             return v, psi
         # The x-camera expressed in the model frame, relative to the nominal v-camera;
         # crop the stored clean v-cloud by ψ's lines drawn in the x-image, measure ψ° in v's.
-        rho = self.config.radius
+        rho = float(self.radii[m])
         R_o = R.T @ look_at_rotation(x, np.zeros(3))  # x-camera axes in the model frame
         pts = self.clouds[v, m]
         pts = pts[np.isfinite(pts[:, 0])].astype(float)
@@ -258,6 +262,7 @@ class ObservationModel:
             model_names=np.array(self.model_names),
             n_interest=np.array(self.n_interest),
             n_views=np.array(self.n_views),
+            radii=self.radii,
         )
 
     @staticmethod
@@ -285,6 +290,7 @@ class ObservationModel:
                 int(a["n_views"]),
                 ObservationModelConfig(**raw),
                 key,
+                a["radii"] if "radii" in a else None,  # files from before per-model radii: config.radius
             )
         except CacheError:
             raise

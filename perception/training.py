@@ -29,6 +29,7 @@ from perception.camera import CameraConfig, DepthCamera
 from perception.features import FeatureConfig, extract_features
 from perception.objects import ObjectDatabase
 from perception.shapes import Mesh
+from perception.viewing import model_bounding_radius, viewing_radius
 from perception.vptree import VPTree, VPTreeConfig
 
 
@@ -120,16 +121,22 @@ def render_features(setup: RenderSetup, task: RenderTask) -> list[np.ndarray]:
 
 # ---------------------------------------------------------------- templates and the tree
 def template_tasks(
-    db: ObjectDatabase, cfg: TemplateConfig, seed: int, chunk: int = 8
+    db: ObjectDatabase, cfg: TemplateConfig, seed: int, chunk: int = 8, camera: CameraConfig | None = None
 ) -> tuple[list[RenderTask], list[tuple[int, int]]]:
-    """The template render tasks and their (model, first view) labels."""
+    """The template render tasks and their (model, first view) labels.
+
+    Each model is rendered from ``cfg.radius`` or, for a model too large to fit the view from
+    there, from its viewing radius (:func:`perception.viewing.viewing_radius`, with ``camera``).
+    """
     dirs = template_directions(cfg.n_views)
+    cam = camera or CameraConfig()
+    radii = [viewing_radius(model_bounding_radius(db, n), cam, base=cfg.radius) for n in db.names]
     tasks, labels = [], []
     for si, sigma in enumerate(cfg.noise_sigmas):
         for m in range(len(db.names)):
             for start in range(0, len(dirs), chunk):
                 seed_k = task_seed(seed, 1, si, m, start)
-                tasks.append(RenderTask(m, dirs[start : start + chunk], cfg.radius, float(sigma), seed_k))
+                tasks.append(RenderTask(m, dirs[start : start + chunk], radii[m], float(sigma), seed_k))
                 labels.append((m, start))
     return tasks, labels
 
@@ -163,7 +170,7 @@ def train_vptree(
         store: A directory keeping each finished render task (an interrupted run resumes).
         store_key: What identifies this training in the store (e.g. the tree's cache key).
     """
-    tasks, labels = template_tasks(db, templates, seed)
+    tasks, labels = template_tasks(db, templates, seed, camera=camera)
     setup = RenderSetup.of(db, camera, features)
     res = map_tasks(
         render_features,
