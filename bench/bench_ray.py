@@ -8,7 +8,7 @@ the process backend at 2 workers; ``REPEATS`` runs each, medians. The VP-Tree ti
 the main process). While each run goes, a sampler reads the resident memory (RSS) of every
 process the command starts, ten times a second, and keeps each one's peak: the main process,
 the training workers (pool processes or Ray workers) and Ray's own services. One full
-training (templates and h°) per backend at 2 workers gives the workers' peak over both phases.
+training (templates and h°) on Ray at 2 workers gives the workers' peak over both phases.
 """
 
 from __future__ import annotations
@@ -29,7 +29,7 @@ from bench.common import Timing
 ROOT = Path(__file__).resolve().parent.parent
 CONFIGS = (("ray", 1), ("ray", 2), ("process", 2))
 REPEATS = 3
-FULL_TRAINING = (("process", 2), ("ray", 2))
+FULL_TRAINING = (("ray", 2),)
 RAY_AGENTS = ("ray::DashboardAgent", "ray::RuntimeEnvAgent")  # Ray's per-node services, not task workers
 
 
@@ -130,24 +130,49 @@ def train(backend: str, workers: int, vptree_only: bool = True) -> tuple[dict[st
     return summary, wall, peaks
 
 
+TEMPLATE_MAP = """
+import sys, time
+from nvp.sweep import map_tasks
+from perception.objects import ObjectDatabase
+from perception.pipeline import PerceptionConfig
+from perception.training import RenderSetup, render_features, single_threaded_open3d, template_tasks
+db, cfg = ObjectDatabase.default(("handlebottle", "watercan")), PerceptionConfig()
+tasks, _ = template_tasks(db, cfg.templates, cfg.seed)
+setup = RenderSetup.of(db, cfg.camera, cfg.features)
+t0 = time.perf_counter()
+map_tasks(render_features, tasks, setup, int(sys.argv[2]), backend=sys.argv[1], initializer=single_threaded_open3d)
+print(time.perf_counter() - t0)
+"""
+
+
+def template_map(backend: str, workers: int) -> float:
+    """Wall time (s) of the template render tasks alone (``train_vptree``'s map), in a fresh process."""
+    args = [sys.executable, "-c", TEMPLATE_MAP, backend, str(workers)]
+    done = subprocess.run(args, cwd=ROOT, capture_output=True, text=True, check=False)
+    if done.returncode != 0:
+        raise RuntimeError(f"template map ({backend}, {workers}) failed: {done.stderr.strip()[-500:]}")
+    return float(done.stdout.split()[-1])
+
+
 def run() -> str:
     load0 = os.getloadavg()[0]
     rows = []
     for backend, workers in CONFIGS:
-        tree_s, walls, runs = [], [], []
+        tree_s, walls, maps, runs = [], [], [], []
         for _ in range(REPEATS):
             summary, wall, peaks = train(backend, workers)
             tree_s.append(summary["vptree_s"])
             walls.append(wall)
             runs.append(peaks)
-        rows.append((backend, workers, Timing.of(tree_s), Timing.of(walls), runs))
+            maps.append(template_map(backend, workers))
+        rows.append((backend, workers, Timing.of(tree_s), Timing.of(walls), Timing.of(maps), runs))
     full = []
     for backend, workers in FULL_TRAINING:
         summary, _wall, peaks = train(backend, workers, vptree_only=False)
         full.append((backend, workers, summary, peaks))
     load1 = os.getloadavg()[0]
 
-    one_ray_worker = next(t.median for b, w, t, _, _ in rows if (b, w) == ("ray", 1))
+    one_ray = next((t.median, m.median) for b, w, t, _, m, _ in rows if (b, w) == ("ray", 1))
     lines = [
         "## Training on Ray (issue 11)",
         "",
@@ -155,17 +180,22 @@ def run() -> str:
         "G = 48, 3 noise copies: 216 template render tasks of 8 views), from scratch in a fresh cache, "
         f"{REPEATS} runs each. *VP-Tree* is the time `nvp train` reports for the tree (the render tasks, "
         "Ray's start-up included, then k-means in the main process, which no backend spreads); *command* is "
-        "the whole command's wall time (imports, Ray's shut-down). Memory, sampled ten times a second (short "
+        "the whole command's wall time (imports, Ray's shut-down); *template tasks alone* times just the "
+        "map of the 216 render tasks (`map_tasks` as `train_vptree` calls it, Ray's start-up included) in a "
+        "fresh process. Memory, sampled ten times a second (short "
         "spikes can be missed), the largest over the runs: RSS, and in brackets the private memory (USS; "
         "RSS also counts shared pages, e.g. Ray's object store mapped into its workers). With one process "
         "worker the tasks run in the main process.",
         "",
-        "| backend | workers | VP-Tree (median, p95) | command (median) | a worker's peak | a worker's private "
-        "memory ¼ into its work → at its end | main process's peak | Ray's services (sum) |",
-        "| --- | --- | --- | --- | --- | --- | --- | --- |",
+        "| backend | workers | VP-Tree (median, p95) | template tasks alone (median, p95) | command (median) "
+        "| a worker's peak | a worker's private memory ¼ into its work → at its end | main process's peak "
+        "| Ray's services (sum) |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
-    for backend, workers, t, t_wall, runs in rows:
-        speed = f" (×{one_ray_worker / t.median:.2f} of 1 worker)" if backend == "ray" and workers > 1 else ""
+    for backend, workers, t, t_wall, t_map, runs in rows:
+        scaled = backend == "ray" and workers > 1
+        speed = f" (×{one_ray[0] / t.median:.2f} of 1 worker)" if scaled else ""
+        map_speed = f" (×{one_ray[1] / t_map.median:.2f})" if scaled else ""
         rss, uss = max(p.worker()[0] for p in runs), max(p.worker()[1] for p in runs)
         quarter, end = runs[-1].growth()
         worker = f"{rss:.0f} ({uss:.0f}) MiB" if rss else "–"
@@ -173,7 +203,8 @@ def run() -> str:
         main = f"{max(p.main for p in runs):.0f} ({max(p.main_private for p in runs):.0f}) MiB"
         services = max(sum(p.services.values()) for p in runs)
         lines.append(
-            f"| {backend} | {workers} | {t.median:.1f} s ({t.p95:.1f} s){speed} | {t_wall.median:.1f} s | "
+            f"| {backend} | {workers} | {t.median:.1f} s ({t.p95:.1f} s){speed} | "
+            f"{t_map.median:.1f} s ({t_map.p95:.1f} s){map_speed} | {t_wall.median:.1f} s | "
             f"{worker} | {change} | {main} | {services:.0f} MiB |"
         )
     lines += [
