@@ -322,7 +322,8 @@ def evaluate_per_model(
 
     Returns:
         {"aggregate": {condition: accuracy}, "per_model": {model: {condition: accuracy}},
-        "confused_with": {model: most frequent wrong top match (clean) or None}, "queries"}.
+        "errors": {model: {condition: {wrong answer: fraction of the model's queries}}} (the
+        answer "no observation": too few points), "queries_per_condition"}.
     """
     dirs = fine_directions()
     if views < len(dirs):
@@ -339,20 +340,20 @@ def evaluate_per_model(
         if r != 1.0:
             tops[f"rho {r:g} m"] = run(float(r), 0.0, 2 + k, f"rho {r:g}")
     per_model = {n: {c: float(np.mean(top[m, :, 0] == m)) for c, top in tops.items()} for m, n in enumerate(db.names)}
-    confused: dict[str, str | None] = {}
+    errors: dict[str, dict[str, dict[str, float]]] = {}
     for m, n in enumerate(db.names):
-        wrong = tops["clean"][m, :, 0]
-        wrong = wrong[wrong != m]
-        if len(wrong) == 0:
-            confused[n] = None
-        else:
+        errors[n] = {}
+        for c, top in tops.items():
+            wrong = top[m, :, 0][top[m, :, 0] != m]
             vals, counts = np.unique(wrong, return_counts=True)
-            best = int(vals[np.argmax(counts)])
-            confused[n] = "no observation" if best < 0 else db.names[best]
+            order = np.argsort(-counts, kind="stable")
+            errors[n][c] = {
+                ("no observation" if vals[i] < 0 else db.names[vals[i]]): float(counts[i] / top.shape[1]) for i in order
+            }
     return {
         "aggregate": {c: class_accuracy(top) for c, top in tops.items()},
         "per_model": per_model,
-        "confused_with": confused,
+        "errors": errors,
         "queries_per_condition": int(len(db.names) * len(dirs)),
     }
 
@@ -364,7 +365,8 @@ def markdown(result: dict[str, Any]) -> str:
     lines.append("| --- " * (len(conds) + 2) + "|")
     for n, row in result["per_model"].items():
         cells = " | ".join(f"{100 * row[c]:.0f} %" for c in conds)
-        lines.append(f"| {n} | {cells} | {result['confused_with'][n] or '–'} |")
+        top = next(iter(result["errors"][n]["clean"].items()), None)
+        lines.append(f"| {n} | {cells} | {f'{top[0]} ({100 * top[1]:.0f} %)' if top else '–'} |")
     lines.append("| **all** | " + " | ".join(f"**{100 * result['aggregate'][c]:.1f} %**" for c in conds) + " | |")
     return "\n".join(lines)
 
