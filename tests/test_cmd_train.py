@@ -3,6 +3,7 @@ import json
 import shutil
 
 import numpy as np
+import pytest
 
 from launch_scripts.cli import main
 from perception import nominal_model, training
@@ -138,6 +139,24 @@ def test_an_interrupted_observation_model_build_resumes_where_it_stopped(tmp_pat
     assert main(args) == 0
     fresh = json.loads(capsys.readouterr().out)
     a, b = np.load(out["artefacts"]["observation_model"]), np.load(fresh["artefacts"]["observation_model"])
+    assert a.files == b.files
+    for k in a.files:
+        np.testing.assert_array_equal(a[k], b[k], err_msg=k)
+
+
+@pytest.mark.ray
+@pytest.mark.slow
+def test_nvp_train_on_ray_gives_the_tree_of_the_process_backend(tmp_path, monkeypatch, capsys):
+    pytest.importorskip("ray")
+    trees = []
+    for backend in ("process", "ray"):
+        monkeypatch.setenv("NVP_CACHE_DIR", str(tmp_path / backend))
+        args = ["train", "--tiny", "--interest", "handlebottle", "--workers", "2", "--backend", backend]
+        assert main(args + ["--vptree-only", "--no-eval", "--json"]) == 0
+        out = json.loads(capsys.readouterr().out)
+        assert out["backend"] == backend
+        trees.append(np.load(out["artefacts"]["vptree"]))
+    a, b = trees
     assert a.files == b.files
     for k in a.files:
         np.testing.assert_array_equal(a[k], b[k], err_msg=k)
