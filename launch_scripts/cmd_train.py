@@ -66,8 +66,8 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
         "--ray-address",
         metavar="A",
         default=None,
-        help="address of a running Ray cluster, e.g. ray://head:10001 or auto (with --backend ray; "
-        "default: start a local instance)",
+        help="address of a running Ray cluster, HOST:PORT (the head's GCS port, 6379 by default) or auto "
+        "(with --backend ray; default: start a local instance)",
     )
     p.add_argument("--seed", type=int, default=0, help="training seed (default 0)")
     p.add_argument(

@@ -33,6 +33,7 @@ import json
 import multiprocessing as mp
 import os
 import pickle
+import socket
 import sys
 import warnings
 from collections.abc import Callable, Iterator, Sequence
@@ -196,17 +197,36 @@ def ray_session(address: str | None, workers: int) -> Iterator[Any]:
         kwargs: dict[str, Any] = dict(include_dashboard=False, log_to_driver=False, configure_logging=False)
         if address:
             kwargs["address"] = address
-        else:
-            kwargs["num_cpus"] = workers
+        else:  # a new instance of its own, even when a cluster runs on this machine
+            kwargs["address"], kwargs["num_cpus"] = "local", workers
         # Workers must import this project: hand them the driver's sys.path.
         kwargs["runtime_env"] = {"env_vars": {"PYTHONPATH": os.pathsep.join(p for p in sys.path if p)}}
-        ray.init(**kwargs)
+        if address:
+            _check_reachable(address)
+        try:
+            ray.init(**kwargs)
+        except Exception as exc:  # Ray's own errors (a bad address, Ray Client without ray[client], ...)
+            where = f"the Ray cluster at {address}" if address else "a local Ray instance"
+            first = str(exc).strip().splitlines()[0] if str(exc).strip() else ""
+            error = MissingDependencyError if "ray[client]" in str(exc) else InputError
+            raise error(f"cannot start or reach {where}: {type(exc).__name__}: {first}") from exc
         started = True
     try:
         yield ray
     finally:
         if started:
             ray.shutdown()
+
+
+def _check_reachable(address: str) -> None:
+    """Fails fast on a ``host:port`` nothing listens on (Ray itself would retry for minutes)."""
+    host, _, port = address.rpartition(":")
+    if "://" in address or not host or not port.isdigit():
+        return  # "auto", a Ray Client URL or something Ray parses itself
+    try:
+        socket.create_connection((host, int(port)), timeout=5).close()
+    except OSError as exc:
+        raise InputError(f"cannot reach the Ray cluster at {address}: {exc}") from exc
 
 
 def _set_up_then_call(initializer: Callable[[], None], fn: Callable[..., Any], *args: Any) -> Any:

@@ -1,6 +1,7 @@
 import json
 import os
 import signal
+import socket
 import subprocess
 import sys
 import time
@@ -220,3 +221,12 @@ def test_ray_map_resumes_from_its_store(tmp_path):
     resumed = map_tasks(counted, list(range(6)), {"dir": str(tmp_path / "c2")}, workers=2, backend="ray", store=store)
     assert _calls(tmp_path / "c2") == [i for i in range(6) if i not in kept]
     _same(resumed, map_tasks(counted, list(range(6)), {"dir": str(tmp_path / "c0")}, workers=1))
+
+
+def test_an_unreachable_ray_cluster_is_one_clear_error():
+    pytest.importorskip("ray")
+    with socket.socket() as s:  # a free port: nothing listens there
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    with pytest.raises(InputError, match=rf"^cannot reach the Ray cluster at 127.0.0.1:{port}: "):
+        map_tasks(fail_on, [1, 2], 0, backend="ray", ray_address=f"127.0.0.1:{port}")
