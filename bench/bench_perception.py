@@ -21,8 +21,8 @@ if TYPE_CHECKING:
     from nvp.scene import Scene
     from perception.objects import ObjectDatabase
 
-# Targets, seconds (issue 3, benchmarks).
-TARGETS = {"render": 5e-3, "query": 2e-3, "measurement": 20e-3, "vptree_train": 120.0, "model_train": 600.0}
+# Targets, seconds (issue 3, benchmarks; the observation model: issue 11, ≤ 60 s on 2 cores).
+TARGETS = {"render": 5e-3, "query": 2e-3, "measurement": 20e-3, "vptree_train": 120.0, "model_train": 60.0}
 
 
 def _met(value: float, target: float) -> str:
