@@ -29,8 +29,8 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from perception.features import FeatureConfig, cell_keys, clean_points, voxel_downsample
-from perception.fpfh import NeighbourGraph, crop_fpfh, edge_bins, estimate_normals
+from perception.features import FeatureConfig, cell_keys, clean_points
+from perception.fpfh import CropMembership, NeighbourGraph, crop_fpfh, edge_bins, estimate_normals
 from perception.observation_space import observation_index
 from perception.occlusion import BOTTOM, FULL, LEFT, RIGHT, TOP, OcclusionConfig, occlusion_sides
 from perception.vptree import VPTree
@@ -57,6 +57,48 @@ def _crop_keypoints(order: np.ndarray, sorted_keys: np.ndarray, keep: np.ndarray
     return np.sort(idx[first])
 
 
+def crop_grid(points_cam: np.ndarray, voxel: float, occlusion: OcclusionConfig) -> tuple[np.ndarray, CropMembership]:
+    """The voxel grids of every crop of a cloud, as one cloud with a membership rule.
+
+    The detector crops the raw points and then grids what is left, so a voxel that a crop line
+    splits has, in that crop, the centroid of its kept part. Such a voxel appears here once per
+    way the crops can cut it (whole, and without each nonempty set of the sides that split it);
+    every other voxel once. ``membership.keeps(ψ)`` picks exactly the centroids of
+    ``voxel_downsample(occlude(points, ψ))``, the same sums in the same order.
+
+    Returns:
+        (M, 3) float64 centroids and their :class:`perception.fpfh.CropMembership`.
+    """
+    raw = clean_points(points_cam)
+    if len(raw) == 0:
+        return np.zeros((0, 3)), CropMembership.by_sides(np.zeros(0, np.int64))
+    keys = cell_keys(np.floor(raw / voxel).astype(np.int64))
+    _, inv, counts = np.unique(keys, return_inverse=True, return_counts=True)
+    inv = inv.ravel()
+    n = len(counts)
+    side = occlusion_sides(raw, occlusion)
+    every = np.full(n, LEFT | RIGHT | TOP | BOTTOM, np.int64)
+    np.bitwise_and.at(every, inv, side)  # sides all of a voxel's points lie beyond
+    some = np.zeros(n, np.int64)
+    np.bitwise_or.at(some, inv, side)
+    split = some & ~every
+    cents = [np.column_stack([np.bincount(inv, weights=raw[:, k], minlength=n) for k in range(3)]) / counts[:, None]]
+    viol, smask, sval = [every], [split], [np.zeros(n, np.int64)]
+    for cut in range(1, FULL + 1):
+        pts = ((split & cut) == cut)[inv] & ((side & cut) == 0)
+        if not pts.any():
+            continue
+        cnt = np.bincount(inv[pts], minlength=n)
+        sums = np.column_stack([np.bincount(inv[pts], weights=raw[pts, k], minlength=n) for k in range(3)])
+        has = np.flatnonzero(cnt)
+        cents.append(sums[has] / cnt[has, None])
+        viol.append(every[has])
+        smask.append(split[has])
+        sval.append(np.full(len(has), cut, np.int64))
+    member = CropMembership(np.concatenate(viol), np.concatenate(smask), np.concatenate(sval))
+    return np.vstack(cents), member
+
+
 def detect_crops(
     points_cam: np.ndarray,
     states: Sequence[int],
@@ -79,13 +121,12 @@ def detect_crops(
     """
     if occlusion.voxel_size != features.voxel_size:
         raise ValueError("shared crop features need the occlusion voxel to equal the feature voxel")
-    p = voxel_downsample(clean_points(points_cam), features.voxel_size)
+    p, member = crop_grid(points_cam, features.voxel_size, occlusion)
     results: list[CropResult] = [(None, FULL)] * len(states)
     if len(p) == 0:
         return results
-    sides = occlusion_sides(p, occlusion)
     crops = np.asarray(states, np.int64)
-    keep = (sides[None, :] & crops[:, None]) == 0
+    keep = member.keeps(crops)
     psi = _measured_states(keep, p, occlusion)
     live = [c for c in range(len(states)) if psi[c] != FULL and keep[c].sum() >= features.min_points]
     for c in range(len(states)):
@@ -106,13 +147,15 @@ def detect_crops(
     )
     if not good.any():
         return results
-    normals = estimate_normals(p, graph, features.normal_radius)
-    bins = edge_bins(p, normals, graph)
+    # the uncropped cloud's normals and pair bins; a crop redoes those its cut changes
+    whole = member.keeps([0])[0]
+    normals = estimate_normals(p, graph, features.normal_radius, kept=whole)
+    bins = edge_bins(p, normals, graph, whole)
     kp = []
     for c in live:
         u = np.searchsorted(union, crop_kp[c])
         kp.append(union[u[good[u, c]]])
-    desc = crop_fpfh(p, normals, graph, bins, sides, crops[live], kp, features.normal_radius).astype(np.float32)
+    desc = crop_fpfh(p, normals, graph, bins, member, crops[live], kp, features.normal_radius).astype(np.float32)
     ok = np.all(np.isfinite(desc), axis=1) & (desc.sum(axis=1) > 1e-6)
     rows = np.flatnonzero(ok)
     paths = tree.paths(desc[ok])

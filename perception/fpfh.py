@@ -173,16 +173,18 @@ def _bins_of(p, i, j, ni0, ni1, ni2, nj0, nj1, nj2):  # type: ignore[no-untyped-
 
 
 @njit(cache=True)
-def _edge_bins(p, n, ptr, nbr, rev):  # type: ignore[no-untyped-def]
-    """(P, 3) the pair-feature bins of every edge i → j (asked by i about j)."""
-    bins = np.empty((len(nbr), 3), np.int64)
+def _edge_bins(p, n, ptr, nbr, rev, kept):  # type: ignore[no-untyped-def]
+    """(P, 3) the pair-feature bins of every edge i → j (asked by i about j) between kept points."""
+    bins = np.zeros((len(nbr), 3), np.int64)
     # A pair's feature does not depend on which point asks (the source is the point with the
     # smaller angle either way), so each unordered pair is computed once, for both edges; only an
     # exact tie |n_i·d| = |n_j·d| is asked both ways, as Open3D does.
     for i in range(len(p)):
+        if not kept[i]:
+            continue
         for e in range(ptr[i], ptr[i + 1]):
             j = nbr[e]
-            if j < i:
+            if j < i or not kept[j]:
                 continue
             b0, b1, b2, tie = _pair_bins(p, n, i, j)
             bins[e, 0], bins[e, 1], bins[e, 2] = b0, b1, b2
@@ -197,24 +199,26 @@ N_VERSIONS = 16  # crops are unions of four half-planes: a point's view of a cro
 
 
 @njit(cache=True)
-def _crop_fpfh(p, normals, ptr, nbr, dist2, rev, bins, viol, states, kp_ptr, kp_idx, r2, view):  # type: ignore[no-untyped-def]
+def _crop_fpfh(p, normals, ptr, nbr, dist2, rev, bins, viol, smask, sval, states, kp_ptr, kp_idx, r2, view):  # type: ignore[no-untyped-def]
     """FPFH of each crop at its keypoints ``kp_idx[kp_ptr[c]:kp_ptr[c + 1]]``, with the crop's own
-    normals (radius √r2) and neighbours. Crop c drops the points i with ``viol[i] & states[c] != 0``.
+    normals (radius √r2) and neighbours. Crop c = ``states[c]`` keeps the points i with
+    ``viol[i] & c == 0`` and ``c & smask[i] == sval[i]``.
 
     What a crop changes near a point depends only on the sides of the crop that cut the point's
     neighbourhood, so normals, pair bins and SPFH are cached per (point, those sides): a point
     near only the vertical cut line has the same normal in the crops "left" and "left+top".
     """
     npts = len(p)
-    rel_n = np.zeros(npts, np.int64)  # the sides cutting i's normal neighbourhood
+    dep = viol | smask  # the sides a point's membership depends on
+    rel_n = dep.copy()  # the sides cutting i's normal neighbourhood
     for i in range(npts):
         for e in range(ptr[i], ptr[i + 1]):
             if dist2[e] <= r2:
-                rel_n[i] |= viol[nbr[e]]
+                rel_n[i] |= dep[nbr[e]]
     rel_s = rel_n.copy()  # ... and what its SPFH depends on (its neighbours and their normals)
     for i in range(npts):
         for e in range(ptr[i], ptr[i + 1]):
-            rel_s[i] |= viol[nbr[e]] | rel_n[nbr[e]]
+            rel_s[i] |= dep[nbr[e]] | rel_n[nbr[e]]
     ncache = np.zeros((npts, N_VERSIONS, 3))
     nknown = np.zeros((npts, N_VERSIONS), np.bool_)
     bcache = np.zeros((len(nbr), N_VERSIONS, 3), np.int8)
@@ -227,7 +231,7 @@ def _crop_fpfh(p, normals, ptr, nbr, dist2, rev, bins, viol, states, kp_ptr, kp_
     for c in range(len(states)):
         st = states[c]
         for i in range(npts):
-            kc[i] = (viol[i] & st) == 0
+            kc[i] = (viol[i] & st) == 0 and (st & smask[i]) == sval[i]
         for k in range(kp_ptr[c], kp_ptr[c + 1]):
             i = kp_idx[k]
             need[i] = c
@@ -392,30 +396,40 @@ def _normal_at(i, p, ptr, nbr, dist2, r2, view, kept):  # type: ignore[no-untype
 
 
 @njit(cache=True)
-def _normals(p, ptr, nbr, dist2, r2, view):  # type: ignore[no-untyped-def]
+def _normals(p, ptr, nbr, dist2, r2, view, kept):  # type: ignore[no-untyped-def]
     out = np.zeros((len(p), 3))
-    kept = np.ones(len(p), np.bool_)
     for i in range(len(p)):
         out[i, 0], out[i, 1], out[i, 2] = _normal_at(i, p, ptr, nbr, dist2, r2, view, kept)
     return out
 
 
 def estimate_normals(
-    points: np.ndarray, graph: NeighbourGraph, radius: float, viewpoint: np.ndarray | None = None
+    points: np.ndarray,
+    graph: NeighbourGraph,
+    radius: float,
+    viewpoint: np.ndarray | None = None,
+    kept: np.ndarray | None = None,
 ) -> np.ndarray:
     """(N, 3) normals as Open3D estimates them: the smallest-eigenvalue direction of the covariance of the
     neighbours within ``radius`` (≤ the graph's; three or more points, else (0, 0, 1)), turned towards the
-    viewpoint (default the origin). A closed-form eigensolver: directions agree with Open3D's to ~1e-6°."""
+    viewpoint (default the origin); with ``kept`` (N,) bool, of the sub-cloud of the kept points (the
+    others' rows are then those of their kept neighbours). A closed-form eigensolver: directions agree
+    with Open3D's to ~1e-6°."""
     p = np.ascontiguousarray(points, dtype=np.float64)
     view = np.zeros(3) if viewpoint is None else np.asarray(viewpoint, np.float64)
-    return _normals(p, graph.ptr, graph.nbr, graph.dist2, radius * radius, view)
+    keep = np.ones(len(p), np.bool_) if kept is None else np.asarray(kept, np.bool_)
+    return _normals(p, graph.ptr, graph.nbr, graph.dist2, radius * radius, view, keep)
 
 
-def edge_bins(points: np.ndarray, normals: np.ndarray, graph: NeighbourGraph) -> np.ndarray:
-    """(P, 3) int64 the three histogram bins of the pair feature of every edge of the graph."""
+def edge_bins(
+    points: np.ndarray, normals: np.ndarray, graph: NeighbourGraph, kept: np.ndarray | None = None
+) -> np.ndarray:
+    """(P, 3) int64 the three histogram bins of the pair feature of every edge of the graph (with ``kept``
+    (N,) bool: of the edges between kept points only; the others' rows are 0)."""
     p = np.ascontiguousarray(points, dtype=np.float64)
     n = np.ascontiguousarray(normals, dtype=np.float64)
-    return _edge_bins(p, n, graph.ptr, graph.nbr, graph.rev)
+    keep = np.ones(len(p), np.bool_) if kept is None else np.asarray(kept, np.bool_)
+    return _edge_bins(p, n, graph.ptr, graph.nbr, graph.rev, keep)
 
 
 def crop_fpfh(
@@ -423,7 +437,7 @@ def crop_fpfh(
     normals: np.ndarray,
     graph: NeighbourGraph,
     bins: np.ndarray,
-    sides: np.ndarray,
+    membership: CropMembership,
     states: Sequence[int] | np.ndarray,
     keypoints: list[np.ndarray],
     normal_radius: float,
@@ -431,11 +445,11 @@ def crop_fpfh(
 ) -> np.ndarray:
     """FPFH of crops of one cloud, each exactly as :func:`fpfh` of the cropped cloud alone.
 
-    A crop is a set of sides (a bit mask, as the occlusion states): crop ``states[c]`` drops the
-    points ``i`` with ``sides[i] & states[c] != 0`` (``sides[i]``: the bit mask of the sides whose
-    region point i lies in) and is described at ``keypoints[c]`` (kept point indices). A kept point
-    that lost a neighbour within ``normal_radius`` gets the crop's own normal and its pairs are
-    binned again; the rest reuse the whole cloud's ``normals`` and ``bins`` (:func:`edge_bins`).
+    A crop is a set of sides (a bit mask, as the occlusion states); which points crop
+    ``states[c]`` keeps is ``membership.keeps(states[c])``; it is described at ``keypoints[c]``
+    (kept point indices). A kept point that lost a neighbour within ``normal_radius`` gets the
+    crop's own normal and its pairs are binned again; the rest reuse the whole cloud's
+    ``normals`` and ``bins`` (:func:`edge_bins`).
 
     Returns:
         (Σ_c K_c, 33) float64, the crops' rows one after the other.
@@ -453,7 +467,9 @@ def crop_fpfh(
         graph.dist2,
         graph.rev,
         bins,
-        np.asarray(sides, np.int64),
+        membership.viol,
+        membership.smask,
+        membership.sval,
         np.asarray(states, np.int64),
         kp_ptr,
         kp_idx,
@@ -462,8 +478,37 @@ def crop_fpfh(
     )
 
 
+@dataclass(frozen=True)
+class CropMembership:
+    """Which points of a cloud each crop keeps: crop c (a bit mask of sides) keeps point i when
+    ``viol[i] & c == 0`` and ``c & smask[i] == sval[i]``.
+
+    ``viol`` holds the sides whose region the point lies in; ``smask``/``sval`` let one cloud hold
+    several versions of a point, each for the crops that cut some of ``smask``'s sides in the way
+    ``sval`` says (a voxel split by a crop line: its centroid with and without the cut-off part).
+
+    Attributes:
+        viol, smask, sval: (N,) int64 bit masks.
+    """
+
+    viol: np.ndarray
+    smask: np.ndarray
+    sval: np.ndarray
+
+    @staticmethod
+    def by_sides(sides: np.ndarray) -> CropMembership:
+        """Every point once; crop c keeps the points outside its sides (``sides & c == 0``)."""
+        z = np.zeros(len(sides), np.int64)
+        return CropMembership(np.asarray(sides, np.int64), z, z.copy())
+
+    def keeps(self, states: Sequence[int] | np.ndarray) -> np.ndarray:
+        """(C, N) bool: the points each crop keeps."""
+        c = np.asarray(states, np.int64)[:, None]
+        return ((self.viol[None, :] & c) == 0) & ((c & self.smask[None, :]) == self.sval[None, :])
+
+
 def fpfh(points: np.ndarray, normals: np.ndarray, graph: NeighbourGraph, at: np.ndarray) -> np.ndarray:
     """(K, 33) float64 FPFH at the points ``at`` (indices) of a cloud with normals and its neighbour graph."""
-    sides = np.zeros(len(points), np.int64)
+    member = CropMembership.by_sides(np.zeros(len(points), np.int64))
     bins = edge_bins(points, normals, graph)
-    return crop_fpfh(points, normals, graph, bins, sides, [0], [np.asarray(at, np.int64)], 0.0)
+    return crop_fpfh(points, normals, graph, bins, member, [0], [np.asarray(at, np.int64)], 0.0)

@@ -4,10 +4,10 @@ import numpy as np
 
 from nvp.sphere import fine_directions
 from perception.camera import DepthCamera
-from perception.crop_detection import detect_crops
+from perception.crop_detection import crop_grid, detect_crops
 from perception.detector import Detector
 from perception.features import FeatureConfig, clean_points, extract_features, voxel_downsample
-from perception.occlusion import FULL, N_STATES, OcclusionConfig, occlusion_mask
+from perception.occlusion import FULL, N_STATES, OcclusionConfig, occlude
 from perception.training import view_pose
 
 STATES = list(range(N_STATES - 1))
@@ -55,10 +55,9 @@ def test_each_crop_is_classified_as_the_detector_classifies_it_alone(tiny_traine
     same = total = 0
     for pts in _renders(db, n=16):
         shared = detect_crops(pts, STATES, tree, cfg.features, occ, len(db.interest))
-        grid = voxel_downsample(clean_points(pts), cfg.features.voxel_size)
         for psi, (z, measured) in zip(STATES, shared):
-            crop = grid[occlusion_mask(grid, psi, occ)]
-            assert measured == det.measure_state(crop)  # exactly the detector's ψ on the same voxels
+            crop = occlude(pts, psi, occ)  # what the original build gave the detector
+            assert measured == det.measure_state(crop)  # exactly the detector's ψ
             obs = det.observe_camera_points(crop)
             if measured == FULL:
                 assert z is None and obs.z is None
@@ -68,3 +67,16 @@ def test_each_crop_is_classified_as_the_detector_classifies_it_alone(tiny_traine
     # the features are the crop's own (its points, normals, keypoints, filters); they differ from
     # Open3D's only where a pair sits on a histogram-bin edge (float rounding), rarely the top match
     assert total > 100 and same / total > 0.95, (same, total)
+
+
+def test_the_crop_grid_holds_each_crops_voxel_grid(tiny_trained):
+    cfg = tiny_trained[1]
+    occ: OcclusionConfig = cfg.observation.occlusion
+    for pts in _renders(tiny_trained[0], n=4, seed=3):
+        grid, member = crop_grid(pts, cfg.features.voxel_size, occ)
+        keep = member.keeps(STATES)
+        for psi, k in zip(STATES, keep):
+            want = voxel_downsample(clean_points(occlude(pts, psi, occ)), cfg.features.voxel_size)
+            got = grid[k]
+            assert len(got) == len(want)
+            np.testing.assert_array_equal(got[np.lexsort(got.T)], want[np.lexsort(want.T)])  # the same sums
