@@ -45,6 +45,9 @@ from perception.viewing import model_bounding_radius, viewing_radius
 from perception.vptree import VPTree
 
 VIEWS_PER_TASK = 4
+# How h° is computed from a configuration; part of the cache key (perception.pipeline.model_key), so a
+# cached model built the old way is rebuilt. 2: crops classified together, exact to the detector's input.
+BUILD_VERSION = 2
 
 
 @dataclass(frozen=True)

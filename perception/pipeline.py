@@ -30,7 +30,7 @@ from nvp.paths import cache_dir
 from nvp.sweep import ray_session, resolve_workers
 from perception.camera import CameraConfig
 from perception.features import FeatureConfig
-from perception.nominal_model import build_observation_model
+from perception.nominal_model import BUILD_VERSION, build_observation_model
 from perception.objects import ObjectDatabase
 from perception.observation_model import FORMAT_VERSION as OM_VERSION
 from perception.observation_model import ObservationModel, ObservationModelConfig
@@ -82,7 +82,7 @@ def tree_key(db: ObjectDatabase, cfg: PerceptionConfig) -> str:
 
 def model_key(db: ObjectDatabase, cfg: PerceptionConfig) -> str:
     """The observation model's cache key: the tree's key and the model's configuration."""
-    return config_hash("obsmodel", OM_VERSION, tree_key(db, cfg), cfg.observation)
+    return config_hash("obsmodel", OM_VERSION, BUILD_VERSION, tree_key(db, cfg), cfg.observation)
 
 
 def partial_dir(key: str) -> Path:
