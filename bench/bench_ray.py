@@ -7,8 +7,8 @@ the process backend at 2 workers; ``REPEATS`` runs each, medians. The VP-Tree ti
 ``nvp train`` reports (rendering the template tasks, Ray's start-up included, then k-means in
 the main process). While each run goes, a sampler reads the resident memory (RSS) of every
 process the command starts, ten times a second, and keeps each one's peak: the main process,
-the training workers (pool processes or Ray workers) and Ray's own services. One full
-training (templates and h°) on Ray at 2 workers gives the workers' peak over both phases.
+the training workers (pool processes or Ray workers) and Ray's own services. Full trainings
+(templates and h°) listed in ``FULL_TRAINING`` add the workers' peak over both phases.
 """
 
 from __future__ import annotations
@@ -29,7 +29,9 @@ from bench.common import Timing
 ROOT = Path(__file__).resolve().parent.parent
 CONFIGS = (("ray", 1), ("ray", 2), ("process", 2))
 REPEATS = 3
-FULL_TRAINING = (("ray", 2),)
+# Full trainings (templates and h°) to sample; empty: on this shared machine the h° phase's memory
+# was measured on a shorter build instead (docs/perception.md, "Training at scale").
+FULL_TRAINING: tuple[tuple[str, int], ...] = ()
 RAY_AGENTS = ("ray::DashboardAgent", "ray::RuntimeEnvAgent")  # Ray's per-node services, not task workers
 
 
@@ -207,19 +209,22 @@ def run() -> str:
             f"{t_map.median:.1f} s ({t_map.p95:.1f} s){map_speed} | {t_wall.median:.1f} s | "
             f"{worker} | {change} | {main} | {services:.0f} MiB |"
         )
-    lines += [
-        "",
-        "Full training (templates, then the h° tasks), one run each:",
-        "",
-        "| backend | workers | VP-Tree | h° | a worker's peak | main process's peak |",
-        "| --- | --- | --- | --- | --- | --- |",
-    ]
-    for backend, workers, summary, peaks in full:
-        rss, uss = peaks.worker()
-        lines.append(
-            f"| {backend} | {workers} | {summary['vptree_s']:.1f} s | {summary['observation_model_s']:.1f} s | "
-            f"{rss:.0f} ({uss:.0f}) MiB | {peaks.main:.0f} ({peaks.main_private:.0f}) MiB |"
-        )
+    if full:
+        lines += [
+            "",
+            "Full training (templates, then the h° tasks), one run each:",
+            "",
+            "| backend | workers | VP-Tree | h° | a worker's peak | main process's peak |",
+            "| --- | --- | --- | --- | --- | --- |",
+        ]
+        for backend, workers, summary, peaks in full:
+            rss, uss = peaks.worker()
+            lines.append(
+                f"| {backend} | {workers} | {summary['vptree_s']:.1f} s | {summary['observation_model_s']:.1f} s | "
+                f"{rss:.0f} ({uss:.0f}) MiB | {peaks.main:.0f} ({peaks.main_private:.0f}) MiB |"
+            )
+    if not full:
+        lines += ["", "The h° phase is not run here; its workers' memory is in docs/perception.md (Training at scale)."]
     lines += [
         "",
         f"The 1-minute load average was {load0:.1f} before and {load1:.1f} after ({os.cpu_count()} cores, "
