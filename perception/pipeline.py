@@ -34,7 +34,7 @@ from perception.nominal_model import BUILD_VERSION, build_observation_model
 from perception.objects import ObjectDatabase
 from perception.observation_model import FORMAT_VERSION as OM_VERSION
 from perception.observation_model import ObservationModel, ObservationModelConfig
-from perception.training import TemplateConfig, train_vptree
+from perception.training import TemplateConfig, template_radii, train_vptree
 from perception.vptree import FORMAT_VERSION as TREE_VERSION
 from perception.vptree import VPTree, VPTreeConfig
 
@@ -76,8 +76,23 @@ class TrainingInfo:
 def tree_key(db: ObjectDatabase, cfg: PerceptionConfig) -> str:
     """The VP-Tree's cache key: a hash of the database geometry and every training input."""
     return config_hash(
-        "vptree", TREE_VERSION, db.content_hash(), cfg.camera, cfg.features, cfg.templates, cfg.vptree, cfg.seed
+        "vptree",
+        TREE_VERSION,
+        db.content_hash(),
+        cfg.camera,
+        cfg.features,
+        cfg.templates,
+        cfg.vptree,
+        cfg.seed,
+        # models rendered from further than the template radius (large objects): only when there are
+        # any, so the keys of databases without them stay what they were
+        *([larger] if (larger := _larger_template_radii(db, cfg)) else []),
     )
+
+
+def _larger_template_radii(db: ObjectDatabase, cfg: PerceptionConfig) -> list[tuple[str, float]]:
+    radii = template_radii(db, cfg.templates, cfg.camera)
+    return [(n, r) for n, r in zip(db.names, radii) if r != cfg.templates.radius]
 
 
 def model_key(db: ObjectDatabase, cfg: PerceptionConfig) -> str:

@@ -120,6 +120,11 @@ def render_features(setup: RenderSetup, task: RenderTask) -> list[np.ndarray]:
 
 
 # ---------------------------------------------------------------- templates and the tree
+def template_radii(db: ObjectDatabase, cfg: TemplateConfig, camera: CameraConfig) -> list[float]:
+    """Each model's template radius: ``cfg.radius``, or its viewing radius when that is larger."""
+    return [viewing_radius(model_bounding_radius(db, n), camera, base=cfg.radius) for n in db.names]
+
+
 def template_tasks(
     db: ObjectDatabase, cfg: TemplateConfig, seed: int, chunk: int = 8, camera: CameraConfig | None = None
 ) -> tuple[list[RenderTask], list[tuple[int, int]]]:
@@ -129,8 +134,7 @@ def template_tasks(
     there, from its viewing radius (:func:`perception.viewing.viewing_radius`, with ``camera``).
     """
     dirs = template_directions(cfg.n_views)
-    cam = camera or CameraConfig()
-    radii = [viewing_radius(model_bounding_radius(db, n), cam, base=cfg.radius) for n in db.names]
+    radii = template_radii(db, cfg, camera or CameraConfig())
     tasks, labels = [], []
     for si, sigma in enumerate(cfg.noise_sigmas):
         for m in range(len(db.names)):

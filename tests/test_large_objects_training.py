@@ -6,6 +6,7 @@ from perception.camera import CameraConfig, DepthCamera
 from perception.nominal_model import model_radii
 from perception.objects import ObjectDatabase
 from perception.observation_model import ObservationModel, ObservationModelConfig
+from perception.pipeline import PerceptionConfig, _larger_template_radii
 from perception.shapes import box
 from perception.training import TemplateConfig, template_tasks, view_pose
 from perception.viewing import viewing_radius
@@ -45,3 +46,10 @@ def test_per_model_radii_are_saved_and_files_without_them_get_the_config_radius(
     np.testing.assert_array_equal(again.radii, radii)
     old = ObservationModel(model.nominal, counts, clouds, fine, model.model_names, 1, 3, cfg)
     np.testing.assert_array_equal(old.radii, 0.5)  # without radii (older files): config.radius for all
+
+
+def test_the_tree_key_names_models_rendered_from_further_only_when_there_are_any():
+    cfg = PerceptionConfig()
+    larger = _larger_template_radii(_db(), cfg)
+    assert [n for n, _ in larger] == ["broom"] and larger[0][1] > 1.5
+    assert _larger_template_radii(ObjectDatabase.default(("handlebottle",)), cfg) == []
