@@ -298,12 +298,8 @@ class DepthCamera:
             camera_pose: (4, 4) pose of the optical frame in the frame the model is placed in.
             model_pose: (4, 4) pose of the model (identity by default).
         """
-        T = _check_pose(camera_pose)
-        pose = np.eye(4) if model_pose is None else np.asarray(model_pose, float)
-        key = ("model", id(vertices), id(triangles), pose.tobytes())
         sigma = self.config.noise_sigma if noise_sigma is None else float(noise_sigma)
-        r = self._renderer(key, lambda: MeshRenderer([(vertices, triangles, pose, 0)]))
-        return r.cast(self.config, self._dirs, T, rng, sigma)
+        return self.model_hits(vertices, triangles, camera_pose, model_pose).cloud(rng, sigma)
 
     def model_hits(
         self,
