@@ -41,7 +41,7 @@ from perception.observation_model import ObservationModel, ObservationModelConfi
 from perception.observation_space import count_slot, n_observations
 from perception.occlusion import FULL, N_STATES, occlude
 from perception.training import RenderSetup, RenderTask, single_threaded_open3d, task_seed, view_pose
-from perception.viewing import model_bounding_radius, viewing_radius
+from perception.viewing import viewing_radii
 from perception.vptree import VPTree
 
 VIEWS_PER_TASK = 4
@@ -159,7 +159,7 @@ def build_observation_model(
 
 def model_radii(db: ObjectDatabase, camera: CameraConfig, config: ObservationModelConfig) -> np.ndarray:
     """(|D|,) each model's fine viewsphere radius: ``config.radius`` or its viewing radius if larger."""
-    return np.array([viewing_radius(model_bounding_radius(db, n), camera, base=config.radius) for n in db.names])
+    return np.array(list(viewing_radii(db, camera, base=config.radius).values()))
 
 
 def nominal_counts(

@@ -29,7 +29,7 @@ from perception.camera import CameraConfig, DepthCamera
 from perception.features import FeatureConfig, extract_features
 from perception.objects import ObjectDatabase
 from perception.shapes import Mesh
-from perception.viewing import model_bounding_radius, viewing_radius
+from perception.viewing import viewing_radii
 from perception.vptree import VPTree, VPTreeConfig
 
 
@@ -122,7 +122,7 @@ def render_features(setup: RenderSetup, task: RenderTask) -> list[np.ndarray]:
 # ---------------------------------------------------------------- templates and the tree
 def template_radii(db: ObjectDatabase, cfg: TemplateConfig, camera: CameraConfig) -> list[float]:
     """Each model's template radius: ``cfg.radius``, or its viewing radius when that is larger."""
-    return [viewing_radius(model_bounding_radius(db, n), camera, base=cfg.radius) for n in db.names]
+    return list(viewing_radii(db, camera, base=cfg.radius).values())
 
 
 def template_tasks(
