@@ -32,20 +32,10 @@ import numpy as np
 from perception.features import FeatureConfig, cell_keys, clean_points
 from perception.fpfh import CropMembership, NeighbourGraph, crop_fpfh, edge_bins, estimate_normals
 from perception.observation_space import observation_index
-from perception.occlusion import BOTTOM, FULL, LEFT, RIGHT, TOP, OcclusionConfig, occlusion_sides
+from perception.occlusion import BOTTOM, FULL, LEFT, RIGHT, TOP, OcclusionConfig, crop_states, occlusion_sides
 from perception.vptree import VPTree
 
 CropResult = tuple[int | None, int]
-
-
-def _measured_states(keep: np.ndarray, points: np.ndarray, occlusion: OcclusionConfig) -> np.ndarray:
-    """(C,) the occlusion state of each crop (rows of ``keep``) of voxel centroids ``points``."""
-    e, E = occlusion.epsilon, occlusion.min_points
-    x, y = points[:, 0], points[:, 1]
-    sides = np.column_stack([x < -e, x > e, y < -e, y > e]).astype(np.int64)
-    n_side = keep.astype(np.int64) @ sides  # (C, 4) voxels beyond each side's line
-    psi = (n_side < E) @ np.array([LEFT, RIGHT, TOP, BOTTOM])
-    return np.where(keep.sum(axis=1) < occlusion.min_total, FULL, psi)
 
 
 def _crop_keypoints(order: np.ndarray, sorted_keys: np.ndarray, keep: np.ndarray) -> np.ndarray:
@@ -127,7 +117,7 @@ def detect_crops(
         return results
     crops = np.asarray(states, np.int64)
     keep = member.keeps(crops)
-    psi = _measured_states(keep, p, occlusion)
+    psi = crop_states(p, keep, occlusion)
     live = [c for c in range(len(states)) if psi[c] != FULL and keep[c].sum() >= features.min_points]
     for c in range(len(states)):
         results[c] = (None, int(psi[c]))

@@ -96,20 +96,26 @@ def occlusion_state(points_cam: np.ndarray, config: OcclusionConfig | None = Non
     """
     cfg = config or OcclusionConfig()
     p = _occupied(_clean(points_cam), cfg.voxel_size)
-    if len(p) < cfg.min_total:
-        return FULL
-    x, y = p[:, 0], p[:, 1]
-    e, E = cfg.epsilon, cfg.min_points
-    psi = 0
-    if np.count_nonzero(x < -e) < E:
-        psi |= LEFT
-    if np.count_nonzero(x > e) < E:
-        psi |= RIGHT
-    if np.count_nonzero(y < -e) < E:
-        psi |= TOP
-    if np.count_nonzero(y > e) < E:
-        psi |= BOTTOM
-    return psi
+    return int(crop_states(p, np.ones((1, len(p)), bool), cfg)[0])
+
+
+def crop_states(points: np.ndarray, keep: np.ndarray, config: OcclusionConfig | None = None) -> np.ndarray:
+    """(C,) the occlusion state of each sub-cloud ``points[keep[c]]`` of one cloud of occupied voxels.
+
+    The rule of :func:`occlusion_state` (which counts one point per occupied voxel first), for
+    many crops of one cloud at once.
+
+    Args:
+        points: (N, 3) one point per occupied voxel, sensor frame.
+        keep: (C, N) bool, the points of each sub-cloud.
+    """
+    cfg = config or OcclusionConfig()
+    e = cfg.epsilon
+    x, y = points[:, 0], points[:, 1]
+    sides = np.column_stack([x < -e, x > e, y < -e, y > e]).astype(np.int64)
+    beyond = keep.astype(np.int64) @ sides  # (C, 4) points beyond each side's line
+    psi = (beyond < cfg.min_points) @ np.array([LEFT, RIGHT, TOP, BOTTOM])
+    return np.where(keep.sum(axis=1) < cfg.min_total, FULL, psi)
 
 
 def occlusion_sides(points_cam: np.ndarray, config: OcclusionConfig | None = None) -> np.ndarray:
