@@ -29,10 +29,10 @@ MODELS = ("handlebottle", "watercan", "mug", "cerealbox")
 
 
 def smoothed(counts: np.ndarray, alpha: float) -> tuple[np.ndarray, np.ndarray]:
-    """(rows h, observed) from counts (..., |Z| + 1): h over the |Z| observations; observed: n > 0."""
-    c = counts[..., :-1].astype(float)
-    n = c.sum(axis=-1, keepdims=True)
-    return (c + alpha) / (n + alpha * c.shape[-1]), n[..., 0] > 0
+    """(rows h, observed) from counts (..., |Z| + 1): h° smoothed as the model does; observed: n > 0."""
+    from perception.observation_model import smooth_counts  # perception is imported only when a bench runs
+
+    return smooth_counts(counts, alpha), counts[..., :-1].sum(axis=-1) > 0
 
 
 def mean_tv(a: np.ndarray, b: np.ndarray, alpha: float, states: int = 15) -> tuple[float, float, int]:

@@ -100,6 +100,13 @@ class ObservationModelConfig:
             raise ConfigError(f"file_under must be 'measured' or 'intended', got {self.file_under!r}")
 
 
+def smooth_counts(counts: np.ndarray, alpha: float) -> np.ndarray:
+    """h = (c + α) / (n + α·|Z|) over the |Z| observation slots of counts (..., |Z| + 1) (the last slot,
+    no observation, is left out): the symmetric Dirichlet smoothing of h°."""
+    c = counts[..., :-1].astype(float)
+    return (c + float(alpha)) / (c.sum(axis=-1, keepdims=True) + float(alpha) * c.shape[-1])
+
+
 class ObservationModel:
     """h°(z | v, c, ψ) and the planning model h_z(x, c, r, ψ) derived from it."""
 
@@ -150,11 +157,8 @@ class ObservationModel:
         radii: np.ndarray | None = None,
     ) -> ObservationModel:
         """Smooths the histogram counts (see the module docstring) into h°."""
-        c = counts[..., :-1].astype(float)
-        a = float(config.smoothing)
-        nz = c.shape[-1]
-        h = (c + a) / (c.sum(axis=-1, keepdims=True) + a * nz)
-        h[:, :, FULL, :] = 1.0 / nz
+        h = smooth_counts(counts, config.smoothing)
+        h[:, :, FULL, :] = 1.0 / h.shape[-1]
         return ObservationModel(h, counts, clouds, fine, model_names, n_interest, n_views, config, key, radii)
 
     # ------------------------------------------------------------------ the planning model
