@@ -15,7 +15,9 @@ def run() -> str:
     from planning.motion.arm_motion import ArmMotionPlanner, MotionPlanConfig
     from planning.motion.arm_stack import build_arm_stack
     from planning.motion.reachability import reachability_at
-    from robot.description import READY_Q
+    from robot.profile import load_profile
+
+    READY_Q = load_profile().ready_q
     from robot.ik import CameraIK
 
     center = np.array([0.55, -0.30, 0.72])

@@ -72,7 +72,9 @@ def _echo_latency(ctx, n: int) -> Timing:
     from sensor_msgs.msg import JointState
     from trajectory_msgs.msg import JointTrajectory
 
-    from robot.description import ARM_JOINTS
+    from robot.profile import load_profile
+
+    ARM_JOINTS = load_profile().joints
     from robot.ros import conversions as cv
     from robot.ros import topics
     from robot.ros.ros_arm import BackgroundSpinner

@@ -7,7 +7,7 @@ import datetime as dt
 import json
 import sys
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from nvp.errors import InputError
 from nvp.io import atomic_write_json
@@ -117,9 +117,9 @@ def run(args: argparse.Namespace) -> int:
 
     radii = _floats(args.radii, tuple(range(1, 50)), "--radii")
     views = [] if args.no_object_table else object_views(args)
-    robot_kw = {}
+    robot_kw: dict[str, Any] = {}
     if args.torso is not None:
-        robot_kw["torso_height"] = args.torso
+        robot_kw["held"] = (("torso_lift_joint", args.torso),)
     if args.base:
         x, y, yaw = _floats(args.base, (3,), "--base")
         robot_kw.update(base_xy=(x, y), base_yaw=yaw)
@@ -137,7 +137,7 @@ def run(args: argparse.Namespace) -> int:
     directions = planning_directions()
     out = args.out or runs_dir() / f"reachability-{dt.datetime.now().strftime('%Y%m%d-%H%M%S')}"
     header = (
-        f"Robot: torso {stack.kinematics.config.torso_height:.2f} m, base at "
+        f"Robot: torso {stack.kinematics.config.held_values['torso_lift_joint']:.2f} m, base at "
         f"{stack.kinematics.config.base_xy} yaw {stack.kinematics.config.base_yaw:.2f} rad; "
         f"collision checks {'off' if args.no_collisions else 'on'}; IK tolerances "
         f"{1e3 * stack.ik.config.position_tolerance:.0f} mm / {stack.ik.config.orientation_tolerance_deg:.0f}°."

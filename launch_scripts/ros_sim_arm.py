@@ -54,7 +54,7 @@ def run(args: argparse.Namespace) -> int:
     from nvp.scene import Scene
     from perception.camera import CameraConfig, DepthCamera
     from perception.objects import ObjectDatabase
-    from robot.description import READY_Q, RobotConfig
+    from robot.description import RobotConfig
     from robot.ros.sim_arm_node import SimArmNode
     from robot.sim_arm import SimulatedArm, default_sim_scene
 
@@ -67,10 +67,10 @@ def run(args: argparse.Namespace) -> int:
         if q0.shape != (7,) or not np.all(np.isfinite(q0)):
             raise InputError(f"--initial-q must be 7 finite numbers, got '{args.initial_q}'")
     else:
-        q0 = READY_Q
+        q0 = RobotConfig().profile.ready_q
     db = ObjectDatabase.default()
     scene = Scene.load(args.scene) if args.scene else default_sim_scene(db, args.object)
-    robot = RobotConfig() if args.torso is None else RobotConfig(torso_height=args.torso)
+    robot = RobotConfig() if args.torso is None else RobotConfig(held=(("torso_lift_joint", args.torso),))
     camera = DepthCamera(CameraConfig() if args.noise is None else CameraConfig(noise_sigma=args.noise))
 
     def make_arm(rng: np.random.Generator) -> SimulatedArm[ObjectDatabase]:

@@ -31,11 +31,6 @@ from robot.kinematics import ArmKinematics
 from robot.mujoco_model import MujocoArm, build_mujoco_arm
 from robot.obstacles import BoxObstacle
 
-# An upper bound on the distance from the shoulder-pan joint to the camera's lens: pan-to-lift
-# offset 0.1 m + upper arm 0.4 m + forearm 0.321 m + lens 0.17 m past the wrist (0.05 m off
-# axis). A target further away than this cannot be reached in any configuration.
-MAX_REACH_FROM_SHOULDER = 1.0
-
 
 def camera_pose_for(center: np.ndarray, direction: np.ndarray, radius: float) -> np.ndarray:
     """The desired camera optical-frame pose for a viewpoint.
@@ -100,7 +95,7 @@ class IKResult:
 
     Attributes:
         success: both errors are within tolerance.
-        q: (7,) the best configuration found (the start configuration if none was computed).
+        q: (n,) the best configuration found (the start configuration if none was computed).
         position_error: |p − p*| of the camera, m.
         orientation_error: angle between the optical axis and the direction to the target, rad.
         roll_error: angle between image up and the upright image, rad (a preference, not a criterion).
@@ -165,7 +160,7 @@ class CameraIK:
                 )
             )
         self._bank: list[tuple[np.ndarray, np.ndarray]] = []
-        self._shoulder = self.kin.frame_pose(np.zeros(7), "r_shoulder_pan_link")[:3, 3]
+        self._shoulder, self._reach = self.kin.reach_bound()
 
     # -- errors -----------------------------------------------------------------------------
     @staticmethod
@@ -245,7 +240,7 @@ class CameraIK:
         Args:
             target: desired optical-frame pose (e.g. from :func:`camera_pose_for`).
             look_point: the point the optical axis must pass through (the object centroid).
-            q_start: (7,) warm start; defaults to the middle of the joint ranges.
+            q_start: (n,) warm start; defaults to the middle of the joint ranges.
             rng: random restarts' generator (default: seeded from 0, deterministic).
         """
         t0 = time.perf_counter()
@@ -256,7 +251,7 @@ class CameraIK:
         if (
             target.shape != (4, 4)
             or look_point.shape != (3,)
-            or q0.shape != (7,)
+            or q0.shape != (self.kin.dof,)
             or not (np.all(np.isfinite(target)) and np.all(np.isfinite(look_point)) and np.all(np.isfinite(q0)))
         ):
             return IKResult(
@@ -268,10 +263,10 @@ class CameraIK:
                 0,
                 0,
                 time.perf_counter() - t0,
-                "invalid target (need a finite 4x4 pose, a finite look-at point and 7 joint values)",
+                f"invalid target (need a finite 4x4 pose, a finite look-at point and {self.kin.dof} joint values)",
             )
         reach = float(np.linalg.norm(target[:3, 3] - self._shoulder))
-        if reach > MAX_REACH_FROM_SHOULDER:
+        if reach > self._reach:
             p, o, r = self.errors(self.kin.camera_pose(self.kin.limits.clip(q0)), target, look_point)
             return IKResult(
                 False,
@@ -282,7 +277,7 @@ class CameraIK:
                 0,
                 0,
                 time.perf_counter() - t0,
-                f"out of reach: {reach:.2f} m from the shoulder, the arm reaches {MAX_REACH_FROM_SHOULDER:.2f} m",
+                f"out of reach: {reach:.2f} m from the first joint, the arm reaches {self._reach:.2f} m",
             )
         rng = rng or np.random.default_rng(0)
         q0 = self.kin.limits.clip(q0)
@@ -330,7 +325,7 @@ class CameraIK:
         try:
             target = camera_pose_for(center, direction, radius)
         except ConfigError as exc:
-            q0 = np.zeros(7) if q_start is None else np.asarray(q_start, float)
+            q0 = np.zeros(self.kin.dof) if q_start is None else np.asarray(q_start, float)
             nan = float("nan")
             return IKResult(False, q0, nan, nan, nan, 0, 0, 0.0, f"invalid target: {exc}")
         return self.solve(target, np.asarray(center, dtype=float), q_start, rng)

@@ -1,8 +1,8 @@
 """The arm's kinematic model of record (Pinocchio).
 
-The 7-DOF right arm of the PR2 (r_shoulder_pan … r_wrist_roll) with the torso locked at the
-configured height: joint limits, forward kinematics of any frame (by default the wrist
-camera's optical frame) in the world, frame Jacobians and manipulability.
+The profile's joint chain (the PR2's 7-DOF right arm by default) with the held joints locked:
+joint limits, forward kinematics of any frame (by default the wrist camera's optical frame) in
+the world, frame Jacobians and manipulability.
 """
 
 from __future__ import annotations
@@ -12,16 +12,16 @@ from dataclasses import dataclass
 import numpy as np
 
 from nvp.errors import ConfigError, RobotModelError
-from robot.description import ARM_JOINTS, RobotConfig, resolved_urdf
+from robot.description import RobotConfig, resolved_urdf
 
 
 @dataclass(frozen=True)
 class JointLimits:
-    """Limits of the arm joints, in the order of :data:`robot.description.ARM_JOINTS`.
+    """Limits of the arm joints, in chain order.
 
     Attributes:
-        lower, upper: (7,) position limits, rad.
-        velocity: (7,) velocity limits, rad/s (from the URDF).
+        lower, upper: (n,) position limits, rad.
+        velocity: (n,) velocity limits, rad/s (the URDF's, times the profile's velocity scale).
     """
 
     lower: np.ndarray
@@ -40,10 +40,11 @@ class ArmKinematics:
     """Pinocchio model of the arm.
 
     Args:
-        config: Torso height and base pose.
+        config: The robot profile, held joints and base pose.
 
     Attributes:
-        joint_names: the 7 arm joint names.
+        joint_names: the n chain joint names.
+        dof: n.
         limits: :class:`JointLimits`.
         base_pose: (4, 4) world pose of the base footprint.
     """
@@ -56,11 +57,15 @@ class ArmKinematics:
         self.model = pin.buildModelFromUrdf(str(resolved_urdf(self.config)))
         self.data = self.model.createData()
         names = [self.model.names[i] for i in range(1, self.model.njoints)]
-        if tuple(names) != ARM_JOINTS or self.model.nq != 7:
-            raise RobotModelError(f"expected the 7 arm joints {ARM_JOINTS}, the model has {names}")
-        self.joint_names = ARM_JOINTS
+        expected = self.config.joint_names
+        if tuple(names) != expected or self.model.nq != len(expected):
+            raise RobotModelError(f"expected the {len(expected)} arm joints {expected}, the model has {names}")
+        self.joint_names = expected
+        self.dof = len(expected)
         self.limits = JointLimits(
-            self.model.lowerPositionLimit.copy(), self.model.upperPositionLimit.copy(), self.model.velocityLimit.copy()
+            self.model.lowerPositionLimit.copy(),
+            self.model.upperPositionLimit.copy(),
+            self.model.velocityLimit.copy() * self.config.profile.velocity_scale,
         )
         self.base_pose = self.config.base_pose
         self._frame_ids: dict[str, int] = {}
@@ -72,21 +77,21 @@ class ArmKinematics:
         """Pinocchio frame index of a link/frame name (RobotModelError if unknown)."""
         if name not in self._frame_ids:
             if not self.model.existFrame(name):
-                raise RobotModelError(f"the robot has no frame '{name}' (e.g. {self.camera_frame}, r_wrist_roll_link)")
+                raise RobotModelError(f"the robot has no frame '{name}' (e.g. {self.camera_frame})")
             self._frame_ids[name] = self.model.getFrameId(name)
         return self._frame_ids[name]
 
     def check_q(self, q: np.ndarray) -> np.ndarray:
         q = np.asarray(q, dtype=float).reshape(-1)
-        if q.shape != (7,):
-            raise ConfigError(f"an arm configuration has 7 joint values, got {q.shape[0]}")
+        if q.shape != (self.dof,):
+            raise ConfigError(f"an arm configuration has {self.dof} joint values, got {q.shape[0]}")
         if not np.all(np.isfinite(q)):
             raise ConfigError(f"arm configuration must be finite, got {q.tolist()}")
         return q
 
     # -- kinematics -------------------------------------------------------------------------
     def frame_pose(self, q: np.ndarray, frame: str | None = None) -> np.ndarray:
-        """(4, 4) world pose of ``frame`` (default: the camera optical frame) at configuration q (7,)."""
+        """(4, 4) world pose of ``frame`` (default: the camera optical frame) at configuration q (n,)."""
         pin = self._pin
         q = self.check_q(q)
         fid = self.frame_id(frame or self.camera_frame)
@@ -99,7 +104,7 @@ class ArmKinematics:
         return self.frame_pose(q, self.camera_frame)
 
     def jacobian(self, q: np.ndarray, frame: str | None = None) -> np.ndarray:
-        """(6, 7) frame Jacobian [linear; angular] in world-aligned axes at the frame origin."""
+        """(6, n) frame Jacobian [linear; angular] in world-aligned axes at the frame origin."""
         pin = self._pin
         q = self.check_q(q)
         fid = self.frame_id(frame or self.camera_frame)
@@ -111,6 +116,21 @@ class ArmKinematics:
         """Yoshikawa's manipulability sqrt(det(J Jᵀ)) of the frame's 6-D Jacobian."""
         J = self.jacobian(q, frame)
         return float(np.sqrt(max(np.linalg.det(J @ J.T), 0.0)))
+
+    def reach_bound(self) -> tuple[np.ndarray, float]:
+        """(the first chain joint's world position (3,), an upper bound on the camera's distance from it).
+
+        The distance between consecutive joint origins of a serial chain does not change with q,
+        so their sum at q = 0 (plus the camera's distance from the last joint) bounds the reach.
+        """
+        pin = self._pin
+        pin.forwardKinematics(self.model, self.data, np.zeros(self.dof))
+        fid = self.frame_id(self.camera_frame)
+        pin.updateFramePlacement(self.model, self.data, fid)
+        points = [self.data.oMi[i].translation.copy() for i in range(1, self.model.njoints)]
+        points.append(self.data.oMf[fid].translation.copy())
+        bound = float(sum(np.linalg.norm(b - a) for a, b in zip(points, points[1:])))
+        return (self.base_pose @ np.append(points[0], 1.0))[:3], bound
 
     def random_configuration(self, rng: np.random.Generator) -> np.ndarray:
         """A configuration uniform within the joint limits."""

@@ -1,6 +1,6 @@
 """MuJoCo compilation of the same robot description, for mink's differential IK.
 
-The resolved URDF (torso locked, absolute mesh paths) is compiled with MuJoCo's URDF
+The resolved URDF (held joints locked, absolute mesh paths) is compiled with MuJoCo's URDF
 importer; the base is placed at the configured world pose and the obstacles (table, object
 boxes) are added as world geoms, so mink works directly in the world frame.
 """
@@ -15,25 +15,15 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from nvp.errors import RobotModelError
-from robot.description import ARM_JOINTS, CAMERA_FRAME, RobotConfig, resolved_urdf
+from robot.description import CAMERA_FRAME, RobotConfig, resolved_urdf
 from robot.obstacles import BoxObstacle
 
 if TYPE_CHECKING:
     import mujoco
 
-# Bodies of the arm whose geoms the IK keeps away from obstacles (the shoulder stays far).
-ARM_COLLISION_BODIES = (
-    "r_upper_arm_link",
-    "r_elbow_flex_link",
-    "r_forearm_link",
-    "r_wrist_flex_link",
-    "r_gripper_palm_link",
-    "r_gripper_l_finger_link",
-    "r_gripper_l_finger_tip_link",
-    "r_gripper_r_finger_link",
-    "r_gripper_r_finger_tip_link",
-    "wrist_camera_link",
-)
+# Without a profile's collision.ik_links, the IK keeps off obstacles every body moved by the
+# chain from its third joint on (the shoulder stays far from the table).
+IK_LINKS_FROM_JOINT = 2
 
 
 @dataclass
@@ -42,7 +32,7 @@ class MujocoArm:
 
     Attributes:
         model: the ``mujoco.MjModel``.
-        arm_geoms: geom ids of the arm bodies in :data:`ARM_COLLISION_BODIES`.
+        arm_geoms: geom ids of the arm bodies the IK keeps off obstacles (:func:`ik_bodies`).
         obstacle_geoms: geom ids of the obstacles, in the order given.
         camera_body: body name of the camera optical frame.
     """
@@ -64,9 +54,9 @@ def build_mujoco_arm(config: RobotConfig | None = None, obstacles: Sequence[BoxO
 
     config = config or RobotConfig()
     spec = mujoco.MjSpec.from_file(str(resolved_urdf(config, for_mujoco=True)))
-    root = spec.body("base_footprint")
+    root = spec.worldbody.first_body()
     if root is None:
-        raise RobotModelError("the robot description has no base_footprint link")
+        raise RobotModelError("the robot description has no links")
     base = config.base_pose
     root.pos = base[:3, 3]
     root.quat = _wxyz(base[:3, :3])
@@ -83,18 +73,37 @@ def build_mujoco_arm(config: RobotConfig | None = None, obstacles: Sequence[BoxO
         geom.conaffinity = 1
     model = spec.compile()
     names = [model.joint(i).name for i in range(model.njnt)]
-    if tuple(names) != ARM_JOINTS:
-        raise RobotModelError(f"MuJoCo compiled joints {names}, expected {ARM_JOINTS}")
+    if tuple(names) != config.joint_names:
+        raise RobotModelError(f"MuJoCo compiled joints {names}, expected {config.joint_names}")
     arm_geoms: list[int] = []
-    for body in ARM_COLLISION_BODIES:
+    for body in ik_bodies(model, config):
         b = model.body(body)
         arm_geoms.extend(range(int(model.body_geomadr[b.id]), int(model.body_geomadr[b.id] + model.body_geomnum[b.id])))
     obstacle_geoms = [model.geom(f"obstacle:{ob.name}").id for ob in obstacles]
     return MujocoArm(model, arm_geoms, obstacle_geoms)
 
 
+def ik_bodies(model: mujoco.MjModel, config: RobotConfig) -> list[str]:
+    """The bodies whose geoms the IK keeps off obstacles: the profile's ``collision.ik_links``, or
+    every body with geoms moved by the chain's joints from :data:`IK_LINKS_FROM_JOINT` on."""
+    if config.profile.ik_links:
+        missing = [b for b in config.profile.ik_links if b not in {model.body(i).name for i in range(model.nbody)}]
+        if missing:
+            raise RobotModelError(f"profile {config.profile.name}: collision.ik_links names unknown links {missing}")
+        return list(config.profile.ik_links)
+    first = model.joint(config.joint_names[min(IK_LINKS_FROM_JOINT, config.dof - 1)]).bodyid[0]
+    out = []
+    for i in range(model.nbody):
+        b = i
+        while b > 0 and b != first:
+            b = int(model.body_parentid[b])
+        if b == first and model.body_geomnum[i] > 0:
+            out.append(model.body(i).name)
+    return out
+
+
 def mujoco_frame_pose(arm: MujocoArm, q: np.ndarray, body: str | None = None) -> np.ndarray:
-    """(4, 4) world pose of a body at configuration q (7,), by MuJoCo's forward kinematics."""
+    """(4, 4) world pose of a body at configuration q (n,), by MuJoCo's forward kinematics."""
     import mujoco  # heavy (0.5 s): see build_mujoco_arm
 
     data = mujoco.MjData(arm.model)

@@ -44,6 +44,23 @@ def table_obstacle(table: Table) -> BoxObstacle:
     return BoxObstacle("table", c, h, np.eye(3))
 
 
+# A base above the floor stands on a square column this wide, from the floor to the base.
+PEDESTAL_HALF_WIDTH = 0.08
+PEDESTAL_MIN_HEIGHT = 0.01
+
+
+def pedestal_obstacle(base_xy: tuple[float, float], base_z: float) -> BoxObstacle | None:
+    """The column a base at height ``base_z`` stands on (None for a base on the floor)."""
+    if base_z <= PEDESTAL_MIN_HEIGHT:
+        return None
+    return BoxObstacle(
+        "pedestal",
+        np.array([base_xy[0], base_xy[1], base_z / 2]),
+        np.array([PEDESTAL_HALF_WIDTH, PEDESTAL_HALF_WIDTH, base_z / 2]),
+        np.eye(3),
+    )
+
+
 def object_obstacle(name: str, vertices: np.ndarray, pose: np.ndarray) -> BoxObstacle:
     """The box, in the object's own axes, containing its mesh placed at ``pose`` (4, 4)."""
     v = np.asarray(vertices, dtype=float)

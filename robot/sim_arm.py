@@ -29,7 +29,7 @@ import numpy as np
 
 from nvp.scene import DEFAULT_INTEREST_XY, PlacedObject, Scene, Table, resting_pose
 from robot.arm_interface import Capture
-from robot.description import ARM_JOINTS, RobotConfig
+from robot.description import RobotConfig
 from robot.obstacles import Mesh
 from robot.trajectory import Trajectory
 from robot.world import PyBulletWorld, WorldConfig
@@ -75,8 +75,8 @@ class FollowStep:
     """The arm's state after one :meth:`SimulatedArm.follow` tick.
 
     Attributes:
-        q: (7,) joint positions, rad.
-        qd: (7,) joint velocities, rad/s (zero at rest).
+        q: (n,) joint positions, rad.
+        qd: (n,) joint velocities, rad/s (zero at rest).
         finished: the motion reached its end at this tick (the arm is now at rest).
         collided: the motion reached a state in collision for the first time at this tick.
     """
@@ -96,15 +96,15 @@ def default_sim_scene(db: MeshSource, name: str = "handlebottle", table: Table |
 
 
 class SimulatedArm(Generic[M]):
-    """The simulated PR2 arm + wrist camera (implements ``ArmInterface``).
+    """The simulated arm + wrist camera of a robot profile (implements ``ArmInterface``).
 
     Args:
         scene: The true scene; ``db`` resolves its object names to meshes.
         db: The object meshes (a :class:`MeshSource`).
         camera: The depth renderer (a :class:`DepthRenderer` over ``db``).
         rng: Sensor noise.
-        q0: (7,) initial configuration, rad.
-        robot: Torso height and base pose (must match the planner's).
+        q0: (n,) initial configuration, rad.
+        robot: The robot profile, held joints and base pose (must match the planner's).
         check_collisions: Count trajectories that reach a state in collision.
         gui: Open pybullet's GUI.
 
@@ -112,8 +112,6 @@ class SimulatedArm(Generic[M]):
         collisions: Trajectories that reached a state in collision.
         executed: Trajectories executed to their end.
     """
-
-    joint_names: tuple[str, ...] = ARM_JOINTS
 
     def __init__(
         self,
@@ -128,7 +126,9 @@ class SimulatedArm(Generic[M]):
     ) -> None:
         self.scene, self.db, self.camera, self.rng = scene, db, camera, rng
         meshes = {o.name: db.mesh(o.name) for o in scene.objects}
-        self.world = PyBulletWorld(robot or RobotConfig(), scene, meshes, WorldConfig(gui=gui))
+        self.robot = robot or RobotConfig()
+        self.joint_names: tuple[str, ...] = self.robot.joint_names
+        self.world = PyBulletWorld(self.robot, scene, meshes, WorldConfig(gui=gui))
         self.world.set_configuration(np.asarray(q0, dtype=float))
         self.check_collisions = check_collisions
         self.collisions = 0
@@ -136,16 +136,16 @@ class SimulatedArm(Generic[M]):
         self._clock = 0.0
         self._active: Trajectory | None = None
         self._hit = False
-        self._qd = np.zeros(len(ARM_JOINTS))
+        self._qd = np.zeros(len(self.joint_names))
 
     # -- state ------------------------------------------------------------------------------
     def configuration(self) -> np.ndarray:
-        """(7,) current joint positions, rad, in ``joint_names`` order."""
+        """(n,) current joint positions, rad, in ``joint_names`` order."""
         return self.world.configuration()
 
     @property
     def velocity(self) -> np.ndarray:
-        """(7,) current joint velocities, rad/s (zero unless a timed motion is under way)."""
+        """(n,) current joint velocities, rad/s (zero unless a timed motion is under way)."""
         return self._qd.copy()
 
     @property
@@ -165,7 +165,7 @@ class SimulatedArm(Generic[M]):
     # -- the whole trajectory at once (ArmInterface) ----------------------------------------------
     def execute(self, trajectory: Trajectory) -> bool:
         """Sets the joint states along the trajectory's samples; counts it if one collides."""
-        self._active, self._hit, self._qd = None, False, np.zeros(len(ARM_JOINTS))
+        self._active, self._hit, self._qd = None, False, np.zeros(len(self.joint_names))
         for q in trajectory.positions:
             self._set(q)
         self.executed += 1
@@ -182,7 +182,7 @@ class SimulatedArm(Generic[M]):
     def halt(self) -> None:
         """Stops the motion in progress where the arm is."""
         self._active = None
-        self._qd = np.zeros(len(ARM_JOINTS))
+        self._qd = np.zeros(len(self.joint_names))
 
     def follow(self, t: float) -> FollowStep:
         """Moves the arm to the timed motion's state at ``t`` seconds from its start.
@@ -194,7 +194,7 @@ class SimulatedArm(Generic[M]):
         q = self.configuration()
         if traj is not None:
             if t >= traj.duration:
-                q, self._qd = traj.positions[-1].copy(), np.zeros(len(ARM_JOINTS))
+                q, self._qd = traj.positions[-1].copy(), np.zeros(len(self.joint_names))
                 self._active, finished = None, True
                 self.executed += 1
                 self._clock += traj.duration

@@ -1,8 +1,9 @@
-"""The pybullet world: floor, table, objects and the PR2 with its wrist camera.
+"""The pybullet world: floor, table, objects and the arm (a robot profile's) with its wrist camera.
 
 DIRECT mode by default (GUI on request). It answers collision questions for arm
-configurations — self-collision (SRDF-filtered pairs), arm vs table, objects and the robot's
-own body — and for joint-space motion segments at a configurable resolution, and it gives the
+configurations — self-collision (the profile's disabled pairs filtered out:
+:mod:`robot.collision_pairs`), arm vs table, objects, a pedestal and the robot's own
+body — and for joint-space motion segments at a configurable resolution, and it gives the
 camera pose for a configuration. Depth rendering is the perception layer's
 (``perception.camera``); this world only holds the same scene for collision checking.
 """
@@ -19,8 +20,8 @@ from nvp.errors import ConfigError, MissingDependencyError, RobotModelError
 from nvp.scene import Scene
 from robot._quiet import import_pybullet, quiet_c_output
 from robot.collision_pairs import disabled_pairs
-from robot.description import ARM_JOINTS, RobotConfig, resolved_urdf
-from robot.obstacles import Mesh
+from robot.description import RobotConfig, resolved_urdf
+from robot.obstacles import Mesh, pedestal_obstacle
 
 
 @dataclass(frozen=True)
@@ -51,7 +52,7 @@ class PyBulletWorld:
     """A pybullet simulation of the robot and a table-top scene.
 
     Args:
-        robot: torso height and base pose.
+        robot: the robot profile, held joints and base pose.
         scene: the table and objects; ``meshes`` maps object names to (vertices, triangles).
         config: :class:`WorldConfig`.
     """
@@ -80,6 +81,13 @@ class PyBulletWorld:
         self.floor = self.add_box(
             "floor", np.array([0.0, 0.0, -0.005]), np.array([5.0, 5.0, 0.005]), np.eye(3), (0.8, 0.8, 0.8, 1)
         )
+        self.pedestal: int | None = None
+        x, y, _, z = self.robot_config.base
+        column = pedestal_obstacle((x, y), z)
+        if column is not None:  # the base stands on a column from the floor
+            self.pedestal = self.add_box(
+                column.name, column.center, column.half_extents, column.rotation, (0.3, 0.3, 0.35, 1)
+            )
         self.table: int | None = None
         self.objects: list[int] = []
         self._load_robot()
@@ -121,7 +129,7 @@ class PyBulletWorld:
             )
         self._names[self.robot] = "robot"
         n = p.getNumJoints(self.robot, physicsClientId=self.cid)
-        self.link_names = {-1: "base_footprint"}
+        self.link_names = {-1: p.getBodyInfo(self.robot, physicsClientId=self.cid)[0].decode()}
         joint_index = {}
         parent = {}
         for i in range(n):
@@ -129,13 +137,15 @@ class PyBulletWorld:
             joint_index[info[1].decode()] = i
             self.link_names[i] = info[12].decode()
             parent[i] = info[16]
-        missing = [j for j in ARM_JOINTS if j not in joint_index]
+        chain = self.robot_config.joint_names
+        missing = [j for j in chain if j not in joint_index]
         if missing:
             raise RobotModelError(f"pybullet model lacks the arm joints {missing}")
-        self.arm_joint_indices = [joint_index[j] for j in ARM_JOINTS]
+        self.dof = len(chain)
+        self.arm_joint_indices = [joint_index[j] for j in chain]
         self.link_index = {v: k for k, v in self.link_names.items()}
-        # Links that move with the arm: the subtree below r_shoulder_pan_joint.
-        moving = {joint_index["r_shoulder_pan_joint"]}
+        # Links that move with the arm: the subtree below the chain's first joint.
+        moving = {joint_index[chain[0]]}
         for i in range(n):
             j = i
             while j >= 0 and j not in moving:
@@ -143,7 +153,7 @@ class PyBulletWorld:
             if j in moving:
                 moving.add(i)
         self.moving_links = frozenset(moving)
-        self._disabled = disabled_pairs()
+        self._disabled = disabled_pairs(self.robot_config)
         self.camera_link = self.link_index[self.robot_config.camera_frame]
         # Disable collisions between link pairs that are never checked, so pybullet skips them.
         for a in range(-1, n):
@@ -152,7 +162,7 @@ class PyBulletWorld:
                     (self.link_names[a], self.link_names[b])
                 ) in self._disabled:
                     p.setCollisionFilterPair(self.robot, self.robot, a, b, 0, physicsClientId=self.cid)
-        self.set_configuration(np.zeros(7))
+        self.set_configuration(np.zeros(self.dof))
 
     def set_scene(self, scene: Scene, meshes: Mapping[str, Mesh]) -> None:
         """Replaces table and objects. Objects whose name has no mesh raise ConfigError."""
@@ -231,10 +241,10 @@ class PyBulletWorld:
 
     # -- state --------------------------------------------------------------------------------
     def set_configuration(self, q: np.ndarray) -> None:
-        """Sets the arm joints (7,) (kinematically; no dynamics)."""
+        """Sets the arm joints (n,) (kinematically; no dynamics)."""
         q = np.asarray(q, dtype=float).reshape(-1)
-        if q.shape != (7,) or not np.all(np.isfinite(q)):
-            raise ConfigError(f"an arm configuration is 7 finite joint values, got {q.tolist()}")
+        if q.shape != (self.dof,) or not np.all(np.isfinite(q)):
+            raise ConfigError(f"an arm configuration is {self.dof} finite joint values, got {q.tolist()}")
         for i, v in zip(self.arm_joint_indices, q):
             self.p.resetJointState(self.robot, i, float(v), physicsClientId=self.cid)
         self._q = q.copy()
@@ -288,7 +298,7 @@ class PyBulletWorld:
         return bool(self.contacts(q, first_only=True))
 
     def segment_states(self, q_a: np.ndarray, q_b: np.ndarray, resolution: float | None = None) -> np.ndarray:
-        """(K, 7) states from q_a to q_b (both included) with joint steps ≤ resolution."""
+        """(K, n) states from q_a to q_b (both included) with joint steps ≤ resolution."""
         res = resolution or self.config.segment_resolution
         q_a, q_b = np.asarray(q_a, dtype=float), np.asarray(q_b, dtype=float)
         n = max(1, int(np.ceil(np.max(np.abs(q_b - q_a)) / res)))

@@ -4,9 +4,11 @@ import pytest
 from nvp.errors import ConfigError
 from nvp.scene import Scene, Table
 from planning.motion.arm_motion import ArmMotionPlanner, MotionPlanConfig
-from robot.description import READY_Q
 from robot.kinematics import ArmKinematics
+from robot.profile import load_profile
 from robot.world import PyBulletWorld
+
+READY_Q = load_profile("pr2").ready_q
 
 # Two free configurations whose straight segment passes through the table.
 A = np.array([-0.73, 0.3, -3.71, -1.87, 2.8, -1.75, 2.21])

@@ -7,8 +7,10 @@ from nvp.scene import PlacedObject, Scene, Table
 from perception.shapes import box as cube
 from planning.motion.arm_stack import build_arm_stack
 from planning.motion.camera_motion import RadiusConfig
-from robot.description import READY_Q
 from robot.ik import camera_pose_for
+from robot.profile import load_profile
+
+READY_Q = load_profile("pr2").ready_q
 
 CENTER = np.array([0.55, -0.30, 0.72])
 D = np.array([-0.56, -0.67, 0.49])  # reachable at 0.4 and 0.5 m

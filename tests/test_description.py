@@ -7,7 +7,10 @@ import pytest
 from nvp.errors import ConfigError
 from nvp.paths import PACKAGE_ROOT
 from robot import description
-from robot.description import ARM_JOINTS, RobotConfig, resolved_urdf, resolved_urdf_text
+from robot.description import RobotConfig, resolved_urdf, resolved_urdf_text
+from robot.profile import load_profile
+
+ARM_JOINTS = load_profile("pr2").joints
 
 
 def test_committed_urdf_is_what_the_generator_produces():
@@ -18,7 +21,7 @@ def test_committed_urdf_is_what_the_generator_produces():
 
 
 def test_resolved_urdf_has_no_package_paths_and_only_the_arm_moves():
-    text = resolved_urdf_text(RobotConfig(torso_height=0.2))
+    text = resolved_urdf_text(RobotConfig(held=(("torso_lift_joint", 0.2),)))
     assert "package://" not in text
     root = ET.fromstring(text)
     movable = [j.get("name") for j in root.findall("joint") if j.get("type") != "fixed"]
@@ -37,13 +40,18 @@ def test_torso_height_moves_the_arm():
 
     from robot.kinematics import ArmKinematics
 
-    low = ArmKinematics(RobotConfig(torso_height=0.1)).camera_pose(np.zeros(7))
-    high = ArmKinematics(RobotConfig(torso_height=0.3)).camera_pose(np.zeros(7))
+    low = ArmKinematics(RobotConfig(held=(("torso_lift_joint", 0.1),))).camera_pose(np.zeros(7))
+    high = ArmKinematics(RobotConfig(held=(("torso_lift_joint", 0.3),))).camera_pose(np.zeros(7))
     np.testing.assert_allclose(high[:3, 3] - low[:3, 3], [0, 0, 0.2], atol=1e-9)
 
 
 @pytest.mark.parametrize(
-    "kw", [{"torso_height": 0.5}, {"torso_height": float("nan")}, {"base_xy": (0.0, float("inf"))}]
+    "kw",
+    [
+        {"held": (("torso_lift_joint", 0.5),)},
+        {"held": (("torso_lift_joint", float("nan")),)},
+        {"base_xy": (0.0, float("inf"))},
+    ],
 )
 def test_bad_robot_configuration(kw):
     with pytest.raises(ConfigError):
@@ -73,7 +81,7 @@ def test_missing_example_robot_data_is_one_clear_error(monkeypatch):
 
 
 def test_resolved_file_is_cached_per_configuration():
-    a = resolved_urdf(RobotConfig(torso_height=0.25))
-    b = resolved_urdf(RobotConfig(torso_height=0.25))
-    c = resolved_urdf(RobotConfig(torso_height=0.3))
+    a = resolved_urdf(RobotConfig(held=(("torso_lift_joint", 0.25),)))
+    b = resolved_urdf(RobotConfig(held=(("torso_lift_joint", 0.25),)))
+    c = resolved_urdf(RobotConfig(held=(("torso_lift_joint", 0.3),)))
     assert a == b != c and a.exists() and c.exists()

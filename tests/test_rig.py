@@ -10,8 +10,11 @@ from planning.motion.arm_stack import build_arm_stack
 from planning.motion.camera_motion import RadiusConfig
 from planning.motion.rig import ArmRig, FreeCameraRig, Rig
 from robot.arm_interface import Capture
-from robot.description import ARM_JOINTS, READY_Q
+from robot.profile import load_profile
 from robot.trajectory import Trajectory
+
+ARM_JOINTS = load_profile("pr2").joints
+READY_Q = load_profile("pr2").ready_q
 
 CENTER = np.array([0.55, -0.30, 0.72])
 D = np.array([-0.56, -0.67, 0.49])  # reachable at 0.5 m from READY_Q (see test_camera_motion)

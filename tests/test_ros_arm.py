@@ -12,9 +12,11 @@ pytest.importorskip("rclpy")
 
 from helpers_ros import RosContext, wait_until  # noqa: E402
 
-from robot.description import ARM_JOINTS  # noqa: E402
+from robot.profile import load_profile  # noqa: E402
 from robot.ros import topics  # noqa: E402
 from robot.trajectory import Trajectory, time_parameterize  # noqa: E402
+
+ARM_JOINTS = load_profile("pr2").joints
 
 pytestmark = pytest.mark.ros
 

@@ -7,9 +7,11 @@ import pytest
 from helpers_ros import cloud
 
 from nvp.errors import InputError
-from robot.description import ARM_JOINTS
+from robot.profile import load_profile
 from robot.ros import conversions as cv
 from robot.trajectory import time_parameterize
+
+ARM_JOINTS = load_profile("pr2").joints
 
 
 def test_cloud_reader_handles_extra_fields_padding_endianness_and_float64():

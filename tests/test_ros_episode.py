@@ -10,8 +10,10 @@ pytest.importorskip("rclpy")
 
 from helpers_ros import RosContext, fresh_domain_id, ros_env, start, stop, wait_until  # noqa: E402
 
-from robot.description import READY_Q  # noqa: E402
+from robot.profile import load_profile  # noqa: E402
 from robot.ros import topics  # noqa: E402
+
+READY_Q = load_profile("pr2").ready_q
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 

@@ -14,8 +14,11 @@ pytest.importorskip("rclpy")
 
 from helpers_ros import RosContext, fresh_domain_id, ros_env, start, stop, wait_until  # noqa: E402
 
-from robot.description import ARM_JOINTS, READY_Q  # noqa: E402
+from robot.profile import load_profile  # noqa: E402
 from robot.ros import topics  # noqa: E402
+
+ARM_JOINTS = load_profile("pr2").joints
+READY_Q = load_profile("pr2").ready_q
 
 pytestmark = pytest.mark.ros
 

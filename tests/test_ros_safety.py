@@ -7,9 +7,11 @@ import pytest
 from helpers_ros import cloud
 
 from nvp.errors import ConfigError
-from robot.description import ARM_JOINTS
+from robot.profile import load_profile
 from robot.ros.safety import SafetyConfig, check_cloud, check_joint_state, check_pose, check_state_age, check_trajectory
 from robot.trajectory import Trajectory, time_parameterize
+
+ARM_JOINTS = load_profile("pr2").joints
 
 Q0 = np.array([-0.99, -0.48, -1.36, -1.33, -1.03, -1.74, 2.54])
 

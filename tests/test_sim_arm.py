@@ -9,10 +9,12 @@ import pytest
 
 from nvp.scene import DEFAULT_INTEREST_XY, PlacedObject, Scene, Table
 from robot.arm_interface import ArmInterface
-from robot.description import READY_Q
 from robot.kinematics import ArmKinematics
+from robot.profile import load_profile
 from robot.sim_arm import SimulatedArm, default_sim_scene
 from robot.trajectory import Trajectory, time_parameterize
+
+READY_Q = load_profile("pr2").ready_q
 
 BOX = (
     np.array([[x, y, z] for x in (-0.03, 0.03) for y in (-0.03, 0.03) for z in (-0.05, 0.05)]),

@@ -5,9 +5,11 @@ from nvp.errors import ConfigError
 from nvp.geometry import make_transform
 from nvp.scene import PlacedObject, Scene, Table
 from perception.shapes import box as cube
-from robot.description import READY_Q
 from robot.kinematics import ArmKinematics
+from robot.profile import load_profile
 from robot.world import PyBulletWorld
+
+READY_Q = load_profile("pr2").ready_q
 
 
 def box_mesh(half: tuple[float, float, float]) -> tuple[np.ndarray, np.ndarray]:

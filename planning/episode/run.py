@@ -22,7 +22,7 @@ from planning.motion.arm_stack import build_arm_stack
 from planning.motion.camera_motion import RadiusConfig
 from planning.motion.rig import ArmRig, FreeCameraRig
 from robot.arm_interface import ArmInterface
-from robot.description import READY_Q
+from robot.description import RobotConfig
 from robot.kinematics import ArmKinematics
 from robot.sim_arm import SimulatedArm
 
@@ -32,9 +32,10 @@ class SimulationSetup:
     """How an episode is simulated.
 
     Attributes:
-        use_arm: move the simulated PR2 (IK + OMPL + adaptive radius); False: a free camera.
+        use_arm: move the simulated arm (IK + OMPL + adaptive radius); False: a free camera.
         gui: show the pybullet GUI of the simulated arm.
-        start_q: the arm's start configuration (default: the ready pose).
+        robot: the robot profile, held joints and base pose.
+        start_q: the arm's start configuration (None: the profile's ready pose).
         radii: the viewsphere radius and its adaptation range (arm only).
 
     The free camera starts at the camera pose of the arm's start configuration.
@@ -42,7 +43,8 @@ class SimulationSetup:
 
     use_arm: bool = True
     gui: bool = False
-    start_q: tuple[float, ...] = tuple(READY_Q)
+    robot: RobotConfig = field(default_factory=RobotConfig)
+    start_q: tuple[float, ...] | None = None
     radii: RadiusConfig = field(default_factory=RadiusConfig)
 
 
@@ -52,11 +54,12 @@ def make_rig(
     """The rig and (for the arm) the simulated arm holding the truth (``rng``: the sensor noise,
     the IK's restarts)."""
     camera = DepthCamera(stack.config.perception.camera)
+    q0 = setup.robot.profile.ready_q if setup.start_q is None else np.asarray(setup.start_q, float)
     if not setup.use_arm:
-        pose = ArmKinematics().camera_pose(np.asarray(setup.start_q))
+        pose = ArmKinematics(setup.robot).camera_pose(q0)
         return FreeCameraRig(scene, stack.db, camera, rng, pose), None
-    arm = SimulatedArm(scene, stack.db, camera, rng, np.asarray(setup.start_q), gui=setup.gui)
-    planner_stack = build_arm_stack(Scene(scene.table, (), scene.name), radii=setup.radii)
+    arm = SimulatedArm(scene, stack.db, camera, rng, q0, robot=setup.robot, gui=setup.gui)
+    planner_stack = build_arm_stack(Scene(scene.table, (), scene.name), robot=setup.robot, radii=setup.radii)
     return ArmRig(arm, planner_stack, rng), arm
 
 

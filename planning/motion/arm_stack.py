@@ -11,7 +11,7 @@ from planning.motion.camera_motion import CameraMover, RadiusConfig
 from robot.description import RobotConfig
 from robot.ik import CameraIK, IKConfig
 from robot.kinematics import ArmKinematics
-from robot.obstacles import BoxObstacle, Mesh, scene_obstacles
+from robot.obstacles import BoxObstacle, Mesh, pedestal_obstacle, scene_obstacles
 from robot.world import PyBulletWorld, WorldConfig
 
 
@@ -58,6 +58,8 @@ def build_arm_stack(
     kin = ArmKinematics(robot)
     present = Scene(scene.table, tuple(o for o in scene.objects if o.name in meshes), scene.name)
     w = PyBulletWorld(robot, present, meshes, world)
-    solver = CameraIK(kin, scene_obstacles(present, meshes), ik)
+    x, y, _, z = robot.base
+    column = pedestal_obstacle((x, y), z)
+    solver = CameraIK(kin, scene_obstacles(present, meshes) + ([column] if column else []), ik)
     planner = ArmMotionPlanner(w, kin, motion)
     return ArmStack(kin, w, solver, planner, CameraMover(solver, planner, radii))

@@ -21,8 +21,6 @@ import numpy as np
 from nvp.errors import InputError
 from nvp.scene import Table
 from planning.motion.arm_stack import ArmStack
-from robot.description import READY_Q
-from robot.ik import MAX_REACH_FROM_SHOULDER
 
 
 @dataclass(frozen=True)
@@ -64,12 +62,12 @@ def validate_position(stack: ArmStack, table: Table, center: np.ndarray, radii: 
         )
     if c[2] < table.height:
         raise InputError(f"object centroid z = {c[2]:.2f} m is below the table top ({table.height:.2f} m)")
-    shoulder = stack.kinematics.frame_pose(np.zeros(7), "r_shoulder_pan_link")[:3, 3]
+    shoulder, reach = stack.kinematics.reach_bound()
     dist = float(np.linalg.norm(c - shoulder))
-    if dist > MAX_REACH_FROM_SHOULDER + max(radii):
+    if dist > reach + max(radii):
         raise InputError(
-            f"object position is {dist:.2f} m from the right shoulder: out of reach for every "
-            f"radius up to {max(radii):.2f} m (the camera reaches {MAX_REACH_FROM_SHOULDER:.2f} m)"
+            f"object position is {dist:.2f} m from the arm's first joint: out of reach for every "
+            f"radius up to {max(radii):.2f} m (the camera reaches {reach:.2f} m)"
         )
     return c
 
@@ -93,7 +91,7 @@ def reachability_at(
     for i, d in enumerate(directions):
         az = float(np.degrees(np.arctan2(d[1], d[0])))
         el = float(np.degrees(np.arcsin(np.clip(d[2], -1, 1))))
-        q_warm = READY_Q
+        q_warm = stack.kinematics.config.profile.ready_q
         for rho in radii:
             t0 = time.perf_counter()
             res = stack.ik.solve_viewpoint(center, d, float(rho), q_start=q_warm, rng=rng)

@@ -28,7 +28,7 @@ from planning.motion.arm_stack import build_arm_stack
 from planning.motion.camera_motion import RadiusConfig
 from planning.motion.rig import ArmRig, FreeCameraRig, Rig
 from planning.studies.report import true_index
-from robot.description import READY_Q
+from robot.description import RobotConfig, robot_config
 from robot.kinematics import ArmKinematics
 from robot.sim_arm import SimulatedArm
 
@@ -49,6 +49,8 @@ class StudyConfig:
     objects: str | None = None
     interest: str = "handlebottle"
     units: str = "m"  # the file units of ``objects`` (m, cm or mm)
+    robot_profile: str = "pr2"  # a shipped profile's name or a profile file (with robot=True)
+    base: tuple[float, float, float] | None = None  # the arm's base (x, y, yaw); None: the profile's
 
 
 def study_tasks(cfg: StudyConfig, n_scenes: int) -> list[Task]:
@@ -82,16 +84,24 @@ def episode_rng(seed: int, scene: int, rep: int) -> np.random.Generator:
 
 
 def make_single_rig(
-    stack: DetectionStack, scene: Scene, rng: np.random.Generator, robot: bool, rho: float
+    stack: DetectionStack,
+    scene: Scene,
+    rng: np.random.Generator,
+    robot: bool,
+    rho: float,
+    arm_config: RobotConfig | None = None,
 ) -> tuple[Rig, Callable[[], None]]:
-    """A free camera or the simulated PR2 for one scene; returns (rig, closer)."""
+    """A free camera or the simulated arm (``arm_config``, default the PR2) for one scene; returns (rig, closer)."""
 
     camera = DepthCamera(stack.config.perception.camera)
     if not robot:
-        return FreeCameraRig(scene, stack.db, camera, rng, ArmKinematics().camera_pose(READY_Q)), lambda: None
-    arm = SimulatedArm(scene, stack.db, camera, rng, READY_Q)
+        return FreeCameraRig(
+            scene, stack.db, camera, rng, ArmKinematics().camera_pose(RobotConfig().profile.ready_q)
+        ), lambda: None
+    arm_config = arm_config or RobotConfig()
+    arm = SimulatedArm(scene, stack.db, camera, rng, arm_config.profile.ready_q, robot=arm_config)
     meshes = {o.name: stack.db.mesh(o.name) for o in scene.objects}
-    planner = build_arm_stack(scene, meshes, radii=RadiusConfig(rho=rho))
+    planner = build_arm_stack(scene, meshes, robot=arm_config, radii=RadiusConfig(rho=rho))
     rig = ArmRig(arm, planner, rng)
 
     def close() -> None:
@@ -115,7 +125,8 @@ def simulation_worker(payload: dict) -> dict:
     sim = scenes[payload["scene"]]
     rng = episode_rng(payload["seed"], payload["scene"], payload["rep"])
     start = int(rng.integers(len(stack.directions)))
-    rig, close = make_single_rig(stack, sim.scene, rng, payload["robot"], payload["rho"])
+    arm_config = robot_config(payload.get("robot_profile", "pr2"), payload.get("base"))
+    rig, close = make_single_rig(stack, sim.scene, rng, payload["robot"], payload["rho"], arm_config)
     try:
         res = run_single_object(
             rig,

@@ -28,7 +28,8 @@ from nvp.errors import InputError
 from nvp.io import to_jsonable
 from nvp.scene import Table
 from robot.arm_interface import ArmInterface
-from robot.description import ARM_JOINTS, CAMERA_FRAME
+from robot.description import CAMERA_FRAME
+from robot.profile import load_profile
 from robot.ros import require_ros, topics
 from robot.ros.conversions import pose_to_msg
 from robot.ros.ros_arm import BackgroundSpinner, RosArm, RosArmConfig
@@ -46,6 +47,8 @@ from rclpy.qos import DurabilityPolicy, QoSProfile  # noqa: E402
 from std_msgs.msg import ColorRGBA, String  # noqa: E402
 from visualization_msgs.msg import Marker, MarkerArray  # noqa: E402
 
+DEFAULT_JOINTS = load_profile().joints  # the default profile's (the PR2's) arm joints
+
 PARAMETERS: dict[str, Any] = {
     "joint_states_topic": topics.JOINT_STATES,
     "trajectory_topic": topics.TRAJECTORY,
@@ -55,7 +58,7 @@ PARAMETERS: dict[str, Any] = {
     "decisions_topic": topics.DECISIONS,
     "markers_topic": topics.MARKERS,
     "status_topic": topics.PLANNER_STATUS,
-    "joint_names": list(ARM_JOINTS),
+    "joint_names": list(DEFAULT_JOINTS),
     "world_frame": topics.WORLD_FRAME,
     "camera_frame": CAMERA_FRAME,
     "connect_timeout": 30.0,
@@ -231,7 +234,7 @@ class PlannerNode:
         safety = SafetyConfig(
             max_state_age=float(p["max_state_age"]),
             start_tolerance=float(p["start_tolerance"]),
-            acceleration=(float(p["acceleration_limit"]),) * len(ARM_JOINTS),
+            acceleration=(float(p["acceleration_limit"]),) * len(DEFAULT_JOINTS),
             allow_extra_joints=bool(p["allow_extra_joints"]),
             max_cloud_points=int(p["max_cloud_points"]),
         )

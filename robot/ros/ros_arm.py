@@ -33,7 +33,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from robot.arm_interface import Capture
-from robot.description import ARM_JOINTS, CAMERA_FRAME
+from robot.description import CAMERA_FRAME
+from robot.profile import load_profile
 from robot.ros import ArmConnectionError, require_ros, topics
 from robot.ros import conversions as cv
 from robot.ros.safety import SafetyConfig, check_cloud, check_joint_state, check_pose, check_state_age, check_trajectory
@@ -49,6 +50,8 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy  # noqa: E402
 from sensor_msgs.msg import JointState, PointCloud2  # noqa: E402
 from std_msgs.msg import Empty  # noqa: E402
 from trajectory_msgs.msg import JointTrajectory  # noqa: E402
+
+DEFAULT_JOINTS = load_profile().joints  # the default profile's (the PR2's) arm joints
 
 
 @dataclass(frozen=True)
@@ -75,7 +78,7 @@ class RosArmConfig:
     cloud_topic: str = topics.CLOUD
     pose_topic: str = topics.CAMERA_POSE
     stop_topic: str = topics.STOP
-    joint_names: tuple[str, ...] = ARM_JOINTS
+    joint_names: tuple[str, ...] = DEFAULT_JOINTS
     world_frame: str = topics.WORLD_FRAME
     camera_frame: str = CAMERA_FRAME
     state_timeout: float = 5.0

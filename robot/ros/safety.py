@@ -25,10 +25,12 @@ from typing import Any
 import numpy as np
 
 from nvp.errors import ConfigError
-from robot.description import ARM_JOINTS
 from robot.kinematics import ArmKinematics
+from robot.profile import load_profile
 from robot.ros.conversions import cloud_layout, cloud_msg_to_points, pose_position, pose_quaternion
 from robot.trajectory import Trajectory
+
+DEFAULT_JOINTS = load_profile().joints  # the default profile's (the PR2's) arm joints
 
 # Twice the acceleration limit the motion planner times its trajectories with
 # (planning.motion.arm_motion.MotionPlanConfig.acceleration_limit = 2.0 rad/s²).
@@ -83,7 +85,7 @@ class SafetyConfig:
         quaternion_tolerance: largest accepted | |q| − 1 | of a pose's quaternion.
     """
 
-    joint_names: tuple[str, ...] = ARM_JOINTS
+    joint_names: tuple[str, ...] = DEFAULT_JOINTS
     lower: tuple[float, ...] | None = None
     upper: tuple[float, ...] | None = None
     velocity: tuple[float, ...] | None = None
@@ -105,7 +107,7 @@ class SafetyConfig:
         defaults = None
         for name in ("lower", "upper", "velocity"):
             if getattr(self, name) is None:
-                if self.joint_names != ARM_JOINTS:
+                if self.joint_names != DEFAULT_JOINTS:
                     raise ConfigError(
                         f"give the {name} limits of the joints {self.joint_names} (defaults exist only for the PR2 arm)"
                     )

@@ -42,7 +42,8 @@ from typing import Any
 import numpy as np
 
 from nvp.errors import InputError
-from robot.description import ARM_JOINTS, CAMERA_FRAME
+from robot.description import CAMERA_FRAME
+from robot.profile import load_profile
 from robot.ros import conversions as cv
 from robot.ros import require_ros, topics
 from robot.ros.safety import SafetyConfig, Verdict, check_trajectory
@@ -60,6 +61,8 @@ from sensor_msgs.msg import JointState, PointCloud2  # noqa: E402
 from std_msgs.msg import String  # noqa: E402
 from trajectory_msgs.msg import JointTrajectory  # noqa: E402
 
+DEFAULT_JOINTS = load_profile().joints  # the default profile's (the PR2's) arm joints
+
 PARAMETERS: dict[str, Any] = {
     "joint_states_topic": topics.JOINT_STATES,
     "trajectory_topic": topics.TRAJECTORY,
@@ -68,7 +71,7 @@ PARAMETERS: dict[str, Any] = {
     "status_topic": topics.SIM_STATUS,
     "world_frame": topics.WORLD_FRAME,
     "camera_frame": CAMERA_FRAME,
-    "joint_names": list(ARM_JOINTS),
+    "joint_names": list(DEFAULT_JOINTS),
     "publish_rate": 50.0,
     "idle_capture_period": 1.0,
     "cloud_in_camera_frame": False,
@@ -108,7 +111,7 @@ class SimArmNode(Node):
             self.declare_parameter(name, default)
         self.p = {name: self.get_parameter(name).value for name in PARAMETERS}
         self.joint_names = tuple(self.p["joint_names"])
-        if len(self.joint_names) != len(ARM_JOINTS):
+        if len(self.joint_names) != len(DEFAULT_JOINTS):
             raise InputError(f"joint_names must name the 7 arm joints in order, got {self.joint_names}")
         rate = float(self.p["publish_rate"])
         if not rate > 0:
