@@ -11,7 +11,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from nvp.errors import ConfigError
 from nvp.scene import Scene, Table
+from robot.description import RobotConfig
 
 Mesh = tuple[np.ndarray, np.ndarray]  # (V, 3) float vertices in the model frame, (T, 3) int triangles
 
@@ -59,6 +61,32 @@ def pedestal_obstacle(base_xy: tuple[float, float], base_z: float) -> BoxObstacl
         np.array([PEDESTAL_HALF_WIDTH, PEDESTAL_HALF_WIDTH, base_z / 2]),
         np.eye(3),
     )
+
+
+def check_base(config: RobotConfig, table: Table) -> None:
+    """ConfigError if the robot's base is below the floor, inside the table or floating above it.
+
+    A base may stand on the floor, on a pedestal beside the table (its column must clear the
+    table's top) or on the table top itself (z = the table's height).
+    """
+    x, y, _, z = config.base
+    where = f"robot base ({x:.3g}, {y:.3g}, z {z:.3g})"
+    if z < 0:
+        raise ConfigError(f"{where} is below the floor (z = 0)")
+    margin = PEDESTAL_HALF_WIDTH if z > PEDESTAL_MIN_HEIGHT else 0.0
+    over = table.contains_xy((x, y), margin=-margin)
+    if not over:
+        return
+    top, bottom = table.height, table.height - table.thickness
+    if abs(z - top) <= 1e-3 and table.contains_xy((x, y)):
+        return  # standing on the table top
+    if z < top:
+        raise ConfigError(
+            f"{where} is inside the table (its top spans x {table.center_xy[0] - table.size_xy[0] / 2:.2f}…"
+            f"{table.center_xy[0] + table.size_xy[0] / 2:.2f}, y {table.center_xy[1] - table.size_xy[1] / 2:.2f}…"
+            f"{table.center_xy[1] + table.size_xy[1] / 2:.2f} m, z {bottom:.2f}…{top:.2f} m): move it with --base"
+        )
+    raise ConfigError(f"{where} floats above the table: a base on the table stands at z = {top:.2f} m")
 
 
 def object_obstacle(name: str, vertices: np.ndarray, pose: np.ndarray) -> BoxObstacle:
