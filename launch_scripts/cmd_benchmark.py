@@ -12,15 +12,18 @@ from typing import TYPE_CHECKING, Any
 
 from tqdm import tqdm
 
+from launch_scripts.robot_args import add_robot_args, parse_base, robot_from_args
 from nvp.defaults import WORKING_RADIUS
 from nvp.errors import InputError
 from nvp.io import atomic_write_json, atomic_write_text
 from nvp.paths import runs_dir
 from nvp.sweep import Task, run_sweep
+from robot.profile import SHIPPED
 
 if TYPE_CHECKING:
     from perception.objects import ObjectDatabase
     from planning.episode.detection_stack import DetectionConfig
+    from robot.description import RobotConfig
 
 
 def _common(p: argparse.ArgumentParser, reps: int) -> None:
@@ -63,16 +66,14 @@ def register(sub: argparse._SubParsersAction) -> None:
             "The paper's simulation study: the object of interest (or a non-interest object) "
             "in the middle of the table among occluders, 10 scenes per hypothesis, 50 "
             "repetitions from different start viewpoints, four methods; observations are "
-            "rendered noisy clouds through the VP-Tree. Writes results.jsonl (one line per "
-            "episode), results.json, table.md and study.png."
+            "rendered noisy clouds through the VP-Tree. Without --robot the camera is placed exactly at "
+            "viewpoints (the paper's simulation); --robot alone moves the simulated PR2 (IK + OMPL + adaptive "
+            "radius), --robot PROFILE another arm (panda, ur5 or a profile file), --base X,Y,YAW moves its base. "
+            "Writes results.jsonl (one line per episode), results.json, table.md and study.png."
         ),
     )
     s.add_argument("--scenes", type=int, default=10, help="scenes per hypothesis (default 10)")
-    s.add_argument(
-        "--robot",
-        action="store_true",
-        help="move the simulated PR2 (IK + OMPL + adaptive radius) instead of placing the camera exactly",
-    )
+    add_robot_args(s, optional_robot=True)
     s.add_argument("--methods", default="static,random,gmi,nvp", help="comma-separated methods (default all four)")
     s.add_argument(
         "--rho", type=float, default=WORKING_RADIUS, help=f"viewsphere radius in metres (default {WORKING_RADIUS})"
@@ -98,16 +99,17 @@ def register(sub: argparse._SubParsersAction) -> None:
     o.set_defaults(func=run_orientation)
     t = bsub.add_parser(
         "tabletop",
-        help="Table II in simulation: cluttered tables, the full Algorithm 1 on the PR2",
+        help="Table II in simulation: cluttered tables, the full Algorithm 1 on a simulated arm",
         description=(
             "12 table set-ups with 2 objects of interest and 8-10 others each; the "
-            "simulated PR2 explores each table and decides every object it sees (NVP). "
-            "Writes results.jsonl, results.json, table.md and study.png."
+            "simulated arm (--robot: the PR2 by default) explores each table and decides every object it sees "
+            "(NVP). Writes results.jsonl, results.json, table.md and study.png."
         ),
     )
     t.add_argument("--setups", type=int, default=12, help="table set-ups (default 12)")
     t.add_argument("--policy", default="nvp", help="view selection policy (default nvp)")
     t.add_argument("--free-camera", action="store_true", help="a free camera instead of the arm")
+    add_robot_args(t)
     t.add_argument(
         "--rho",
         type=float,
@@ -142,6 +144,26 @@ def _database(
         raise InputError(f"--objects {args.objects} (--units {args.units}): {exc}") from None
 
 
+def _profile_spec(robot: str | None) -> str:
+    """What the workers load the arm from: a shipped profile's name, or the profile file's absolute path."""
+    if robot is None or robot in SHIPPED:
+        return robot or "pr2"
+    return str(Path(robot).expanduser().resolve())
+
+
+def _arm_record(arm: RobotConfig) -> dict[str, Any]:
+    """The arm as the results record it (profile, file, base, held joints)."""
+    # deferred: the stack pulls in perception, robot and scipy, kept out of `nvp --help`
+    from planning.episode.report import robot_record
+
+    return robot_record(arm)
+
+
+def _arm_words(arm: RobotConfig) -> str:
+    x, y, yaw, z = arm.base
+    return f"simulated {arm.profile.name} (base x {x:.2f}, y {y:.2f} m, yaw {yaw:.2f} rad, z {z:.2f} m)"
+
+
 def _out_dir(args: argparse.Namespace, study: str) -> Path:
     out: Path = args.out or runs_dir() / f"benchmark-{study}"
     return out
@@ -149,9 +171,13 @@ def _out_dir(args: argparse.Namespace, study: str) -> Path:
 
 def _check_resume(out: Path, config: dict[str, Any], resume: bool) -> None:
     path = out / "config.json"
+    config = json.loads(json.dumps(config))  # as it reads back (tuples become lists)
     if resume and path.exists():
         old = json.loads(path.read_text())
         old.setdefault("units", "m")  # runs from before --units were in metres
+        for key, value in (("robot_profile", "pr2"), ("base", None)):  # runs from before --robot PROFILE
+            if key in config:
+                old.setdefault(key, value)
         if old != config:
             raise InputError(
                 f"--resume: {out} holds a run with another configuration; use another --out "
@@ -204,17 +230,22 @@ def run_simulation(args: argparse.Namespace) -> int:
     if args.scenes < 1 or args.reps < 1 or args.workers < 1:
         raise InputError("--scenes, --reps and --workers must be positive")
     interest = args.interest or "handlebottle"
+    if args.robot is None and args.base is not None:
+        raise InputError("--base places the arm: it needs --robot [PROFILE] (without it the camera moves freely)")
+    arm = robot_from_args(args) if args.robot is not None else None
     cfg = StudyConfig(
         args.scenes,
         args.reps,
         methods,
-        args.robot,
+        arm is not None,
         args.rho,
         args.seed,
         args.quick,
         None if args.objects is None else str(args.objects.resolve()),
         interest,
         args.units,
+        robot_profile=_profile_spec(args.robot),
+        base=parse_base(args.base),
     )
     db, dconfig = _database(args, cfg.objects, interest, cfg.quick)
     if len(db.interest) != 1:
@@ -235,9 +266,11 @@ def run_simulation(args: argparse.Namespace) -> int:
         "mode": "robot" if cfg.robot else "free camera (exact viewpoints)",
         "observations": "rendered noisy clouds through the VP-Tree",
     }
+    if arm is not None:
+        agg["config"]["robot_arm"] = _arm_record(arm)
     title = (
         f"Simulation study: {n_scenes} scenes × {cfg.reps} repetitions, "
-        f"{'simulated PR2' if cfg.robot else 'free camera'}"
+        f"{_arm_words(arm) if arm is not None else 'free camera'}"
     )
     plot_study(agg, out / "study.png", "overall average total cost")
     return _finish(args, out, agg, markdown_table(agg, title), "table.md", "study.png")
@@ -302,6 +335,7 @@ def run_tabletop(args: argparse.Namespace) -> int:
         raise InputError(f"unknown policy '{args.policy}'; choose one of {', '.join(METHODS)}")
     if args.setups < 1 or args.reps < 1 or args.workers < 1:
         raise InputError("--setups, --reps and --workers must be positive")
+    arm = robot_from_args(args)
     cfg = TabletopConfig(
         args.setups,
         args.reps,
@@ -313,6 +347,8 @@ def run_tabletop(args: argparse.Namespace) -> int:
         args.interest or "handlebottle",
         args.free_camera,
         args.units,
+        robot_profile=_profile_spec(args.robot),
+        base=parse_base(args.base),
     )
     db, dconfig = _database(args, cfg.objects, cfg.interest, cfg.quick)
     out = _out_dir(args, "tabletop")
@@ -323,10 +359,12 @@ def run_tabletop(args: argparse.Namespace) -> int:
     records = _sweep(tabletop_tasks(cfg), "planning.studies.tabletop:tabletop_worker", out, args)
     agg = aggregate_tabletop(records, stack)
     agg["config"] = asdict(cfg)
+    if not cfg.free_camera:
+        agg["config"]["robot_arm"] = _arm_record(arm)
     table = markdown_table(
         agg,
         f"Cluttered tables: {cfg.setups} set-ups × {cfg.reps} repetitions, "
-        f"{'free camera' if cfg.free_camera else 'simulated PR2'}, {cfg.method}",
+        f"{'free camera' if cfg.free_camera else _arm_words(arm)}, {cfg.method}",
         unit="objects",
     )
     table += (

@@ -1,4 +1,4 @@
-"""``nvp episode``: Algorithm 1 on the simulated PR2 (the README's main job)."""
+"""``nvp episode``: Algorithm 1 on a simulated arm (the PR2 by default; the README's main job)."""
 
 from __future__ import annotations
 
@@ -11,6 +11,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from tqdm import tqdm
 
+from launch_scripts.robot_args import add_robot_args, robot_from_args
 from nvp.defaults import WORKING_RADIUS
 from nvp.errors import InputError
 from nvp.paths import runs_dir
@@ -25,9 +26,10 @@ POLICIES = ("static", "random", "gmi", "nvp")
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p = sub.add_parser(
         "episode",
-        help="run a simulated PR2 episode (Algorithm 1) on a table-top scene",
+        help="run a simulated arm's episode (Algorithm 1) on a table-top scene",
         description=(
-            "The wrist camera of the simulated PR2 explores a table, detects every object with the VP-Tree, "
+            "The wrist camera of the simulated arm (--robot: the PR2 by default, panda, ur5 or a profile file) "
+            "explores a table, detects every object with the VP-Tree, "
             "and for each one chooses views with the selected policy until it decides whether it is an object "
             "of interest and in which orientation (ICP-refined pose). Models are trained and cached on first "
             "use. Writes runs/<id>/episode.json and PNG figures (beliefs, viewsphere paths, the scene)."
@@ -54,6 +56,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         help="objects of interest, comma-separated (default: handlebottle, or the first mesh of --objects)",
     )
     p.add_argument("--free-camera", action="store_true", help="move the camera exactly to viewpoints (no arm)")
+    add_robot_args(p)
     p.add_argument(
         "--rho",
         type=float,
@@ -126,11 +129,12 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"--rho must be between 0.2 and 1.5 m, got {args.rho}")
     db = database_from_args(args)
     scene = load_scene(args.scene, db)
+    robot = robot_from_args(args, scene.table)
     stack = load_detection_stack(db, detection_config(args.quick), progress=True)
     if args.policy == "nvp":
         stack.ensure_solved(progress=True)
     radii = RadiusConfig(rho=args.rho, rho_min=min(0.3, args.rho), rho_max=max(0.8, args.rho))
-    setup = SimulationSetup(use_arm=not args.free_camera, gui=args.gui, radii=radii)
+    setup = SimulationSetup(use_arm=not args.free_camera, gui=args.gui, robot=robot, radii=radii)
     config = EpisodeConfig(policy=args.policy, rho=args.rho)
     bar = tqdm(desc=f"episode ({args.policy})", unit=" step", file=sys.stderr, disable=None)
 
@@ -150,6 +154,7 @@ def run(args: argparse.Namespace) -> int:
         "seed": args.seed,
         "scene": args.scene,
         "free_camera": args.free_camera,
+        "robot": results["robot"],
         "quick": args.quick,
         "rho": args.rho,
         "database": db.source,
@@ -193,8 +198,9 @@ def run(args: argparse.Namespace) -> int:
             f"{dc:>6} {o['total_cost']:>7.2f}"
         )
     s, t = results["summary"], results["totals"]
+    arm = "free camera" if args.free_camera else f"{robot.profile.name} arm, base {results['robot']['base'][:3]}"
     print(
-        f"{s['decided']} objects decided ({s['correct']} of {s['with_truth']} right), {s['missed']} not seen; "
+        f"{arm}: {s['decided']} objects decided ({s['correct']} of {s['with_truth']} right), {s['missed']} not seen; "
         f"total cost {t['total_cost']:.2f}; {s['wall_s']:.1f} s; stop: {s['stop_reason']}"
     )
     print(f"run: {out}/episode.json, beliefs.png, viewsphere_paths.png, scene.png")

@@ -19,6 +19,7 @@ from planning.episode.detection_stack import DetectionStack
 from planning.episode.episode import EpisodeLog
 from robot._quiet import import_pybullet, quiet_c_output
 from robot.description import RobotConfig
+from robot.profile import PROFILE_DIR, SHIPPED, load_profile
 from robot.world import PyBulletWorld
 
 MATCH_RADIUS = 0.08  # m, a track matches the true object whose centre is nearest within this (x, y)
@@ -123,6 +124,35 @@ def episode_results(log: EpisodeLog, stack: DetectionStack, scene: Scene | None 
     }
 
 
+def robot_record(config: RobotConfig) -> dict[str, Any]:
+    """What a run records of its arm: the profile (name, and the spec that loads it again: a
+    shipped name or the profile file), the base (x, y, yaw, z) and the held joints' values."""
+    p = config.profile
+    shipped = p.name in SHIPPED and p.path == str(PROFILE_DIR / f"{p.name}.toml")
+    return {
+        "profile": p.name,
+        "spec": p.name if shipped else p.path,
+        "description": p.description,
+        "joints": list(p.joints),
+        "base": [round(v, 6) for v in config.base],
+        "held": {k: round(v, 6) for k, v in sorted(config.held_values.items())},
+    }
+
+
+def robot_from_record(record: dict[str, Any] | None) -> RobotConfig:
+    """The RobotConfig a :func:`robot_record` describes (None: the default PR2)."""
+    if not record:
+        return RobotConfig()
+    x, y, yaw, z = (float(v) for v in record["base"])
+    return RobotConfig(
+        load_profile(record["spec"]),
+        base_xy=(x, y),
+        base_yaw=yaw,
+        base_z=z,
+        held=tuple(sorted((str(k), float(v)) for k, v in record.get("held", {}).items())),
+    )
+
+
 # ----------------------------------------------------------------------------------- figures
 def _mpl() -> Any:
     """matplotlib's pyplot on the Agg backend."""
@@ -194,13 +224,21 @@ def plot_paths(results: dict[str, Any], directions: np.ndarray, path: Path) -> N
 
 
 def render_scene_picture(
-    results: dict[str, Any], scene: Scene | None, db: ObjectDatabase, path: Path, robot_q: np.ndarray | None = None
+    results: dict[str, Any],
+    scene: Scene | None,
+    db: ObjectDatabase,
+    path: Path,
+    robot_q: np.ndarray | None = None,
+    robot: RobotConfig | None = None,
 ) -> None:
     """A picture like the paper's Fig. 7: decided objects of interest green (drawn at their
-    estimated pose), others red, undecided grey; rendered with pybullet's CPU renderer."""
+    estimated pose), others red, undecided grey; rendered with pybullet's CPU renderer.
+
+    The arm drawn is ``robot``, else the one the results record (``results["robot"]``,
+    :func:`robot_record`), else the default PR2; at ``robot_q`` if given."""
     plt = _mpl()
     p = import_pybullet()
-    world = PyBulletWorld(RobotConfig())
+    world = PyBulletWorld(robot or robot_from_record(results.get("robot")))
     try:
         cid = world.cid
         if robot_q is not None:

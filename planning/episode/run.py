@@ -1,4 +1,4 @@
-"""Running whole episodes: on the simulated PR2 or a free camera, and writing ``runs/<id>/``."""
+"""Running whole episodes: on a simulated arm (a robot profile's) or a free camera, and writing ``runs/<id>/``."""
 
 from __future__ import annotations
 
@@ -16,7 +16,7 @@ from nvp.scene import Scene, Table
 from perception.camera import DepthCamera
 from planning.episode.detection_stack import DetectionStack, database_and_config, load_detection_stack
 from planning.episode.episode import EpisodeConfig, EpisodeLog, Reporter
-from planning.episode.report import episode_results, plot_beliefs, plot_paths, render_scene_picture
+from planning.episode.report import episode_results, plot_beliefs, plot_paths, render_scene_picture, robot_record
 from planning.episode.table import run_episode
 from planning.motion.arm_stack import build_arm_stack
 from planning.motion.camera_motion import RadiusConfig
@@ -74,6 +74,9 @@ def simulate_episode(
 ) -> tuple[dict[str, Any], EpisodeLog]:
     """Runs one episode on a simulated scene; returns (results JSON, the episode log).
 
+    The results record the arm (``robot``: :func:`planning.episode.report.robot_record`; for a
+    free camera, the arm whose ready pose it starts from).
+
     Args:
         scene: the true scene.
         stack: the trained detection models and the POMDP.
@@ -88,6 +91,7 @@ def simulate_episode(
     try:
         log = run_episode(rig, stack, scene.table, config, rng, reporter, on_step)
         results = episode_results(log, stack, scene)
+        results["robot"] = robot_record(setup.robot)
         if arm is not None:
             results["summary"]["execution_collisions"] = arm.collisions
             results["summary"]["trajectories_executed"] = arm.executed

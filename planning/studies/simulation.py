@@ -5,7 +5,8 @@ of its 6 yaw hypotheses and 10 with a non-interest object instead (H(câˆ…)), 2â€
 around; 50 repetitions per scene from different start viewpoints (the same starts and sensor
 noise for every method: a paired comparison); every observation a rendered noisy cloud
 through the VP-Tree. Default: a free camera placed exactly at viewpoints (the paper's
-simulation); ``robot=True`` moves the simulated PR2 (IK + OMPL + adaptive radius).
+simulation); ``robot=True`` moves a simulated arm (IK + OMPL + adaptive radius): the robot
+profile ``robot_profile`` (the PR2 by default) with its base at ``base`` (default: the profile's).
 """
 
 from __future__ import annotations

@@ -2,9 +2,9 @@
 
 12 table set-ups, each with 2 instances of the object of interest (random yaw) and 8–10 other
 objects; 10 repetitions per set-up (different sensor noise and policy randomness); the
-simulated PR2 explores the table and decides every object it sees with NVP. Per object the
-paper's costs; the table gives, per true hypothesis, the predicted %, measurements,
-movement, decision and total cost.
+simulated arm (a robot profile's, the PR2 by default) explores the table and decides every
+object it sees with NVP. Per object the paper's costs; the table gives, per true hypothesis,
+the predicted %, measurements, movement, decision and total cost.
 """
 
 from __future__ import annotations
@@ -23,6 +23,7 @@ from planning.episode.run import SimulationSetup, simulate_episode
 from planning.episode.scenes import TabletopScene, tabletop_layouts
 from planning.motion.camera_motion import RadiusConfig
 from planning.studies.report import aggregate, scene_counts
+from robot.description import robot_config
 
 
 @dataclass(frozen=True)
@@ -37,6 +38,8 @@ class TabletopConfig:
     interest: str = "handlebottle"
     free_camera: bool = False
     units: str = "m"  # the file units of ``objects`` (m, cm or mm)
+    robot_profile: str = "pr2"  # a shipped profile's name or a profile file (unless free_camera)
+    base: tuple[float, float, float] | None = None  # the arm's base (x, y, yaw); None: the profile's
 
 
 def tabletop_tasks(cfg: TabletopConfig) -> list[Task]:
@@ -70,7 +73,8 @@ def tabletop_worker(payload: dict) -> dict:
     )
     layout = scenes[payload["setup"]]
     scene = layout.scene
-    setup = SimulationSetup(use_arm=not payload["free_camera"], radii=RadiusConfig(rho=payload["rho"]))
+    robot = robot_config(payload.get("robot_profile", "pr2"), payload.get("base"))
+    setup = SimulationSetup(use_arm=not payload["free_camera"], robot=robot, radii=RadiusConfig(rho=payload["rho"]))
     results, _ = simulate_episode(
         scene,
         stack,
