@@ -143,11 +143,13 @@ def ros_runner(
     interest: str | None = None,
     seed: int = 0,
     rho: float = WORKING_RADIUS,
+    robot: RobotConfig | None = None,
 ) -> dict[str, Any]:
     """Algorithm 1 against an arm on the ROS 2 wire (``robot.ros.ros_arm.RosArm``).
 
     The planner knows the default table (its collision model plans around it and around the
-    objects it perceives); the truth is unknown, so the result has decisions but no costs of
+    objects it perceives) and the arm (``robot``: profile, held joints, base; default the PR2),
+    whose model it plans with; the truth is unknown, so the result has decisions but no costs of
     decisions. Returns a JSON-ready dict (``executed``: every commanded motion completed).
     """
     db, config = database_and_config(objects, interest, quick)
@@ -155,7 +157,7 @@ def ros_runner(
     if policy == "nvp":
         stack.ensure_solved()
     table = Table()
-    planner = build_arm_stack(Scene(table), radii=RadiusConfig(rho=rho))
+    planner = build_arm_stack(Scene(table), robot=robot or RobotConfig(), radii=RadiusConfig(rho=rho))
     rng = np.random.default_rng(seed)
     try:
         rig = ArmRig(arm, planner, rng)
