@@ -71,6 +71,10 @@ def check_base(config: RobotConfig, table: Table) -> None:
     """
     x, y, _, z = config.base
     where = f"robot base ({x:.3g}, {y:.3g}, z {z:.3g})"
+    if (config.base_xy, config.base_z) == (config.profile.base_xy, config.profile.base_z):
+        where = (
+            f"robot profile {config.profile.path or config.profile.name}: base.xy/base.z ({x:.3g}, {y:.3g}, z {z:.3g})"
+        )
     if z < 0:
         raise ConfigError(f"{where} is below the floor (z = 0)")
     margin = PEDESTAL_HALF_WIDTH if z > PEDESTAL_MIN_HEIGHT else 0.0
@@ -84,7 +88,7 @@ def check_base(config: RobotConfig, table: Table) -> None:
         raise ConfigError(
             f"{where} is inside the table (its top spans x {table.center_xy[0] - table.size_xy[0] / 2:.2f}…"
             f"{table.center_xy[0] + table.size_xy[0] / 2:.2f}, y {table.center_xy[1] - table.size_xy[1] / 2:.2f}…"
-            f"{table.center_xy[1] + table.size_xy[1] / 2:.2f} m, z {bottom:.2f}…{top:.2f} m): move it with --base"
+            f"{table.center_xy[1] + table.size_xy[1] / 2:.2f} m, z {bottom:.2f}…{top:.2f} m): move the base"
         )
     raise ConfigError(f"{where} floats above the table: a base on the table stands at z = {top:.2f} m")
 
