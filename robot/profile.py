@@ -221,6 +221,13 @@ def _float(value: Any, path: Path, key: str) -> float:
     return _floats(value, 1, path, key)[0]
 
 
+def _base_z(base: Mapping[str, Any], path: Path) -> float:
+    z = _float(base.get("z", 0.0), path, "base.z")
+    if z < 0:
+        raise ConfigError(f"robot profile {path}: base.z = {z:g} m is below the floor (z = 0; above it, a pedestal)")
+    return z
+
+
 def _str(t: Mapping[str, Any], name: str, path: Path, table: str, default: str | None = None) -> str:
     v = t.get(name, default)
     if v is None:
@@ -300,7 +307,7 @@ def parse_profile(data: Mapping[str, Any], path: Path) -> RobotProfile:
         camera=camera,
         base_xy=(bxy[0], bxy[1]),
         base_yaw=_float(base.get("yaw", 0.0), path, "base.yaw"),
-        base_z=_float(base.get("z", 0.0), path, "base.z"),
+        base_z=_base_z(base, path),
         acceleration=acc,
         velocity_scale=scale,
         ready=ready,
