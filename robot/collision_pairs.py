@@ -6,15 +6,22 @@ for the derived robot of a profile (held joints locked, non-chain joints baked):
 * **adjacent**: the two links of a joint (parent and child);
 * **rigid**: two links moved by the same chain joint (the derivation fixed everything between
   them, so they cannot come closer than they are built);
-* **default**: in contact at the ready configuration;
+* **default**: in contact at the ready configuration and in almost every sampled one (else the
+  ready pose is in self-collision: an error);
 * **always**: in contact in at least :attr:`PairSampling.always_fraction` of random configurations;
 * **never**: never in contact in :attr:`PairSampling.samples` random configurations.
 
 Only pairs with at least one link moving with the chain matter (the rest of the robot is fixed).
 A profile may name an SRDF (``collision.srdf``, the PR2's of example-robot-data): its pairs are
 then taken as they are, and only the pairs it cannot know are sampled: those with a link the
-derivation added (the wrist camera). The result is cached per profile and held-joint values
-(``~/.cache/nvp/urdf/``).
+derivation added (the wrist camera). The result is cached per profile (with its ready pose) and
+held-joint values (``~/.cache/nvp/urdf/``).
+
+The sampling checks the profile first (:mod:`robot.mount_check`: ready pose within the joint
+limits, camera not inside a link), and a ready configuration with a pair in contact that is
+not in contact almost everywhere ("always") is a self-collision: ConfigError naming
+``ready.q`` (MoveIt's "default" pairs come from a zero pose nobody chose; here the ready pose
+is the profile's, so a contact there is a mistake, not a design).
 """
 
 from __future__ import annotations
@@ -31,6 +38,7 @@ from nvp.io import atomic_write_text, config_hash
 from nvp.paths import cache_dir
 from robot._quiet import import_pybullet, quiet_c_output
 from robot.description import RobotConfig, resolved_urdf
+from robot.mount_check import check_camera_mount, check_ready_limits
 from robot.profile import resolve_source
 
 Pair = frozenset[str]
@@ -102,6 +110,16 @@ def sample_disabled_pairs(config: RobotConfig, sampling: PairSampling | None = N
         cid = p.connect(p.DIRECT)
     try:
         body, names, parent, chain = _load(p, config, cid)
+        lower, upper = [], []
+        for i in chain:
+            info = p.getJointInfo(body, i, physicsClientId=cid)
+            lo, hi = info[8], info[9]
+            lower.append(lo if lo <= hi else -np.pi)
+            upper.append(hi if lo <= hi else np.pi)
+        check_ready_limits(config, np.array(lower), np.array(upper))
+        for i, v in zip(chain, config.profile.ready_q):
+            p.resetJointState(body, i, float(v), physicsClientId=cid)
+        check_camera_mount(config, p, body, cid, names)
         p.setPhysicsEngineParameter(contactBreakingThreshold=0.001, physicsClientId=cid)
         links = sorted(names)
         moving = {chain[0]}
@@ -144,35 +162,40 @@ def sample_disabled_pairs(config: RobotConfig, sampling: PairSampling | None = N
         for a, b in todo:
             p.setCollisionFilterPair(body, body, a, b, 1, physicsClientId=cid)
 
-        def touching(q: np.ndarray) -> set[tuple[int, int]]:
+        def touching(q: np.ndarray) -> dict[tuple[int, int], float]:
+            """The wanted pairs in contact at q and their depth (m)."""
             for i, v in zip(chain, q):
                 p.resetJointState(body, i, float(v), physicsClientId=cid)
             p.performCollisionDetection(physicsClientId=cid)
-            hits = set()
+            hits: dict[tuple[int, int], float] = {}
             for c in p.getContactPoints(bodyA=body, bodyB=body, physicsClientId=cid):
                 if c[8] < 0.0:
                     pair = (min(c[3], c[4]), max(c[3], c[4]))
                     if pair in wanted:
-                        hits.add(pair)
+                        hits[pair] = max(hits.get(pair, 0.0), -float(c[8]))
             return hits
 
         at_ready = touching(config.profile.ready_q)
-        out["default"] = {key(a, b) for a, b in at_ready}
-        todo = [t for t in todo if t not in at_ready]
-        wanted = set(todo)
-        lower, upper = [], []
-        for i in chain:
-            info = p.getJointInfo(body, i, physicsClientId=cid)
-            lo, hi = info[8], info[9]
-            lower.append(lo if lo <= hi else -np.pi)
-            upper.append(hi if lo <= hi else np.pi)
         rng = np.random.default_rng(sampling.seed)
         counts = dict.fromkeys(todo, 0)
         for _ in range(sampling.samples):
             for pair in touching(rng.uniform(lower, upper)):
                 counts[pair] += 1
+        always = {pair for pair, n in counts.items() if n >= sampling.always_fraction * sampling.samples}
+        # A pair in contact at the ready configuration is "default" (disabled) only if it is in
+        # contact almost everywhere (built touching); otherwise the ready pose is in collision.
+        clash = sorted((depth, pair) for pair, depth in at_ready.items() if pair not in always)
+        if clash:
+            depth, (a, b) = clash[-1]
+            raise ConfigError(
+                f"robot profile {config.profile.path or config.profile.name}: ready.q is in self-collision: "
+                f"{names[a]} touches {names[b]} ({1e3 * depth:.0f} mm deep): choose a collision-free ready pose"
+            )
+        out["default"] = {key(*pair) for pair in at_ready}
         for pair, n in counts.items():
-            if n >= sampling.always_fraction * sampling.samples:
+            if pair in at_ready:
+                continue
+            if pair in always:
                 out["always"].add(key(*pair))
             elif n == 0:
                 out["never"].add(key(*pair))
@@ -189,7 +212,13 @@ def disabled_pairs(config: RobotConfig | None = None) -> frozenset[Pair]:
     """Unordered link-name pairs never checked for self-collision (sampled once, then cached)."""
     config = config or RobotConfig()
     sampling = PairSampling()
-    key = config_hash(config.profile.key(), sorted(config.held_values.items()), sampling, str(resolved_urdf(config)))
+    key = config_hash(
+        config.profile.key(),
+        config.profile.ready,  # the "default" pairs and the checks of the ready pose depend on it
+        sorted(config.held_values.items()),
+        sampling,
+        str(resolved_urdf(config)),
+    )
     path = cache_dir("urdf") / f"{config.profile.name}_disabled_pairs_{key}.json"
     if path.exists():
         by_reason = json.loads(path.read_text())
