@@ -266,7 +266,7 @@ class CameraIK:
                 f"invalid target (need a finite 4x4 pose, a finite look-at point and {self.kin.dof} joint values)",
             )
         reach = float(np.linalg.norm(target[:3, 3] - self._shoulder))
-        if reach > self._reach:
+        if reach > self._reach + self.config.position_tolerance:  # a target within tolerance of the reach can succeed
             p, o, r = self.errors(self.kin.camera_pose(self.kin.limits.clip(q0)), target, look_point)
             return IKResult(
                 False,
