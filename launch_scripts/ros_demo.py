@@ -1,4 +1,4 @@
-"""The ROS 2 demo (``nvp ros2 demo`` or ``python -m launch_scripts.ros_demo``): the simulated PR2
+"""The ROS 2 demo (``nvp ros2 demo`` or ``python -m launch_scripts.ros_demo``): the simulated arm
 and the planner as two processes talking over DDS.
 
 Starts ``launch_scripts.ros_sim_arm`` and, once it is up, ``launch_scripts.ros_planner``, each
@@ -6,7 +6,8 @@ in its own process group, with localhost-only discovery and one ROS_DOMAIN_ID. W
 planner's runner finishes, the simulated arm is stopped too (``--keep-sim`` keeps it until
 Ctrl-C). Ctrl-C (SIGINT) or SIGTERM stops both cleanly (SIGINT to each process group, SIGKILL
 after a grace period); no process is left behind. Exit status: the planner's, 130 if
-interrupted (each child then exits 130 too, without a traceback).
+interrupted (each child then exits 130 too, without a traceback). ``--robot``, ``--base`` and
+``--torso`` go to both processes: the simulated arm and the planner's model are the same arm.
 """
 
 from __future__ import annotations
@@ -20,11 +21,18 @@ import time
 from pathlib import Path
 from types import FrameType
 
-from launch_scripts.ros_env import add_ros_arguments, configure_environment, forward_arguments
+from launch_scripts.ros_env import (
+    add_robot_arguments,
+    add_ros_arguments,
+    configure_environment,
+    forward_arguments,
+    forward_robot_arguments,
+    robot_config_from_args,
+)
 from nvp.errors import NvpError
 from robot.ros import require_ros
 
-HELP = "the simulated PR2 and the planner as two ROS 2 processes (localhost-only discovery)"
+HELP = "the simulated arm and the planner as two ROS 2 processes (localhost-only discovery)"
 GRACE_S = 5.0
 
 
@@ -43,6 +51,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--result-json", type=Path, help="write the planner's result to this JSON file")
     p.add_argument("--keep-sim", action="store_true", help="keep the simulated arm running until Ctrl-C")
     p.add_argument("--timeout", type=float, default=600.0, help="stop everything after this many seconds (600)")
+    add_robot_arguments(p)
     add_ros_arguments(p)
 
 
@@ -66,10 +75,11 @@ def _interrupt(signum: int, frame: FrameType | None) -> None:
 
 def run(args: argparse.Namespace) -> int:
     require_ros()
+    robot = robot_config_from_args(args)  # a bad --robot/--base/--torso stops here, not in a child
     env = dict(os.environ)
     configure_environment(args, env)
     env.setdefault("ROS_DOMAIN_ID", "0")
-    ros = forward_arguments(args)
+    ros = [*forward_robot_arguments(args), *forward_arguments(args)]
     sim_cmd = [sys.executable, "-m", "launch_scripts.ros_sim_arm", "--object", args.object, *ros]
     if args.scene:
         sim_cmd += ["--scene", str(args.scene)]
@@ -87,7 +97,7 @@ def run(args: argparse.Namespace) -> int:
     if args.result_json:
         plan_cmd += ["--result-json", str(args.result_json)]
     print(
-        f"ros2 demo: ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']}, discovery "
+        f"ros2 demo: robot {robot.profile.name}, ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']}, discovery "
         f"{env.get('ROS_AUTOMATIC_DISCOVERY_RANGE', 'from the environment')}; Ctrl-C stops both processes",
         file=sys.stderr,
         flush=True,

@@ -5,24 +5,73 @@ replacement of the deprecated ``ROS_LOCALHOST_ONLY=1``, which is not set because
 warns and ignores the range). ``--network`` leaves the discovery range to the environment
 (Jazzy's default: the subnet). ``--domain-id`` sets ``ROS_DOMAIN_ID`` (default: the
 environment's, else 0).
+
+The arm: ``--robot PROFILE`` and ``--base X,Y,YAW`` (:mod:`launch_scripts.robot_args`) and the
+PR2's ``--torso`` (its held ``torso_lift_joint``), shared by ``nvp ros2 sim|planner|demo``.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 import signal
 import threading
 from collections.abc import MutableMapping
+from pathlib import Path
 from types import FrameType
 from typing import TYPE_CHECKING
 
+from launch_scripts.robot_args import add_robot_args, robot_from_args
 from nvp.errors import InputError
+from nvp.scene import Table
+from robot.description import RobotConfig
 
 if TYPE_CHECKING:  # rclpy is the ros extra: imported only where a node runs
     from rclpy.node import Node
 
 MAX_DOMAIN_ID = 101  # the largest id whose DDS ports are valid on every platform
+TORSO_JOINT = "torso_lift_joint"  # the PR2's held joint that --torso sets
+
+
+def add_robot_arguments(p: argparse.ArgumentParser) -> None:
+    """Adds --robot PROFILE, --base X,Y,YAW and --torso (the PR2's torso height)."""
+    add_robot_args(p)
+    p.add_argument(
+        "--torso",
+        type=float,
+        default=None,
+        help=f"the PR2's torso height ({TORSO_JOINT}), m (default: the profile's, 0.30); only for a "
+        "profile holding that joint",
+    )
+
+
+def robot_config_from_args(args: argparse.Namespace, table: Table | None = None) -> RobotConfig:
+    """The RobotConfig of --robot, --base and --torso, its base checked against ``table``."""
+    config = robot_from_args(args, table)
+    if getattr(args, "torso", None) is None:
+        return config
+    held = dict(config.profile.held)
+    if TORSO_JOINT not in held:
+        raise InputError(
+            f"--torso sets the PR2's {TORSO_JOINT}; the robot profile {config.profile.name} holds no such joint "
+            f"(held: {', '.join(sorted(held)) or 'none'})"
+        )
+    return dataclasses.replace(config, held=((TORSO_JOINT, float(args.torso)),))
+
+
+def forward_robot_arguments(args: argparse.Namespace) -> list[str]:
+    """The --robot, --base and --torso options of ``args`` for a child process (a profile file
+    as an absolute path; ``--opt=VALUE`` so that negative numbers pass)."""
+    out: list[str] = []
+    if args.robot is not None:
+        robot = Path(args.robot)
+        out.append(f"--robot={robot.resolve() if robot.suffix and robot.is_file() else args.robot}")
+    if getattr(args, "base", None) is not None:
+        out.append(f"--base={args.base}")
+    if getattr(args, "torso", None) is not None:
+        out.append(f"--torso={args.torso!r}")
+    return out
 
 
 def add_ros_arguments(p: argparse.ArgumentParser) -> None:

@@ -1,9 +1,12 @@
 """The planner as a ROS 2 process (``nvp ros2 planner`` or ``python -m launch_scripts.ros_planner``).
 
-Connects to whatever arm is on the wire (the simulated PR2 of ``nvp ros2 sim`` or a real
+Connects to whatever arm is on the wire (the simulated arm of ``nvp ros2 sim`` or a real
 ros2_control arm), runs an episode runner against it through :class:`robot.ros.ros_arm.RosArm`
-and publishes decisions, status and markers. Topics, joint and frame names are node
-parameters (``-p NAME:=VALUE``); see docs/ros.md.
+and publishes decisions, status and markers. ``--robot pr2|panda|ur5|PROFILE.toml`` (default
+pr2) and ``--base X,Y,YAW`` say which arm it is and where it stands: the planner's model (IK,
+OMPL, collision world), the safety limits and the default joint names and trajectory topic are
+that profile's. Topics, joint and frame names are node parameters (``-p NAME:=VALUE``); see
+docs/ros.md.
 
 Runners: ``probe`` (capture, one small wrist motion, capture, one placeholder decision — checks
 the whole interface) and ``episode`` (the episode loop, Algorithm 1, via
@@ -20,13 +23,21 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from launch_scripts.ros_env import add_ros_arguments, configure_environment, note_interrupts, ros_arguments
+from launch_scripts.ros_env import (
+    add_robot_arguments,
+    add_ros_arguments,
+    configure_environment,
+    note_interrupts,
+    robot_config_from_args,
+    ros_arguments,
+)
 from nvp.errors import NvpError
 from nvp.io import atomic_write_json, to_jsonable
 from robot.ros import require_ros
 
 if TYPE_CHECKING:
     from robot.arm_interface import ArmInterface
+    from robot.description import RobotConfig
 
 HELP = "the planner node: drives the arm on the wire, publishes decisions, status and markers"
 RUNNERS = ("probe", "episode")
@@ -44,36 +55,44 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--quick", action="store_true", help="episode runner: small, fast-to-train models")
     p.add_argument("--objects", help="episode runner: directory of object meshes (default: the shipped database)")
     p.add_argument("--interest", help="episode runner: objects of interest (default handlebottle)")
+    add_robot_arguments(p)
     add_ros_arguments(p)
 
 
-def episode_runner(args: argparse.Namespace) -> Callable[[ArmInterface, Any], dict[str, Any]]:
-    """The episode loop's runner ``(arm, reporter) -> result`` (``planning.episode.run.ros_runner``)."""
+def episode_runner(
+    args: argparse.Namespace, robot: RobotConfig | None = None
+) -> Callable[[ArmInterface, Any], dict[str, Any]]:
+    """The episode loop's runner ``(arm, reporter) -> result`` (``planning.episode.run.ros_runner``)
+    for the arm ``robot`` (default: the PR2)."""
     # heavy: the episode stack (perception, robot, scipy) loads only for the episode runner
     from planning.episode.run import ros_runner
 
     return functools.partial(
-        ros_runner, policy=args.policy, quick=args.quick, objects=args.objects, interest=args.interest
+        ros_runner, policy=args.policy, quick=args.quick, objects=args.objects, interest=args.interest, robot=robot
     )
 
 
 def run(args: argparse.Namespace) -> int:
     interrupts = note_interrupts()
     require_ros()
+    robot = robot_config_from_args(args)  # bad --robot/--base/--torso: one line, before rclpy is up
     # the ros extra: rclpy and the node load only when the planner runs, after note_interrupts()
     import rclpy
 
     from robot.ros.planner_node import PlannerNode, probe_runner
 
-    runner = probe_runner if args.runner == "probe" else episode_runner(args)
+    runner = probe_runner if args.runner == "probe" else episode_runner(args, robot)
     env = configure_environment(args)
     rclpy.init(args=ros_arguments(args))
     planner = None
     result: Any = None
     interrupted = False
     try:
-        planner = PlannerNode()
-        planner.node.get_logger().info(f"runner '{args.runner}'; discovery: {env}")
+        planner = PlannerNode(robot=robot)
+        planner.node.get_logger().info(
+            f"robot {robot.profile.name} at base {tuple(round(v, 3) for v in robot.base)}; runner '{args.runner}'; "
+            f"discovery: {env}"
+        )
         result = planner.run(runner)
     except KeyboardInterrupt:
         interrupted = True

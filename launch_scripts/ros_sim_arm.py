@@ -1,8 +1,10 @@
-"""The simulated PR2 as a ROS 2 process (``nvp ros2 sim`` or ``python -m launch_scripts.ros_sim_arm``).
+"""The simulated arm as a ROS 2 process (``nvp ros2 sim`` or ``python -m launch_scripts.ros_sim_arm``).
 
 Runs :class:`robot.ros.sim_arm_node.SimArmNode` around :class:`robot.sim_arm.SimulatedArm` — joint
 states at 50 Hz, trajectory commands executed with their timing, a depth cloud and camera pose
-after every motion — until Ctrl-C (exit status 130).
+after every motion — until Ctrl-C (exit status 130). The arm is a robot profile
+(``--robot pr2|panda|ur5|PROFILE.toml``, default pr2) standing at ``--base X,Y,YAW`` (default:
+the profile's base); its joint names and trajectory topic default to the profile's.
 Topics and frames are node parameters (``-p NAME:=VALUE``); see docs/ros.md.
 """
 
@@ -13,12 +15,21 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from launch_scripts.ros_env import add_ros_arguments, configure_environment, note_interrupts, ros_arguments, spin
+from launch_scripts.ros_env import (
+    add_robot_arguments,
+    add_ros_arguments,
+    configure_environment,
+    note_interrupts,
+    robot_config_from_args,
+    ros_arguments,
+    spin,
+)
 from nvp.errors import InputError, NvpError
 from nvp.io import atomic_write_json
+from robot.obstacles import check_base
 from robot.ros import require_ros
 
-HELP = "the simulated PR2 arm + wrist depth camera behind the ROS 2 topics"
+HELP = "the simulated arm (a robot profile; default the PR2) + wrist depth camera behind the ROS 2 topics"
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -30,11 +41,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument(
         "--initial-q",
-        metavar="Q1,...,Q7",  # negative values: --initial-q=-0.9,...
-        help="start configuration, rad, written --initial-q=-0.99,-0.48,... (default: the planner's "
-        "ready pose robot.description.READY_Q)",
+        metavar="Q1,...,Qn",  # negative values: --initial-q=-0.9,...
+        help="start configuration, rad, one value per joint of the arm's chain, written "
+        "--initial-q=-0.99,-0.48,... (default: the profile's ready pose)",
     )
-    p.add_argument("--torso", type=float, default=None, help="torso height, m (default 0.30)")
+    add_robot_arguments(p)
     p.add_argument("--noise", type=float, default=None, help="depth noise sigma, m (default: the camera's, 0.002)")
     p.add_argument(
         "--status-file", type=Path, help="write the trajectory counts as JSON to this file after every event"
@@ -47,6 +58,7 @@ def run(args: argparse.Namespace) -> int:
     into :class:`robot.sim_arm.SimulatedArm`) and spins its node; 130 if interrupted."""
     interrupts = note_interrupts()
     require_ros()
+    robot = robot_config_from_args(args)  # bad --robot/--base/--torso: one line, before the heavy imports
     # heavy: rclpy, the node, pybullet and the perception layer load only when the sim runs
     import numpy as np
     import rclpy
@@ -54,23 +66,26 @@ def run(args: argparse.Namespace) -> int:
     from nvp.scene import Scene
     from perception.camera import CameraConfig, DepthCamera
     from perception.objects import ObjectDatabase
-    from robot.description import RobotConfig
     from robot.ros.sim_arm_node import SimArmNode
     from robot.sim_arm import SimulatedArm, default_sim_scene
 
     env = configure_environment(args)
+    n = robot.dof
     if args.initial_q:
         try:
             q0 = np.array([float(v) for v in args.initial_q.split(",")])
         except ValueError:
-            raise InputError(f"--initial-q must be 7 comma-separated numbers, got '{args.initial_q}'") from None
-        if q0.shape != (7,) or not np.all(np.isfinite(q0)):
-            raise InputError(f"--initial-q must be 7 finite numbers, got '{args.initial_q}'")
+            raise InputError(f"--initial-q must be {n} comma-separated numbers, got '{args.initial_q}'") from None
+        if q0.shape != (n,) or not np.all(np.isfinite(q0)):
+            raise InputError(
+                f"--initial-q must be {n} finite numbers (the {robot.profile.name}'s chain), got '{args.initial_q}'"
+            )
     else:
-        q0 = RobotConfig().profile.ready_q
+        q0 = robot.profile.ready_q
     db = ObjectDatabase.default()
     scene = Scene.load(args.scene) if args.scene else default_sim_scene(db, args.object)
-    robot = RobotConfig() if args.torso is None else RobotConfig(held=(("torso_lift_joint", args.torso),))
+    if args.scene:
+        check_base(robot, scene.table)  # the scene's table, not the default one
     camera = DepthCamera(CameraConfig() if args.noise is None else CameraConfig(noise_sigma=args.noise))
 
     def make_arm(rng: np.random.Generator) -> SimulatedArm[ObjectDatabase]:
@@ -85,7 +100,7 @@ def run(args: argparse.Namespace) -> int:
     node = None
     interrupted = False
     try:
-        node = SimArmNode(make_arm, status_callback=write_status if args.status_file else None)
+        node = SimArmNode(make_arm, status_callback=write_status if args.status_file else None, robot=robot)
         node.get_logger().info(f"discovery: {env}")
         interrupted = spin(node, interrupts)
     except KeyboardInterrupt:  # Ctrl-C while the node was being built

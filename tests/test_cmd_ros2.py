@@ -35,3 +35,21 @@ def test_bad_ros_arguments_are_one_line_errors(monkeypatch, capsys):
     assert "--domain-id must be between 0 and 101" in capsys.readouterr().err
     assert main(["ros2", "planner", "-p", "no_value"]) == 2
     assert "NAME:=VALUE" in capsys.readouterr().err
+
+
+def test_robot_options_on_every_process(monkeypatch, capsys):
+    for process in ("sim", "planner", "demo"):
+        with pytest.raises(SystemExit):
+            main(["ros2", process, "--help"])
+        out = capsys.readouterr().out
+        assert all(opt in out for opt in ("--robot PROFILE", "--base X,Y,YAW", "--torso"))
+    pytest.importorskip("rclpy")
+    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")  # restored afterwards
+    for process in ("sim", "planner", "demo"):
+        assert main(["ros2", process, "--robot", "ur5", "--torso", "0.2"]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and "ur5 holds no such joint" in err[0], err
+    assert main(["ros2", "planner", "--robot", "kuka"]) == 2
+    assert "unknown robot 'kuka'" in capsys.readouterr().err
+    assert main(["ros2", "sim", "--robot", "ur5", "--initial-q=0,0,0"]) == 2
+    assert "6 finite numbers" in capsys.readouterr().err

@@ -57,7 +57,15 @@ def domain_processes(domain_id: int) -> list[int]:
     return out
 
 
-def test_planner_process_commands_the_sim_process_and_gets_a_decision(tmp_path, procs):
+@pytest.mark.parametrize("robot", ["pr2", "ur5"])
+def test_planner_process_commands_the_sim_process_and_gets_a_decision(tmp_path, procs, robot):
+    # The PR2 with no robot options (the defaults); the UR5 (6 joints, its own controller topic)
+    # through --robot, given to both processes.
+    profile = load_profile(robot)
+    sim = (
+        SIM if robot == "pr2" else [*SIM[:2], f"--robot={robot}", "--initial-q=" + ",".join(map(str, profile.ready_q))]
+    )
+    robot_args = [] if robot == "pr2" else [f"--robot={robot}"]
     domain = fresh_domain_id()
     env = ros_env(domain)
     # The decision topic is recorded by a third process (a listener inside the pytest process
@@ -72,7 +80,7 @@ def test_planner_process_commands_the_sim_process_and_gets_a_decision(tmp_path, 
     )
     assert wait_until(lambda: Path(str(decisions) + ".ready").exists(), 30.0), (tmp_path / "recorder.log").read_text()
     status = tmp_path / "sim.json"
-    procs.append(start([*SIM, "--status-file", str(status)], env, tmp_path / "sim.log"))
+    procs.append(start([*sim, "--status-file", str(status)], env, tmp_path / "sim.log"))
     result = tmp_path / "result.json"
     planner = start(
         [
@@ -84,6 +92,7 @@ def test_planner_process_commands_the_sim_process_and_gets_a_decision(tmp_path, 
             str(result),
             "-p",
             "shutdown_linger_s:=5.0",
+            *robot_args,
         ],
         env,
         tmp_path / "planner.log",
@@ -104,6 +113,9 @@ def test_planner_process_commands_the_sim_process_and_gets_a_decision(tmp_path, 
     assert (counts["received"], counts["accepted"], counts["executed"], counts["rejected"]) == (1, 1, 1, 0), logs
     assert wait_until(lambda: decisions.exists() and decisions.read_text().strip(), 10.0), logs
     assert json.loads(decisions.read_text().splitlines()[0])["decision"] == "probe"
+    # The profile's chain and controller topic on both sides (the PR2's: /r_arm_controller/...).
+    assert len(res["configuration"]) == profile.dof
+    assert f"commands on {topics.trajectory_topic(profile)}" in logs
 
 
 def test_sim_rejects_unsafe_commands_and_executes_safe_ones(tmp_path, procs):

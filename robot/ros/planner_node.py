@@ -1,8 +1,9 @@
 """The planner node shell: parameters, the :class:`~robot.ros.ros_arm.RosArm` and the reporting topics.
 
-:class:`PlannerNode` creates the rclpy node ``active_detection_planner`` with every topic,
-joint and frame name as a parameter, a :class:`RosArm` on it (spun in a background thread)
-and a :class:`RosReporter` that publishes
+:class:`PlannerNode` creates the rclpy node ``active_detection_planner`` for a robot profile
+(the PR2 by default) with every topic, joint and frame name as a parameter (the joint names,
+trajectory topic and limits default to the profile's, :func:`parameters`), a :class:`RosArm`
+on it (spun in a background thread) and a :class:`RosReporter` that publishes
 
 * ``/active_detection/decisions`` — std_msgs/String, one JSON object per decision,
 * ``/active_detection/status`` — std_msgs/String JSON (current object, belief, next viewpoint…),
@@ -28,8 +29,8 @@ from nvp.errors import InputError
 from nvp.io import to_jsonable
 from nvp.scene import Table
 from robot.arm_interface import ArmInterface
-from robot.description import CAMERA_FRAME
-from robot.profile import load_profile
+from robot.description import CAMERA_FRAME, RobotConfig
+from robot.profile import RobotProfile, load_profile
 from robot.ros import require_ros, topics
 from robot.ros.conversions import pose_to_msg
 from robot.ros.ros_arm import BackgroundSpinner, RosArm, RosArmConfig
@@ -47,9 +48,26 @@ from rclpy.qos import DurabilityPolicy, QoSProfile  # noqa: E402
 from std_msgs.msg import ColorRGBA, String  # noqa: E402
 from visualization_msgs.msg import Marker, MarkerArray  # noqa: E402
 
-DEFAULT_JOINTS = load_profile().joints  # the default profile's (the PR2's) arm joints
 
-PARAMETERS: dict[str, Any] = {
+def _acceleration_default(profile: RobotProfile) -> float | list[float]:
+    """One number if every joint of the profile has the same acceleration limit, else the list."""
+    acc = [float(a) for a in profile.acceleration]
+    return acc[0] if len(set(acc)) == 1 else acc
+
+
+def parameters(robot: RobotConfig | RobotProfile | str | None = None) -> dict[str, Any]:
+    """The node's parameters and their defaults for ``robot`` (default: the PR2): joint names,
+    trajectory topic (:func:`topics.trajectory_topic`) and acceleration limit are the profile's."""
+    profile = robot.profile if isinstance(robot, RobotConfig) else load_profile(robot or "pr2")
+    return {
+        **PARAMETERS,
+        "trajectory_topic": topics.trajectory_topic(profile),
+        "joint_names": list(profile.joints),
+        "acceleration_limit": _acceleration_default(profile),
+    }
+
+
+PARAMETERS: dict[str, Any] = {  # the PR2's defaults (parameters() gives any profile's)
     "joint_states_topic": topics.JOINT_STATES,
     "trajectory_topic": topics.TRAJECTORY,
     "cloud_topic": topics.CLOUD,
@@ -58,7 +76,7 @@ PARAMETERS: dict[str, Any] = {
     "decisions_topic": topics.DECISIONS,
     "markers_topic": topics.MARKERS,
     "status_topic": topics.PLANNER_STATUS,
-    "joint_names": list(DEFAULT_JOINTS),
+    "joint_names": list(load_profile("pr2").joints),
     "world_frame": topics.WORLD_FRAME,
     "camera_frame": CAMERA_FRAME,
     "connect_timeout": 30.0,
@@ -213,8 +231,10 @@ class PlannerNode:
     """The planner process's node: parameters, :class:`RosArm`, :class:`RosReporter`.
 
     Args:
+        robot: The arm on the wire (default: the PR2): the parameters' defaults are its
+            profile's (:func:`parameters`), and so are the safety limits.
         context: The rclpy context (default: the global one).
-        parameter_overrides: ``rclpy.parameter.Parameter`` values for :data:`PARAMETERS`
+        parameter_overrides: ``rclpy.parameter.Parameter`` values for :func:`parameters`
             (command-line ``--ros-args -p name:=value`` work too).
         node_name: The node's name.
     """
@@ -222,21 +242,33 @@ class PlannerNode:
     def __init__(
         self,
         *,
+        robot: RobotConfig | None = None,
         context: Context | None = None,
         parameter_overrides: Sequence[Parameter] | None = None,
         node_name: str = "active_detection_planner",
     ) -> None:
+        self.robot = robot or RobotConfig()
+        profile = self.robot.profile
+        defaults = parameters(profile)
         self.node = Node(node_name, context=context, parameter_overrides=list(parameter_overrides or []))
-        for name, default in PARAMETERS.items():
+        for name, default in defaults.items():
             self.node.declare_parameter(name, default)
-        p = self.params = {name: self.node.get_parameter(name).value for name in PARAMETERS}
+        p = self.params = {name: self.node.get_parameter(name).value for name in defaults}
         names = tuple(p["joint_names"])
+        acc = np.atleast_1d(np.asarray(p["acceleration_limit"], dtype=float))
+        if len(names) != profile.dof or acc.shape not in ((1,), (profile.dof,)):
+            self.node.destroy_node()
+            raise InputError(
+                f"joint_names must name the {profile.dof} arm joints of {profile.name} in order (got {list(names)}) "
+                f"and acceleration_limit be one number or {profile.dof} (got {acc.tolist()})"
+            )
         safety = SafetyConfig(
             max_state_age=float(p["max_state_age"]),
             start_tolerance=float(p["start_tolerance"]),
-            acceleration=(float(p["acceleration_limit"]),) * len(DEFAULT_JOINTS),
+            acceleration=tuple(np.broadcast_to(acc, (profile.dof,)).tolist()),
             allow_extra_joints=bool(p["allow_extra_joints"]),
             max_cloud_points=int(p["max_cloud_points"]),
+            robot=profile,
         )
         config = RosArmConfig(
             joint_states_topic=p["joint_states_topic"],
@@ -252,6 +284,7 @@ class PlannerNode:
             execute_margin=float(p["execute_margin"]),
             capture_timeout=float(p["capture_timeout"]),
             best_effort_sensors=bool(p["best_effort_sensors"]),
+            robot=profile,
         )
         self.arm = RosArm(self.node, config, safety)
         self.reporter = RosReporter(
@@ -284,6 +317,7 @@ def probe_runner(
     min_height: float | None = None,
     velocity_scale: float = 0.5,
     acceleration: float = 2.0,
+    limits: SafetyConfig | None = None,
 ) -> dict[str, Any]:
     """A minimal episode: capture, move one joint by ``delta``, capture, report one decision.
 
@@ -297,21 +331,26 @@ def probe_runner(
         delta: Joint displacement, rad (reversed if it would leave the limits).
         min_height: Points below this z (m) are the table (default: table top + 2 cm).
         velocity_scale, acceleration: Timing limits (fraction of the URDF velocity; rad/s²).
+        limits: The arm's position and velocity limits (default: ``arm.safety`` of a
+            :class:`RosArm`, else the PR2's).
 
     Returns:
         The decision dict plus ``executed`` (bool), the two capture stamps and point counts,
         the final configuration and the motion's target.
     """
-    limits = SafetyConfig()
+    if limits is None:
+        limits = arm.safety if isinstance(arm, RosArm) else SafetyConfig()
     lower, upper, velocity, _ = limits.limits_for(limits.joint_names)
     z_min = Table().height + 0.02 if min_height is None else float(min_height)
     q0 = arm.configuration()
+    if q0.shape != lower.shape or not 0 <= joint < len(q0):
+        raise InputError(f"the probe moves joint {joint} of {len(lower)} limits; the arm has {len(q0)} joints")
     first = arm.capture()
     reporter.status({"phase": "probe", "object": None, "configuration": q0, "points": len(first.points_world)})
     target = q0.copy()
     lo, hi = lower[joint] + 1e-3, upper[joint] - 1e-3
     target[joint] = q0[joint] + delta if q0[joint] + delta <= hi else max(q0[joint] - delta, lo)
-    traj = time_parameterize(np.vstack([q0, target]), velocity_scale * velocity, np.full(7, acceleration))
+    traj = time_parameterize(np.vstack([q0, target]), velocity_scale * velocity, np.full(len(q0), acceleration))
     executed = arm.execute(traj)
     second = arm.capture()
     above = second.points_world[second.points_world[:, 2] > z_min] if len(second.points_world) else np.zeros((0, 3))

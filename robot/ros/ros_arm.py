@@ -32,9 +32,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from nvp.errors import ConfigError
 from robot.arm_interface import Capture
 from robot.description import CAMERA_FRAME
-from robot.profile import load_profile
+from robot.profile import DEFAULT_PROFILE, RobotProfile, load_profile
 from robot.ros import ArmConnectionError, require_ros, topics
 from robot.ros import conversions as cv
 from robot.ros.safety import SafetyConfig, check_cloud, check_joint_state, check_pose, check_state_age, check_trajectory
@@ -51,17 +52,16 @@ from sensor_msgs.msg import JointState, PointCloud2  # noqa: E402
 from std_msgs.msg import Empty  # noqa: E402
 from trajectory_msgs.msg import JointTrajectory  # noqa: E402
 
-DEFAULT_JOINTS = load_profile().joints  # the default profile's (the PR2's) arm joints
-
 
 @dataclass(frozen=True)
 class RosArmConfig:
     """Topics, names and timeouts of :class:`RosArm`.
 
     Attributes:
-        joint_states_topic, trajectory_topic, cloud_topic, pose_topic, stop_topic: Topic names.
-        joint_names: The 7 arm joints on the wire, in the order of the planner's model
-            (r_shoulder_pan … r_wrist_roll for the PR2).
+        joint_states_topic, trajectory_topic, cloud_topic, pose_topic, stop_topic: Topic names
+            (``trajectory_topic`` empty: the robot profile's, :func:`robot.ros.topics.trajectory_topic`).
+        joint_names: The arm joints on the wire, in the order of the planner's model (empty: the
+            robot profile's chain, r_shoulder_pan … r_wrist_roll for the PR2).
         world_frame: Frame of the camera pose (and of the cloud, unless it is in ``camera_frame``).
         camera_frame: The optical frame a cloud may also be expressed in.
         state_timeout: How long to wait for a fresh joint state before refusing to command, s.
@@ -71,14 +71,16 @@ class RosArmConfig:
         hold_time: time_from_start of the single point of a hold-position trajectory, s.
         best_effort_sensors: Subscribe cloud and pose best-effort (for cameras publishing with
             the sensor-data QoS); reliable otherwise.
+        robot: The robot profile (a shipped name, a file or a :class:`RobotProfile`) giving the
+            default joint names, trajectory topic and safety limits; default the PR2's.
     """
 
     joint_states_topic: str = topics.JOINT_STATES
-    trajectory_topic: str = topics.TRAJECTORY
+    trajectory_topic: str = ""
     cloud_topic: str = topics.CLOUD
     pose_topic: str = topics.CAMERA_POSE
     stop_topic: str = topics.STOP
-    joint_names: tuple[str, ...] = DEFAULT_JOINTS
+    joint_names: tuple[str, ...] = ()
     world_frame: str = topics.WORLD_FRAME
     camera_frame: str = CAMERA_FRAME
     state_timeout: float = 5.0
@@ -87,6 +89,20 @@ class RosArmConfig:
     capture_timeout: float = 10.0
     hold_time: float = 0.1
     best_effort_sensors: bool = False
+    robot: str | RobotProfile = DEFAULT_PROFILE
+
+    def __post_init__(self) -> None:
+        profile = load_profile(self.robot)
+        object.__setattr__(self, "robot", profile)
+        if not self.trajectory_topic:
+            object.__setattr__(self, "trajectory_topic", topics.trajectory_topic(profile))
+        object.__setattr__(self, "joint_names", tuple(str(j) for j in self.joint_names) or profile.joints)
+
+    @property
+    def profile(self) -> RobotProfile:
+        """The robot profile the defaults came from."""
+        assert isinstance(self.robot, RobotProfile)  # __post_init__ loads it
+        return self.robot
 
 
 class BackgroundSpinner:
@@ -116,7 +132,8 @@ class RosArm:
         node: The rclpy node to create the subscriptions and the publisher on. Its callbacks
             must be spun by someone (:class:`BackgroundSpinner`, or use :meth:`connect`).
         config: Topics, names and timeouts.
-        safety: Limits; by default the PR2 arm's, mapped in order onto ``config.joint_names``.
+        safety: Limits; by default those of ``config``'s robot profile (the PR2 arm's), mapped in
+            order onto ``config.joint_names``.
 
     Attributes:
         counts: published / rejected trajectories, holds, stops, rejected joint states,
@@ -128,7 +145,13 @@ class RosArm:
         self.node = node
         self.config = cfg = config or RosArmConfig()
         self.joint_names = tuple(cfg.joint_names)
-        self.safety = dataclasses.replace(safety or SafetyConfig(), joint_names=self.joint_names)
+        base = safety or SafetyConfig(robot=cfg.profile)
+        if len(base.joint_names) != len(self.joint_names):
+            raise ConfigError(
+                f"the arm's joint names {list(self.joint_names)} and the safety limits' joints "
+                f"{list(base.joint_names)} differ in number"
+            )
+        self.safety = dataclasses.replace(base, joint_names=self.joint_names)
         self.log = node.get_logger()
         self._cv = threading.Condition()
         self._q: np.ndarray | None = None
@@ -251,7 +274,7 @@ class RosArm:
         return self._fresh_state() is not None
 
     def _fresh_state(self) -> np.ndarray | None:
-        """The current joint state (7,) if there is one and it is fresh, else None (lock held)."""
+        """The current joint state (n,) if there is one and it is fresh, else None (lock held)."""
         if self._q is None or not check_state_age(time.monotonic() - self._state_received, self.safety):
             return None
         return self._q
@@ -267,7 +290,7 @@ class RosArm:
             return bool(self._cv.wait_for(self._fresh, timeout=timeout))
 
     def configuration(self) -> np.ndarray:
-        """(7,) current joint positions in ``joint_names`` order (waits up to ``state_timeout``)."""
+        """(n,) current joint positions in ``joint_names`` order (waits up to ``state_timeout``)."""
         with self._cv:
             self._cv.wait_for(self._fresh, timeout=self.config.state_timeout)
             q = self._fresh_state()
@@ -361,7 +384,7 @@ class RosArm:
             hold = (
                 None
                 if q is None
-                else Trajectory(np.array([self.config.hold_time]), q[None, :].copy(), np.zeros((1, 7)))
+                else Trajectory(np.array([self.config.hold_time]), q[None, :].copy(), np.zeros((1, len(q))))
             )
             verdict = None if hold is None or q is None else check_trajectory(hold, self.joint_names, q, self.safety)
             if verdict and hold is not None:

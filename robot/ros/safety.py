@@ -25,16 +25,11 @@ from typing import Any
 import numpy as np
 
 from nvp.errors import ConfigError
+from robot.description import RobotConfig
 from robot.kinematics import ArmKinematics
-from robot.profile import load_profile
+from robot.profile import DEFAULT_PROFILE, RobotProfile, load_profile
 from robot.ros.conversions import cloud_layout, cloud_msg_to_points, pose_position, pose_quaternion
 from robot.trajectory import Trajectory
-
-DEFAULT_JOINTS = load_profile().joints  # the default profile's (the PR2's) arm joints
-
-# Twice the acceleration limit the motion planner times its trajectories with
-# (planning.motion.arm_motion.MotionPlanConfig.acceleration_limit = 2.0 rad/s²).
-DEFAULT_ACCELERATION_LIMIT = 4.0
 
 
 @dataclass(frozen=True)
@@ -55,9 +50,10 @@ def _reject(reason: str) -> Verdict:
     return Verdict(False, reason)
 
 
-@lru_cache(maxsize=1)
-def _model_limits() -> tuple[tuple[float, ...], tuple[float, ...], tuple[float, ...]]:
-    lim = ArmKinematics().limits
+@lru_cache(maxsize=8)
+def _model_limits(profile: RobotProfile) -> tuple[tuple[float, ...], tuple[float, ...], tuple[float, ...]]:
+    """(lower, upper, velocity) of the profile's chain, from its kinematic model (the URDF's limits)."""
+    lim = ArmKinematics(RobotConfig(profile)).limits
     return tuple(lim.lower.tolist()), tuple(lim.upper.tolist()), tuple(lim.velocity.tolist())
 
 
@@ -66,11 +62,15 @@ class SafetyConfig:
     """Limits and tolerances of the safety layer.
 
     Attributes:
-        joint_names: The arm joints, in the order of the limit tuples (default: the PR2 arm).
-        lower, upper: (n,) position limits, rad (None: from :class:`robot.kinematics.ArmKinematics`).
-        velocity: (n,) velocity limits, rad/s (None: the URDF limits via ``ArmKinematics``).
-        acceleration: (n,) acceleration limits, rad/s² (None: 4.0 for every joint, twice what
-            the motion planner times trajectories with).
+        joint_names: The arm joints, in the order of the limit tuples (empty: the chain of
+            ``robot``, e.g. the PR2's right arm).
+        lower, upper: (n,) position limits, rad (None: from the kinematic model of ``robot``,
+            :class:`robot.kinematics.ArmKinematics`).
+        velocity: (n,) velocity limits, rad/s (None: the URDF limits via ``ArmKinematics``,
+            times the profile's velocity scale).
+        acceleration: (n,) acceleration limits, rad/s² (None: the profile's ``[limits]
+            acceleration``; 4.0 for every joint of the shipped profiles, twice what the motion
+            planner times trajectories with).
         position_tolerance: slack on the position limits, rad.
         limit_tolerance: relative slack on the velocity and acceleration limits.
         start_tolerance: largest per-joint distance of a trajectory's first point from the
@@ -83,9 +83,12 @@ class SafetyConfig:
         max_cloud_points: clouds with more points (width × height) are rejected as absurd.
         max_coordinate: clouds with a finite coordinate beyond this (m) are rejected.
         quaternion_tolerance: largest accepted | |q| − 1 | of a pose's quaternion.
+        robot: The robot profile (a shipped name, a profile file or a :class:`RobotProfile`)
+            whose chain and model give the defaults above; default the PR2's. Held as the
+            loaded :class:`RobotProfile` (:attr:`profile`).
     """
 
-    joint_names: tuple[str, ...] = DEFAULT_JOINTS
+    joint_names: tuple[str, ...] = ()
     lower: tuple[float, ...] | None = None
     upper: tuple[float, ...] | None = None
     velocity: tuple[float, ...] | None = None
@@ -99,22 +102,34 @@ class SafetyConfig:
     max_cloud_points: int = 2_000_000
     max_coordinate: float = 50.0
     quaternion_tolerance: float = 1e-3
+    robot: str | RobotProfile = DEFAULT_PROFILE
 
     def __post_init__(self) -> None:
+        profile = load_profile(self.robot)
+        object.__setattr__(self, "robot", profile)
+        if not self.joint_names:
+            object.__setattr__(self, "joint_names", profile.joints)
+        object.__setattr__(self, "joint_names", tuple(str(j) for j in self.joint_names))
         n = len(self.joint_names)
-        if n == 0 or len(set(self.joint_names)) != n:
+        if len(set(self.joint_names)) != n:
             raise ConfigError(f"safety needs distinct joint names, got {self.joint_names}")
         defaults = None
         for name in ("lower", "upper", "velocity"):
             if getattr(self, name) is None:
-                if self.joint_names != DEFAULT_JOINTS:
+                if self.joint_names != profile.joints:
                     raise ConfigError(
-                        f"give the {name} limits of the joints {self.joint_names} (defaults exist only for the PR2 arm)"
+                        f"give the {name} limits of the joints {self.joint_names} (defaults exist for the joints "
+                        f"of the robot profile {profile.name}: {list(profile.joints)})"
                     )
-                defaults = defaults or _model_limits()
+                defaults = defaults or _model_limits(profile)
                 object.__setattr__(self, name, defaults[("lower", "upper", "velocity").index(name)])
         if self.acceleration is None:
-            object.__setattr__(self, "acceleration", (DEFAULT_ACCELERATION_LIMIT,) * n)
+            if n != profile.dof:
+                raise ConfigError(
+                    f"give the acceleration limits of the joints {self.joint_names} (the robot profile "
+                    f"{profile.name} has {profile.dof})"
+                )
+            object.__setattr__(self, "acceleration", profile.acceleration)
         limits: dict[str, tuple[float, ...]] = {}
         for name in ("lower", "upper", "velocity", "acceleration"):
             v = tuple(float(x) for x in getattr(self, name))
@@ -140,6 +155,12 @@ class SafetyConfig:
                 raise ConfigError(f"safety {name} must be a finite number ≥ 0, got {v}")
         if self.max_cloud_points < 1:
             raise ConfigError(f"max_cloud_points must be ≥ 1, got {self.max_cloud_points}")
+
+    @property
+    def profile(self) -> RobotProfile:
+        """The robot profile the defaults came from."""
+        assert isinstance(self.robot, RobotProfile)  # __post_init__ loads it
+        return self.robot
 
     def limits_for(self, names: Sequence[str]) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """(lower, upper, velocity, acceleration), each (n,), in the order of ``names``."""

@@ -1,17 +1,18 @@
-"""The simulated PR2 behind the ROS 2 topics a real arm and wrist camera would use.
+"""The simulated arm behind the ROS 2 topics a real arm and wrist camera would use.
 
-The node holds a simulated PR2 (:class:`robot.sim_arm.SimulatedArm`) in a table-top scene and
+The node holds a simulated arm of a robot profile (:class:`robot.sim_arm.SimulatedArm`; the PR2
+by default) in a table-top scene and
 
 * publishes ``sensor_msgs/JointState`` on ``joint_states_topic`` (default ``/joint_states``)
   at ``publish_rate`` (50 Hz), stamped with the node's clock;
-* subscribes ``trajectory_msgs/JointTrajectory`` on ``trajectory_topic`` (default
-  ``/r_arm_controller/joint_trajectory``, where a ros2_control joint_trajectory_controller
-  listens). Each command is checked by :mod:`robot.ros.safety` (against the sim's own state);
-  an unsafe one is rejected and logged, never executed, and never crashes the node. An
-  accepted one replaces any motion in progress and is executed with its timing, kinematically:
-  the joints are set along the trajectory (linear between its points) at every publish tick,
-  starting on receipt (header stamp 0) or at the header stamp. An empty trajectory stops the
-  arm where it is (the ros2_control convention);
+* subscribes ``trajectory_msgs/JointTrajectory`` on ``trajectory_topic`` (default: the
+  profile's ``[ros] trajectory_topic``, else ``/r_arm_controller/joint_trajectory``, where a
+  ros2_control joint_trajectory_controller listens). Each command is checked by
+  :mod:`robot.ros.safety` (against the sim's own state); an unsafe one is rejected and logged,
+  never executed, and never crashes the node. An accepted one replaces any motion in progress
+  and is executed with its timing, kinematically: the joints are set along the trajectory
+  (linear between its points) at every publish tick, starting on receipt (header stamp 0) or at
+  the header stamp. An empty trajectory stops the arm where it is (the ros2_control convention);
 * after each completed motion, once at start-up and every ``idle_capture_period`` seconds while
   the arm is at rest (0 disables), renders the wrist camera's depth cloud from the scene and
   publishes it as ``sensor_msgs/PointCloud2`` (x, y, z float32) on ``cloud_topic`` (default
@@ -28,7 +29,7 @@ The arm itself — pybullet world, kinematic motion, depth renders — is
 node is its ROS wrapper (timing, messages, safety checks, counts). The composition root
 (``launch_scripts/ros_sim_arm.py``) builds the arm with the perception layer's depth camera and
 object database, so ``robot/`` imports no perception. All topic and frame names are ROS
-parameters, their defaults in :mod:`robot.ros.topics`.
+parameters, their defaults in :mod:`robot.ros.topics` and the robot profile (:func:`parameters`).
 """
 
 from __future__ import annotations
@@ -42,8 +43,8 @@ from typing import Any
 import numpy as np
 
 from nvp.errors import InputError
-from robot.description import CAMERA_FRAME
-from robot.profile import load_profile
+from robot.description import CAMERA_FRAME, RobotConfig
+from robot.profile import RobotProfile, load_profile
 from robot.ros import conversions as cv
 from robot.ros import require_ros, topics
 from robot.ros.safety import SafetyConfig, Verdict, check_trajectory
@@ -61,22 +62,28 @@ from sensor_msgs.msg import JointState, PointCloud2  # noqa: E402
 from std_msgs.msg import String  # noqa: E402
 from trajectory_msgs.msg import JointTrajectory  # noqa: E402
 
-DEFAULT_JOINTS = load_profile().joints  # the default profile's (the PR2's) arm joints
 
-PARAMETERS: dict[str, Any] = {
-    "joint_states_topic": topics.JOINT_STATES,
-    "trajectory_topic": topics.TRAJECTORY,
-    "cloud_topic": topics.CLOUD,
-    "pose_topic": topics.CAMERA_POSE,
-    "status_topic": topics.SIM_STATUS,
-    "world_frame": topics.WORLD_FRAME,
-    "camera_frame": CAMERA_FRAME,
-    "joint_names": list(DEFAULT_JOINTS),
-    "publish_rate": 50.0,
-    "idle_capture_period": 1.0,
-    "cloud_in_camera_frame": False,
-    "seed": 0,
-}
+def parameters(robot: RobotConfig | RobotProfile | str | None = None) -> dict[str, Any]:
+    """The node's parameters and their defaults for ``robot`` (default: the PR2): the joint
+    names are the profile's chain, the trajectory topic its controller's (:func:`topics.trajectory_topic`)."""
+    profile = robot.profile if isinstance(robot, RobotConfig) else load_profile(robot or "pr2")
+    return {
+        "joint_states_topic": topics.JOINT_STATES,
+        "trajectory_topic": topics.trajectory_topic(profile),
+        "cloud_topic": topics.CLOUD,
+        "pose_topic": topics.CAMERA_POSE,
+        "status_topic": topics.SIM_STATUS,
+        "world_frame": topics.WORLD_FRAME,
+        "camera_frame": CAMERA_FRAME,
+        "joint_names": list(profile.joints),
+        "publish_rate": 50.0,
+        "idle_capture_period": 1.0,
+        "cloud_in_camera_frame": False,
+        "seed": 0,
+    }
+
+
+PARAMETERS: dict[str, Any] = parameters()  # the PR2's
 
 COUNTS = ("received", "accepted", "executed", "rejected", "preempted", "stopped", "captures", "collisions")
 
@@ -90,9 +97,11 @@ class SimArmNode(Node):
         make_arm: Builds the simulated arm (scene, object meshes, depth camera, start
             configuration, robot set-up) given the depth-noise generator, which the node seeds
             from its ``seed`` parameter. The node owns the arm and closes it in
-            :meth:`destroy_node`.
-        safety: Limits the incoming trajectories are checked against.
+            :meth:`destroy_node`. Its robot must be ``robot``'s.
+        safety: Limits the incoming trajectories are checked against (default: ``robot``'s).
         status_callback: Called with the counts dict after every event (tests, status files).
+        robot: The simulated robot (profile, held joints, base): the parameters' defaults (joint
+            names, trajectory topic) and the default safety limits are its profile's. Default: the PR2.
         context, parameter_overrides, node_name: Passed to ``rclpy.node.Node``.
     """
 
@@ -102,23 +111,34 @@ class SimArmNode(Node):
         safety: SafetyConfig | None = None,
         status_callback: Callable[[dict[str, Any]], None] | None = None,
         *,
+        robot: RobotConfig | None = None,
         context: Context | None = None,
         parameter_overrides: Sequence[Parameter] | None = None,
         node_name: str = "sim_arm",
     ) -> None:
         super().__init__(node_name, context=context, parameter_overrides=list(parameter_overrides or []))
-        for name, default in PARAMETERS.items():
+        self.robot = robot or RobotConfig()
+        profile = self.robot.profile
+        defaults = parameters(profile)
+        for name, default in defaults.items():
             self.declare_parameter(name, default)
-        self.p = {name: self.get_parameter(name).value for name in PARAMETERS}
+        self.p = {name: self.get_parameter(name).value for name in defaults}
         self.joint_names = tuple(self.p["joint_names"])
-        if len(self.joint_names) != len(DEFAULT_JOINTS):
-            raise InputError(f"joint_names must name the 7 arm joints in order, got {self.joint_names}")
+        if len(self.joint_names) != profile.dof:
+            raise InputError(
+                f"joint_names must name the {profile.dof} arm joints of {profile.name} in order, got {self.joint_names}"
+            )
         rate = float(self.p["publish_rate"])
         if not rate > 0:
             raise InputError(f"publish_rate must be positive, got {rate}")
         self.arm = make_arm(np.random.default_rng(int(self.p["seed"])))
         self.scene = self.arm.scene
-        base = SafetyConfig() if safety is None else safety
+        if self.arm.robot.joint_names != profile.joints:
+            self.arm.close()
+            raise InputError(
+                f"the simulated arm is a {self.arm.robot.profile.name}, the node was set up for {profile.name}"
+            )
+        base = SafetyConfig(robot=profile) if safety is None else safety
         # The sim's checks run on the wire names, in the model's order.
         self.safety = dataclasses.replace(base, joint_names=self.joint_names)
         self._start_ns = 0
@@ -137,7 +157,7 @@ class SimArmNode(Node):
         self.timer = self.create_timer(1.0 / rate, self._tick)
         self._startup = self.create_timer(0.5, self._startup_capture)
         self.log.info(
-            f"simulated PR2 up: {len(self.scene.objects)} object(s) {[o.name for o in self.scene.objects]}; "
+            f"simulated {profile.name} up: {len(self.scene.objects)} object(s) {[o.name for o in self.scene.objects]}; "
             f"joint states on {self.p['joint_states_topic']} at {rate:g} Hz, commands on "
             f"{self.p['trajectory_topic']}, clouds on {self.p['cloud_topic']} (frame "
             f"{self._cloud_frame()}), poses on {self.p['pose_topic']}"
@@ -145,7 +165,7 @@ class SimArmNode(Node):
 
     @property
     def q(self) -> np.ndarray:
-        """(7,) the arm's current joint positions."""
+        """(n,) the arm's current joint positions."""
         return self.arm.configuration()
 
     # -- helpers ----------------------------------------------------------------------------

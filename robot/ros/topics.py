@@ -4,9 +4,18 @@ They are the defaults of the nodes' ``*_topic`` / ``*_frame`` parameters (the pl
 :class:`robot.ros.ros_arm.RosArmConfig`, the simulated arm node), and what the tests, the
 recorder and the benchmarks subscribe to. This module imports nothing of rclpy, so anything
 can read the names cheaply.
+
+The trajectory topic depends on the arm: a robot profile may name its controller's topic
+(``[ros] trajectory_topic``, e.g. a ros2_control ``joint_trajectory_controller``'s);
+:func:`trajectory_topic` gives it, or :data:`TRAJECTORY` (the PR2's right-arm controller).
 """
 
 from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:  # a type only: this module stays free of imports
+    from robot.profile import RobotProfile
 
 # The arm (a ros2_control joint_trajectory_controller's topics on a real robot).
 JOINT_STATES = "/joint_states"
@@ -27,3 +36,8 @@ SIM_STATUS = "/sim_arm/status"
 
 # The frame the camera poses (and, by default, the clouds) are given in.
 WORLD_FRAME = "world"
+
+
+def trajectory_topic(profile: RobotProfile) -> str:
+    """The trajectory topic of ``profile``: its ``[ros] trajectory_topic``, else :data:`TRAJECTORY`."""
+    return profile.trajectory_topic or TRAJECTORY
