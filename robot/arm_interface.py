@@ -40,7 +40,7 @@ class ArmInterface(Protocol):
     joint_names: tuple[str, ...]
 
     def configuration(self) -> np.ndarray:
-        """The current arm joint positions (7,), in ``joint_names`` order."""
+        """The current arm joint positions (n,), in ``joint_names`` order."""
         ...
 
     def execute(self, trajectory: Trajectory) -> bool:

@@ -21,8 +21,8 @@ class Trajectory:
 
     Attributes:
         times: (K,) seconds from the start, increasing, times[0] = 0.
-        positions: (K, 7) joint positions.
-        velocities: (K, 7) joint velocities.
+        positions: (K, n) joint positions.
+        velocities: (K, n) joint velocities.
     """
 
     times: np.ndarray
@@ -34,11 +34,11 @@ class Trajectory:
         return float(self.times[-1]) if len(self.times) else 0.0
 
     def sample(self, t: float) -> np.ndarray:
-        """Joint positions (7,) at time t (linear between stored samples, clamped to the ends)."""
+        """Joint positions (n,) at time t (linear between stored samples, clamped to the ends)."""
         return _interpolate(t, self.times, self.positions)
 
     def sample_velocity(self, t: float) -> np.ndarray:
-        """Joint velocities (7,) at time t (linear between stored samples, clamped to the ends)."""
+        """Joint velocities (n,) at time t (linear between stored samples, clamped to the ends)."""
         return _interpolate(t, self.times, self.velocities)
 
 

@@ -1,4 +1,4 @@
-"""Collision-free joint-space motion planning for the 7-DOF arm with OMPL.
+"""Collision-free joint-space motion planning for the arm (the profile's n joints) with OMPL.
 
 The planner (RRTConnect by default; any geometric OMPL planner by name) works in the arm's
 joint box, with states validated in the pybullet world (self, robot body, table, objects).
@@ -68,7 +68,7 @@ class MotionPlan:
 
     Attributes:
         success: a collision-free path was found.
-        path: (K, 7) waypoints from start to goal, interpolated (empty on failure).
+        path: (K, n) waypoints from start to goal, interpolated (empty on failure).
         trajectory: the timed trajectory (None on failure).
         joint_path_length: Σ‖Δq‖ along the path, rad.
         planning_time_s: wall time of the query.
@@ -86,7 +86,7 @@ class MotionPlan:
 
 
 def path_length(path: np.ndarray) -> float:
-    """Σ‖q_{k+1} − q_k‖ of a (K, 7) joint path."""
+    """Σ‖q_{k+1} − q_k‖ of a (K, n) joint path."""
     path = np.asarray(path)
     return float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum()) if len(path) > 1 else 0.0
 
@@ -120,8 +120,9 @@ class ArmMotionPlanner:
             raise ConfigError(f"unknown planner '{self.config.planner}'; choose one of {', '.join(PLANNERS)}")
         util.setLogLevel(util.LogLevel.LOG_NONE)
         util.RNG.setSeed(int(self.config.seed))
-        self.space = ob.RealVectorStateSpace(7)
-        bounds = ob.RealVectorBounds(7)
+        self.dof = n = kinematics.dof
+        self.space = ob.RealVectorStateSpace(n)
+        bounds = ob.RealVectorBounds(n)
         for i, (lo, hi) in enumerate(zip(kinematics.limits.lower, kinematics.limits.upper)):
             bounds.setLow(i, float(lo))
             bounds.setHigh(i, float(hi))
@@ -131,14 +132,14 @@ class ArmMotionPlanner:
 
     def _valid(self, state: Any) -> bool:  # an OMPL RealVectorStateSpace state (no stubs)
         self.checks += 1
-        q = np.array([state[i] for i in range(7)])
+        q = np.array([state[i] for i in range(self.dof)])
         return not self.world.in_collision(q)
 
     def _fail(self, t0: float, reason: str, planner: str) -> MotionPlan:
-        return MotionPlan(False, np.empty((0, 7)), None, 0.0, time.perf_counter() - t0, planner, reason)
+        return MotionPlan(False, np.empty((0, self.dof)), None, 0.0, time.perf_counter() - t0, planner, reason)
 
     def plan(self, q_start: np.ndarray, q_goal: np.ndarray) -> MotionPlan:
-        """Plans a collision-free motion from q_start (7,) to q_goal (7,)."""
+        """Plans a collision-free motion from q_start (n,) to q_goal (n,)."""
         from ompl import geometric as og  # see __init__: OMPL only when an arm motion is planned
 
         t0 = time.perf_counter()
@@ -146,11 +147,11 @@ class ArmMotionPlanner:
         name = cfg.planner
         q_start, q_goal = np.asarray(q_start, dtype=float), np.asarray(q_goal, dtype=float)
         if (
-            q_start.shape != (7,)
-            or q_goal.shape != (7,)
+            q_start.shape != (self.dof,)
+            or q_goal.shape != (self.dof,)
             or not (np.all(np.isfinite(q_start)) and np.all(np.isfinite(q_goal)))
         ):
-            return self._fail(t0, "invalid start or goal (need 7 finite joint values each)", name)
+            return self._fail(t0, f"invalid start or goal (need {self.dof} finite joint values each)", name)
         for label, q in (("start", q_start), ("goal", q_goal)):
             if not self.kin.limits.contains(q, tol=1e-6):
                 return self._fail(t0, f"{label} configuration is outside the joint limits", name)
@@ -170,7 +171,7 @@ class ArmMotionPlanner:
             extent = float(np.linalg.norm(self.kin.limits.upper - self.kin.limits.lower))
             si.setStateValidityCheckingResolution(self.world.config.segment_resolution / extent)
             start, goal = self.space.allocState(), self.space.allocState()
-            for i in range(7):
+            for i in range(self.dof):
                 start[i], goal[i] = float(q_start[i]), float(q_goal[i])
             ss.setStartAndGoalStates(start, goal)
             ss.setPlanner(getattr(og, name)(si))
@@ -180,7 +181,7 @@ class ArmMotionPlanner:
             if cfg.simplify_time_s > 0:
                 ss.simplifySolution(float(cfg.simplify_time_s))
             states = ss.getSolutionPath().getStates()
-            waypoints = np.array([[s[i] for i in range(7)] for s in states])
+            waypoints = np.array([[s[i] for i in range(self.dof)] for s in states])
             # Independent re-check at the world's resolution (OMPL's check is by Euclidean step).
             for a, b in zip(waypoints[:-1], waypoints[1:]):
                 if self.world.segment_in_collision(a, b):
@@ -192,7 +193,7 @@ class ArmMotionPlanner:
     def _finish(self, t0: float, waypoints: np.ndarray, planner: str) -> MotionPlan:
         cfg = self.config
         traj = time_parameterize(
-            waypoints, cfg.velocity_scale * self.kin.limits.velocity, np.full(7, cfg.acceleration_limit)
+            waypoints, cfg.velocity_scale * self.kin.limits.velocity, np.full(self.dof, cfg.acceleration_limit)
         )
         path = interpolate(waypoints, cfg.interpolation_step)
         return MotionPlan(True, path, traj, path_length(waypoints), time.perf_counter() - t0, planner)

@@ -83,7 +83,7 @@ class CameraMove:
     Attributes:
         success: the camera is (or, with ``execute=False``, can be) at the viewpoint.
         radius: the radius reached (NaN when unreachable).
-        q: (7,) the final configuration (the start one when unreachable).
+        q: (n,) the final configuration (the start one when unreachable).
         camera_pose: (4, 4) camera pose at q.
         plan: the executed motion plan (None when unreachable).
         ik: the IK result at the radius reached (or at the last radius tried).
@@ -135,7 +135,7 @@ class CameraMover:
         Args:
             center: (3,) object centroid c.
             direction: (3,) viewpoint direction d from c.
-            q_current: (7,) the arm's configuration now (the motion's start).
+            q_current: (n,) the arm's configuration now (the motion's start).
             rho: preferred radius (default: the configuration's ρ).
             execute: move the simulated arm along the plan when one is found.
             rng: random restarts of the IK.

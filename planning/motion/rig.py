@@ -76,7 +76,7 @@ class Rig(Protocol):
         ...
 
     def configuration(self) -> np.ndarray | None:
-        """(7,) the arm's joint positions now; None for a rig without an arm."""
+        """(n,) the arm's joint positions now; None for a rig without an arm."""
         ...
 
     def capture(self) -> Capture:
