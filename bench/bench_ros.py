@@ -73,12 +73,12 @@ def _echo_latency(ctx, n: int) -> Timing:
     from trajectory_msgs.msg import JointTrajectory
 
     from robot.profile import load_profile
-
-    ARM_JOINTS = load_profile().joints
     from robot.ros import conversions as cv
     from robot.ros import topics
     from robot.ros.ros_arm import BackgroundSpinner
     from robot.trajectory import Trajectory
+
+    ARM_JOINTS = load_profile().joints  # the simulated arm is the default profile's (the PR2)
 
     node = Node("bench_commander", context=ctx)
     state = {"q": None, "target": None, "t": None}
@@ -106,7 +106,7 @@ def _echo_latency(ctx, n: int) -> Timing:
         target[5] += 0.01 * (k % 2)
         state["target"] = target
         arrived.clear()
-        msg = cv.trajectory_to_msg(Trajectory(np.zeros(1), target[None], np.zeros((1, 7))), ARM_JOINTS)
+        msg = cv.trajectory_to_msg(Trajectory(np.zeros(1), target[None], np.zeros((1, len(target)))), ARM_JOINTS)
         t0 = time.perf_counter()
         pub.publish(msg)
         if not arrived.wait(5.0):
