@@ -3,20 +3,29 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import datetime as dt
 import json
+import math
 import sys
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from nvp.errors import InputError
+from launch_scripts.robot_args import add_robot_args, robot_from_args
+from nvp.defaults import WORKING_RADIUS
+from nvp.errors import ConfigError, InputError
 from nvp.io import atomic_write_json
 from nvp.paths import runs_dir
 from nvp.scene import DEFAULT_INTEREST_XY, Scene, Table
 from nvp.sphere import planning_directions
 
 if TYPE_CHECKING:
+    import numpy as np
+
+    from planning.motion.arm_stack import ArmStack
+    from planning.motion.base_placement import PlacementConfig
     from planning.motion.object_reach import ObjectView
+    from robot.description import RobotConfig
 
 DEFAULT_RADII = "0.3,0.4,0.5,0.6,0.8"
 
@@ -58,6 +67,13 @@ def object_views(args: argparse.Namespace) -> list[ObjectView]:
     return views
 
 
+def _ik_line(stack: Any) -> str:
+    return (
+        f"IK tolerances {1e3 * stack.ik.config.position_tolerance:.0f} mm / "
+        f"{stack.ik.config.orientation_tolerance_deg:.0f}°."
+    )
+
+
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p = sub.add_parser(
         "reachability",
@@ -86,8 +102,39 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         help="also sweep a grid of table positions (default 5,5) and plot a heat map",
     )
     p.add_argument("--radii", default=DEFAULT_RADII, help=f"viewsphere radii in metres (default {DEFAULT_RADII})")
-    p.add_argument("--torso", type=float, default=None, help="torso height in metres (default 0.30)")
-    p.add_argument("--base", metavar="X,Y,YAW", help="robot base pose in the world (m, m, rad); default 0,0,0")
+    add_robot_args(p)
+    p.add_argument(
+        "--torso",
+        type=float,
+        default=None,
+        help="the PR2's torso height in metres (its held torso_lift_joint; default the profile's 0.30)",
+    )
+    p.add_argument(
+        "--place",
+        action="store_true",
+        help="search base poses around the table (near side and sides, heading to the object) for the one "
+        "reaching the most viewpoints at --place-radius; writes placement.json, placement.md and "
+        "placement_heatmap.png, then reports the position from that base",
+    )
+    p.add_argument(
+        "--place-radius",
+        type=float,
+        default=WORKING_RADIUS,
+        help=f"viewsphere radius the base poses are scored at (m; default the working radius {WORKING_RADIUS})",
+    )
+    p.add_argument("--place-step", type=float, default=0.20, help="grid step of the base positions (m; default 0.20)")
+    p.add_argument(
+        "--place-extent",
+        type=float,
+        default=0.60,
+        help="how far the grid reaches beyond the table's near edge and sides (m; default 0.60)",
+    )
+    p.add_argument(
+        "--place-yaw",
+        default="0",
+        metavar="DEG[,DEG...]",
+        help="headings tried at each base position, degrees from facing the object (default 0)",
+    )
     p.add_argument("--no-collisions", action="store_true", help="kinematics only: skip the collision check")
     p.add_argument(
         "--objects",
@@ -104,26 +151,73 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.set_defaults(func=run)
 
 
+def robot_of(args: argparse.Namespace, table: Table) -> RobotConfig:
+    """The arm of ``--robot``/``--base``, with ``--torso`` as the PR2's held torso joint."""
+    config = robot_from_args(args, table)
+    if args.torso is not None:
+        if "torso_lift_joint" not in dict(config.profile.held):
+            raise InputError(
+                f"--torso sets the held joint torso_lift_joint (the PR2's); profile {config.profile.name} has none "
+                f"(held joints: {', '.join(k for k, _ in config.profile.held) or 'none'})"
+            )
+        try:
+            config = dataclasses.replace(config, held=(("torso_lift_joint", args.torso),))
+        except ConfigError as exc:
+            raise InputError(f"--torso {args.torso}: {exc}") from None
+    return config
+
+
+def profile_line(config: RobotConfig) -> str:
+    """The arm: its profile, chain length and held joints (no base)."""
+    held = ", ".join(f"{k} {v:.2f}" for k, v in config.held_values.items())
+    return f"Robot: {config.profile.name} ({config.dof}-DOF chain{', held ' + held if held else ''})"
+
+
+def robot_header(config: RobotConfig, placed: bool = False) -> str:
+    """The report's line naming the arm, its held joints and its base."""
+    x, y, yaw, z = config.base
+    return (
+        f"{profile_line(config)}, base at ({x:.2f}, {y:.2f}) m, z {z:.2f} m, yaw {yaw:.2f} rad "
+        f"({math.degrees(yaw):.0f}°)" + (", the best of the base-placement search" if placed else "")
+    )
+
+
+def placement_config(args: argparse.Namespace, radii: list[float]) -> PlacementConfig:
+    """The base-placement search of the ``--place-*`` options."""
+    # heavy at CLI start-up (the arm stack behind it): only when --place runs
+    from planning.motion.base_placement import PlacementConfig
+
+    yaws = tuple(_floats(args.place_yaw, tuple(range(1, 37)), "--place-yaw"))
+    for flag, v in (("--place-radius", args.place_radius), ("--place-step", args.place_step)):
+        if not math.isfinite(v) or v <= 0:
+            raise InputError(f"{flag} must be a positive number of metres, got {v}")
+    if not math.isfinite(args.place_extent) or args.place_extent <= 0:
+        raise InputError(f"--place-extent must be a positive number of metres, got {args.place_extent}")
+    if not all(math.isfinite(v) for v in yaws):
+        raise InputError(f"--place-yaw must be finite degrees, got '{args.place_yaw}'")
+    if args.place_step < 0.02:
+        raise InputError(f"--place-step {args.place_step} m is finer than 0.02 m: the grid would be too large")
+    # The report's radii below ρ warm-start the IK as the per-radius report does (same figures at ρ).
+    warm = tuple(r for r in radii if r < args.place_radius)
+    return PlacementConfig(
+        args.place_step, args.place_extent, args.place_radius, warm, yaws, not args.no_collisions, args.seed
+    )
+
+
 def run(args: argparse.Namespace) -> int:
     # heavy at CLI start-up (Pinocchio, MuJoCo, OMPL, pybullet, matplotlib): only when the command runs
     import numpy as np
-    from tqdm import tqdm
 
     from planning.motion.arm_stack import build_arm_stack
-    from planning.motion.object_reach import object_reachability
-    from planning.motion.reachability import reachability_at, summarize, table_grid, validate_position
-    from planning.motion.reachability_report import object_summary, plot_heatmap, write_position_report
-    from robot.description import RobotConfig
+    from planning.motion.reachability import table_grid
 
+    if args.place and args.base is not None:
+        raise InputError("--place searches for the base pose: give --place or --base, not both")
     radii = _floats(args.radii, tuple(range(1, 50)), "--radii")
-    views = [] if args.no_object_table else object_views(args)
-    robot_kw: dict[str, Any] = {}
-    if args.torso is not None:
-        robot_kw["held"] = (("torso_lift_joint", args.torso),)
-    if args.base:
-        x, y, yaw = _floats(args.base, (3,), "--base")
-        robot_kw.update(base_xy=(x, y), base_yaw=yaw)
     table = Table()
+    robot = robot_of(args, table)
+    place = placement_config(args, radii) if args.place else None
+    views = [] if args.no_object_table else object_views(args)
     if args.position:
         pos = _floats(args.position, (2, 3), "--position")
         center = np.array(pos if len(pos) == 3 else pos + [table.height + args.height])
@@ -132,24 +226,65 @@ def run(args: argparse.Namespace) -> int:
     if not np.isfinite(args.height) or args.height <= 0:
         raise InputError(f"--height must be a positive number of metres, got {args.height}")
 
-    stack = build_arm_stack(Scene(table), robot=RobotConfig(**robot_kw))
-    center = validate_position(stack, table, center, radii)
-    directions = planning_directions()
-    out = args.out or runs_dir() / f"reachability-{dt.datetime.now().strftime('%Y%m%d-%H%M%S')}"
-    header = (
-        f"Robot: torso {stack.kinematics.config.held_values['torso_lift_joint']:.2f} m, base at "
-        f"{stack.kinematics.config.base_xy} yaw {stack.kinematics.config.base_yaw:.2f} rad; "
-        f"collision checks {'off' if args.no_collisions else 'on'}; IK tolerances "
-        f"{1e3 * stack.ik.config.position_tolerance:.0f} mm / {stack.ik.config.orientation_tolerance_deg:.0f}°."
-    )
-    rng = np.random.default_rng(args.seed)
-    positions = [center]
     grid = None
     if args.grid:
         nx, ny = (int(v) for v in _floats(args.grid, (2,), "--grid"))
         if nx < 1 or ny < 1:
             raise InputError(f"--grid needs positive counts, got {args.grid}")
         grid = table_grid(table, nx, ny)
+    directions = planning_directions()
+    out = args.out or runs_dir() / f"reachability-{dt.datetime.now().strftime('%Y%m%d-%H%M%S')}"
+    stack = build_arm_stack(Scene(table), robot=robot)
+    try:
+        return _sweep(args, stack, table, center, radii, directions, views, grid, place, out)
+    finally:
+        stack.close()
+
+
+def _sweep(
+    args: argparse.Namespace,
+    stack: ArmStack,
+    table: Table,
+    center: np.ndarray,
+    radii: list[float],
+    directions: np.ndarray,
+    views: list[ObjectView],
+    grid: np.ndarray | None,
+    place: PlacementConfig | None,
+    out: Path,
+) -> int:
+    # heavy at CLI start-up (Pinocchio, MuJoCo, pybullet, matplotlib): only when the command runs
+    import numpy as np
+    from tqdm import tqdm
+
+    from planning.motion.base_placement import candidate_poses, placement_summary, search_base
+    from planning.motion.object_reach import object_reachability
+    from planning.motion.reachability import reachability_at, summarize, validate_position
+    from planning.motion.reachability_report import (
+        object_summary,
+        plot_heatmap,
+        write_placement_report,
+        write_position_report,
+    )
+
+    placement = None
+    if place is not None:
+        center = validate_position(stack, table, center, radii, check_reach=False)
+        poses = candidate_poses(table, center, place, stack)
+        n_ik = (len(poses) + 1) * len(directions) * (1 + len(place.warm_radii))
+        with tqdm(total=n_ik, desc="base placement", unit="IK", file=sys.stderr, disable=None) as bar:
+            placement = search_base(stack, table, center, directions, place, bar.update, poses)
+        line = f"{profile_line(stack.kinematics.config)}, base z {stack.kinematics.config.base[3]:.2f} m"
+        write_placement_report(out, placement, table, f"{line}; {_ik_line(stack)}")
+    center = validate_position(stack, table, center, radii)
+    header = (
+        robot_header(stack.kinematics.config, placement is not None)
+        + f"; collision checks {'off' if args.no_collisions else 'on'}; "
+        + _ik_line(stack)
+    )
+    rng = np.random.default_rng(args.seed)
+    positions = [center]
+    if grid is not None:
         positions += [np.array([x, y, center[2]]) for x, y in grid]
     total = (len(positions) * len(radii) + len(views)) * len(directions)
     bar = tqdm(total=total, desc="reachability", unit="IK", file=sys.stderr, disable=None)
@@ -170,6 +305,10 @@ def run(args: argparse.Namespace) -> int:
         if views:
             summary["database"] = database
             summary["objects"] = [object_summary(o) for o in objects]
+        if placement is not None:
+            summary["placement"] = {k: v for k, v in placement_summary(placement).items() if k != "grid"}
+        summary["robot"] = stack.kinematics.config.profile.name
+        summary["base"] = list(stack.kinematics.config.base)
         write_position_report(out, rows, summary, center, header, objects, database)
         if grid is not None:
             cells = []
@@ -191,14 +330,15 @@ def run(args: argparse.Namespace) -> int:
                 table,
                 out / "heatmap.png",
                 "% of viewpoints reachable at some radius",
+                stack.kinematics.config.base[:2],
             )
     finally:
         bar.close()
-        stack.close()
     if args.json:
         print(json.dumps(summary, indent=2))
     else:
         around = f"({center[0]:.2f}, {center[1]:.2f}, {center[2]:.2f}) m"
+        print(header.split(";")[0])
         print(f"reachability of {len(directions)} viewpoints around {around}:")
         for k, v in summary["reach_percent_by_radius"].items():
             m = summary["mean_manipulability_by_radius"][k]
@@ -213,5 +353,12 @@ def run(args: argparse.Namespace) -> int:
                 print(f"  {o.name:<16} {o.size_m:6.3f} m across, viewed from {o.viewing_radius:.2f} m: {o.verdict}")
         if grid is not None:
             print(f"  table grid: {len(grid)} positions, heat map in {out / 'heatmap.png'}")
+        if placement is not None:
+            b, d = placement.best, placement.default
+            print(
+                f"base placement ({len(placement.candidates)} poses at rho = {placement.config.radius:g} m): best "
+                f"({b.x:.2f}, {b.y:.2f}) yaw {math.degrees(b.yaw):.0f} deg reaches {b.reach_percent:.1f} % "
+                f"(default base: {d.reach_percent:.1f} %); {out}/placement.md, placement_heatmap.png"
+            )
         print(f"report: {out}/summary.md, reachability.json, viewsphere.png")
     return 0

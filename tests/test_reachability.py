@@ -138,3 +138,83 @@ def test_cli_object_table_for_a_folder(large_objects, tmp_path, capsys):
     assert main(["reachability", "--objects", str(large_objects)]) == 2  # in metres the broom is 140 m: refused
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "--objects" in err[0]
+
+
+@pytest.mark.parametrize("robot", ["pr2", "panda", "ur5"])
+def test_cli_report_per_shipped_arm_names_the_profile(robot, tmp_path, capsys):
+    from launch_scripts.cli import main
+
+    out = tmp_path / robot
+    argv = ["reachability", "--robot", robot, "--radii", "0.5", "--no-object-table", "--out", str(out), "--json"]
+    assert main(argv) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["robot"] == robot
+    assert 0 < summary["reach_percent_by_radius"]["0.5"] < 100
+    text = (out / "summary.md").read_text()
+    assert f"Robot: {robot} (" in text and "torso" not in text.replace("torso_lift_joint", "")
+    if robot == "pr2":
+        assert "held torso_lift_joint 0.30" in text
+
+
+def test_cli_base_moves_the_arm(tmp_path, capsys):
+    from launch_scripts.cli import main
+
+    argv = ["reachability", "--robot", "panda", "--base", "0.2,-0.5,0.4", "--radii", "0.5", "--no-object-table"]
+    assert main([*argv, "--out", str(tmp_path / "b"), "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["base"] == pytest.approx([0.2, -0.5, 0.4, 0.65])
+    assert main(["reachability", "--base", "0.7,-0.3,0"]) == 2  # the PR2 inside the table
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "table" in err[0]
+
+
+def test_cli_torso_is_the_pr2s(tmp_path, capsys):
+    from launch_scripts.cli import main
+
+    argv = ["reachability", "--torso", "0.2", "--radii", "0.5", "--no-object-table", "--out", str(tmp_path / "t")]
+    assert main(argv) == 0
+    assert "held torso_lift_joint 0.20" in (tmp_path / "t" / "summary.md").read_text()
+    capsys.readouterr()
+    assert main(["reachability", "--robot", "ur5", "--torso", "0.2"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--torso" in err[0] and "ur5" in err[0]
+    assert main(["reachability", "--torso", "0.9"]) == 2  # out of the PR2's range
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--torso" in err[0] and "range" in err[0]
+
+
+XARM_PROFILE = """
+name = "xarm7"
+description = "UFactory xArm 7 from example-robot-data, not a shipped profile"
+
+[urdf]
+source = "example-robot-data:xarm_description/urdf/xarm7.urdf"
+
+[chain]
+joints = ["joint1", "joint2", "joint3", "joint4", "joint5", "joint6", "joint7"]
+
+[camera]
+parent = "link7"
+xyz = [-0.07, 0.0, 0.03]
+rpy = [0.0, -1.5707963267948966, 0.0]
+
+[base]
+xy = [0.25, -0.30]
+z = 0.65
+
+[ready]
+q = [0.0, 0.0, 0.0, 1.0, 0.0, 1.0, 0.0]
+"""
+
+
+def test_cli_report_for_a_users_profile_file(tmp_path, capsys):
+    """An arm of example-robot-data that does not ship as a profile, written in a temporary directory."""
+    from launch_scripts.cli import main
+
+    profile = tmp_path / "xarm7.toml"
+    profile.write_text(XARM_PROFILE)
+    out = tmp_path / "x"
+    argv = ["reachability", "--robot", str(profile), "--radii", "0.5", "--no-object-table", "--out", str(out)]
+    assert main([*argv, "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["robot"] == "xarm7" and summary["reach_percent_by_radius"]["0.5"] > 0
+    assert "Robot: xarm7 (7-DOF chain)" in (out / "summary.md").read_text()

@@ -45,8 +45,11 @@ class ViewpointReach:
         return self.ik_success and self.collision_free
 
 
-def validate_position(stack: ArmStack, table: Table, center: np.ndarray, radii: Sequence[float]) -> np.ndarray:
-    """Checks an object position and radii; raises InputError with what is wrong."""
+def validate_position(
+    stack: ArmStack, table: Table, center: np.ndarray, radii: Sequence[float], check_reach: bool = True
+) -> np.ndarray:
+    """Checks an object position and radii (and, with ``check_reach``, that the arm at its base
+    can reach some radius of them); raises InputError with what is wrong."""
     c = np.asarray(center, dtype=float)
     if c.shape != (3,) or not np.all(np.isfinite(c)):
         raise InputError(f"object position must be three finite numbers, got {np.asarray(center).tolist()}")
@@ -62,6 +65,8 @@ def validate_position(stack: ArmStack, table: Table, center: np.ndarray, radii: 
         )
     if c[2] < table.height:
         raise InputError(f"object centroid z = {c[2]:.2f} m is below the table top ({table.height:.2f} m)")
+    if not check_reach:
+        return c
     shoulder, reach = stack.kinematics.reach_bound()
     dist = float(np.linalg.norm(c - shoulder))
     if dist > reach + max(radii):

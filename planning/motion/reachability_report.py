@@ -9,6 +9,7 @@ import numpy as np
 
 from nvp.io import atomic_write_json, atomic_write_text, to_jsonable
 from nvp.scene import Table
+from planning.motion.base_placement import BaseCandidate, Placement, placement_summary
 from planning.motion.object_reach import ObjectReach
 from planning.motion.reachability import ViewpointReach
 
@@ -98,8 +99,15 @@ def plot_viewsphere(rows: Sequence[ViewpointReach], radii: Sequence[float], path
     plt.close(fig)
 
 
-def plot_heatmap(grid_xy: np.ndarray, values: np.ndarray, table: Table, path: Path, label: str) -> None:
-    """Table-top heat map of a per-position value (percent)."""
+def plot_heatmap(
+    grid_xy: np.ndarray,
+    values: np.ndarray,
+    table: Table,
+    path: Path,
+    label: str,
+    base_xy: tuple[float, float] = (0.0, 0.0),
+) -> None:
+    """Table-top heat map of a per-position value (percent); the robot base at ``base_xy``."""
     import matplotlib  # heavy: only when a figure is made
 
     matplotlib.use("Agg")
@@ -124,9 +132,10 @@ def plot_heatmap(grid_xy: np.ndarray, values: np.ndarray, table: Table, path: Pa
         aspect="equal",
     )
     ax.plot([lo[0], hi[0], hi[0], lo[0], lo[0]], [lo[1], lo[1], hi[1], hi[1], lo[1]], "k-", lw=1)
-    ax.plot([0], [0], "r^", ms=10)
-    ax.annotate("robot base", (0, 0), textcoords="offset points", xytext=(5, 5), fontsize=8)
-    ax.set_xlim(min(-0.1, lo[0] - 0.05), hi[0] + 0.05)
+    ax.plot([base_xy[0]], [base_xy[1]], "r^", ms=10)
+    ax.annotate("robot base", base_xy, textcoords="offset points", xytext=(5, 5), fontsize=8)
+    ax.set_xlim(min(base_xy[0] - 0.1, lo[0] - 0.05), hi[0] + 0.05)
+    ax.set_ylim(min(base_xy[1] - 0.1, lo[1] - 0.05), max(base_xy[1] + 0.1, hi[1] + 0.05))
     ax.set_xlabel("world x (m)")
     ax.set_ylabel("world y (m)")
     fig.colorbar(im, ax=ax, label=label)
@@ -176,3 +185,118 @@ def write_position_report(
         out / "viewsphere.png",
         f"object at ({center[0]:.2f}, {center[1]:.2f}, {center[2]:.2f}) m",
     )
+
+
+def plot_base_heatmap(placement: Placement, table: Table, path: Path, title: str = "") -> None:
+    """Heat map over base positions: % of the viewpoints reached at the radius from each.
+
+    Cells are the grid's base positions (the best heading of each when several were tried);
+    grey crosses: the base touches the table; grey dots: out of reach. The object, the best
+    base (star, with its heading) and the default base (triangle) are marked.
+    """
+    import matplotlib  # heavy: only when a figure is made
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt  # after choosing the Agg backend
+
+    cands = placement.candidates
+    xs = np.unique(np.round([c.x for c in cands], 9))
+    ys = np.unique(np.round([c.y for c in cands], 9))
+    V = np.full((len(ys), len(xs)), np.nan)
+    for c in cands:
+        if c.status != "swept":
+            continue
+        i, j = np.searchsorted(ys, round(c.y, 9)), np.searchsorted(xs, round(c.x, 9))
+        V[i, j] = max(c.reach_percent, 0.0 if np.isnan(V[i, j]) else V[i, j])
+    fig, ax = plt.subplots(figsize=(6, 6.5))
+    dx = (xs[1] - xs[0]) / 2 if len(xs) > 1 else placement.config.step / 2
+    dy = (ys[1] - ys[0]) / 2 if len(ys) > 1 else placement.config.step / 2
+    im = ax.imshow(
+        V,
+        origin="lower",
+        extent=(xs[0] - dx, xs[-1] + dx, ys[0] - dy, ys[-1] + dy),
+        vmin=0,
+        vmax=100,
+        cmap="viridis",
+        aspect="equal",
+    )
+    for status, marker in (("base touches the table", "x"), ("out of reach", ".")):
+        pts = [(c.x, c.y) for c in cands if c.status == status]
+        if pts:
+            ax.plot(*np.array(pts).T, marker, color="0.6", ls="none", ms=6, label=status)
+    lo = np.asarray(table.center_xy) - np.asarray(table.size_xy) / 2
+    hi = np.asarray(table.center_xy) + np.asarray(table.size_xy) / 2
+    ax.plot([lo[0], hi[0], hi[0], lo[0], lo[0]], [lo[1], lo[1], hi[1], hi[1], lo[1]], "k-", lw=1)
+    cx, cy, _ = placement.center
+    ax.plot([cx], [cy], "o", color="tab:red", ms=7, label="object")
+    best, default = placement.best, placement.default
+    ax.plot(
+        [default.x], [default.y], "^", color="tab:orange", ms=10, label=f"default base {default.reach_percent:.0f} %"
+    )
+    ax.plot([best.x], [best.y], "*", color="tab:red", ms=14, label=f"best base {best.reach_percent:.0f} %")
+    ax.arrow(best.x, best.y, 0.12 * np.cos(best.yaw), 0.12 * np.sin(best.yaw), color="tab:red", width=0.004)
+    ax.set_xlabel("world x (m)")
+    ax.set_ylabel("world y (m)")
+    ax.legend(fontsize=7, loc="upper right")
+    fig.colorbar(
+        im, ax=ax, label=f"% of the {placement.n_viewpoints} viewpoints reached at ρ = {placement.config.radius:g} m"
+    )
+    ax.set_title(title or "base placement", fontsize=9)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def placement_markdown(placement: Placement, header: str = "", top: int = 10) -> str:
+    """The Markdown report of a base-placement search: the best and default bases, the top candidates."""
+    s = placement_summary(placement)
+    best, default = placement.best, placement.default
+
+    def pose(c: BaseCandidate) -> str:
+        return f"({c.x:.2f}, {c.y:.2f}) m, yaw {np.degrees(c.yaw):.0f}°"
+
+    lines = [
+        "# Base placement",
+        "",
+        header,
+        "",
+        f"Object centroid ({s['center'][0]:.3f}, {s['center'][1]:.3f}, {s['center'][2]:.3f}) m; "
+        f"{s['viewpoints']} planning viewpoints at ρ = {s['radius_m']:g} m"
+        + (
+            f" (the IK warm-started through {', '.join(f'{r:g}' for r in s['warm_radii_m'])} m first)"
+            if s["warm_radii_m"]
+            else ""
+        )
+        + f". Grid: {s['step_m']:g} m steps, "
+        f"{s['extent_m']:g} m around the table's near side and sides, heading to the object "
+        f"(offsets {', '.join(f'{v:g}°' for v in s['yaw_offsets_deg'])}): {s['candidates']} base poses, "
+        f"{s['swept']} swept, {s['base_touches_table']} with the base touching the table, "
+        f"{s['out_of_reach']} out of reach.",
+        "",
+        f"**Best base: {pose(best)}: {best.reach_percent:.1f} % of the viewpoints reached**"
+        + (" (the default base)" if best.default else "")
+        + ".",
+        "",
+        f"Default base {pose(default)}: "
+        + (f"{default.reach_percent:.1f} %." if default.status == "swept" else f"{default.status}."),
+        "",
+        "| rank | base x (m) | base y (m) | yaw (°) | reached (%) | IK success (%) | mean manipulability |",
+        "| --- | --- | --- | --- | --- | --- | --- |",
+    ]
+    ranked = sorted((c for c in placement.candidates if c.status == "swept"), key=lambda c: c.score(), reverse=True)
+    for k, c in enumerate(ranked[:top], 1):
+        m = "-" if c.mean_manipulability is None else f"{c.mean_manipulability:.4f}"
+        lines.append(
+            f"| {k} | {c.x:.2f} | {c.y:.2f} | {np.degrees(c.yaw):.0f} | {c.reach_percent:.1f} "
+            f"| {c.ik_success_percent:.1f} | {m} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def write_placement_report(out: Path, placement: Placement, table: Table, header: str = "") -> None:
+    """placement.json, placement.md and placement_heatmap.png of a base-placement search."""
+    out.mkdir(parents=True, exist_ok=True)
+    atomic_write_json(out / "placement.json", placement_summary(placement))
+    atomic_write_text(out / "placement.md", placement_markdown(placement, header))
+    plot_base_heatmap(placement, table, out / "placement_heatmap.png", header.split(";")[0])
