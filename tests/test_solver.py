@@ -220,3 +220,24 @@ def test_beliefs_below_float32_range_do_not_overflow_the_upper_bound(tmp_path):
     tiny = (points > 0) & (points < 1.0 / np.finfo(np.float32).max)
     assert tiny.any()  # the case the warning came from did arise
     assert np.isfinite(res.lower_bound) and res.lower_bound <= res.upper_bound
+
+
+@pytest.mark.parametrize("start", [0, 2])
+def test_first_measurement_roots_bracket_the_exact_value_after_a_free_measurement(start):
+    """With ``first_measurement`` the root is where an episode starts: it measures at its start
+    viewpoint (cost g₀) and only then asks the policy, so the value is
+    −g₀ + γ Σ_z P(z | p₀, v) V*(v, T(p₀, v, z)), which the bounds must bracket."""
+    problem = two_hypothesis_problem(start=start, prior=(0.3, 0.7))
+    grid, v, _, _ = grid_value(problem)
+    h, p0 = problem.h[start], 0.3
+    pz = p0 * h[0] + (1 - p0) * h[1]
+    post = p0 * h[0] / pz
+    exact = -problem.g0 + problem.discount * float(pz @ np.interp(post, grid, v[start]))
+    momdp = problem.to_momdp(first_measurement=True)
+    assert momdp.n_x == 4 and momdp.x_names[3] == f"start@v{start}" and momdp.initial_x[3] == 1.0
+    res = solve(momdp, SolverConfig(target_gap=1e-3, time_limit_s=5))
+    assert res.lower_bound - 1e-6 <= exact <= res.upper_bound + 1e-6
+    assert res.upper_bound - res.lower_bound <= 0.01 * abs(exact)
+    # the plain root (v, p₀) has its own value: the policy may decide there without measuring
+    plain = solve(problem.to_momdp(), SolverConfig(target_gap=1e-3, time_limit_s=5))
+    assert plain.lower_bound - 1e-6 <= float(np.interp(p0, grid, v[start])) <= plain.upper_bound + 1e-6

@@ -51,6 +51,9 @@ class DetectionConfig:
         discount: the POMDP's discount (authors: 0.99).
         n_viewpoints: planning viewpoints in the upper hemisphere (paper: 42).
         solver_time_s, solver_target_gap: the NVP solve's limits.
+        solve_from_first_measurement: solve the POMDP from where episodes start — after the
+            measurement they take at their start viewpoint (its roots at the post-measurement
+            beliefs, its bounds on the episode's whole cost); False: from (x, p₀).
     """
 
     perception: PerceptionConfig = field(default_factory=PerceptionConfig)
@@ -62,6 +65,7 @@ class DetectionConfig:
     n_viewpoints: int = 42
     solver_time_s: float = 60.0
     solver_target_gap: float = 0.05
+    solve_from_first_measurement: bool = False
 
 
 @dataclass
@@ -109,7 +113,7 @@ class DetectionStack:
                     file=sys.stderr,
                     flush=True,
                 )
-            self.alpha = solve_cached(self.problem, cfg)
+            self.alpha = solve_cached(self.problem, cfg, first_measurement=self.config.solve_from_first_measurement)
             self.solve_info = dict(self.alpha.meta or {})
         return self.alpha
 

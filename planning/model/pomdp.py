@@ -342,18 +342,37 @@ class ActiveDetectionPomdp:
             self.g0,
         )
 
-    def to_momdp(self) -> Momdp:
-        """The mixed-observability POMDP: X observed viewpoints, M hidden hypotheses, X + M actions."""
+    def to_momdp(self, first_measurement: bool = False) -> Momdp:
+        """The mixed-observability POMDP: X observed viewpoints, M hidden hypotheses, X + M actions.
+
+        Args:
+            first_measurement: Start where the episodes start. An episode measures at its start
+                viewpoint v before it consults the policy, so the policy is first asked at
+                (v, T(p₀, v, z₁)), not at (v, p₀). With this flag each start viewpoint v (the
+                support of ``start``) gets a start state ``start@v`` (indices X, X + 1, …) whose
+                one action is that free first measurement — "move" to v at the measurement cost
+                g₀ — and the roots are the start states: the solver's trials begin at the
+                post-measurement beliefs weighted by P(z₁), and its bounds are on the quantity an
+                episode measures (its first measurement included). The start states share the
+                viewpoints' continuation keys, so no alpha vectors are added.
+        """
         nx, m, _ = self.h.shape
         na = nx + m
-        reward = np.zeros((nx, na, m))
-        reward[:, :nx, :] = -np.where(np.isfinite(self.move_cost), self.move_cost, 0.0)[:, :, None]
-        reward[:, nx:, :] = -self.decision_cost[None, :, :]
-        available = np.ones((nx, na), dtype=bool)
-        available[:, :nx] = self.mask[None, :]
-        next_x = np.empty((nx, na), dtype=np.int64)
-        next_x[:, :nx] = np.arange(nx)[None, :]
-        next_x[:, nx:] = TERMINAL
+        starts = np.flatnonzero(self.start > 0) if first_measurement else np.zeros(0, dtype=np.int64)
+        ns = nx + len(starts)
+        reward = np.zeros((ns, na, m))
+        reward[:nx, :nx, :] = -np.where(np.isfinite(self.move_cost), self.move_cost, 0.0)[:, :, None]
+        reward[:nx, nx:, :] = -self.decision_cost[None, :, :]
+        available = np.zeros((ns, na), dtype=bool)
+        available[:nx] = True
+        available[:nx, :nx] = self.mask[None, :]
+        next_x = np.full((ns, na), TERMINAL, dtype=np.int64)
+        next_x[:nx, :nx] = np.arange(nx)[None, :]
+        for k, v in enumerate(starts):
+            available[nx + k, v] = True
+            next_x[nx + k, v] = v
+            reward[nx + k, v, :] = -self.g0
+        initial_x = np.concatenate([np.zeros(nx), self.start[starts]]) if first_measurement else self.start
         observation = np.empty((na, m, self.n_observations))
         observation[:nx] = self.h
         observation[nx:] = 1.0 / self.n_observations
@@ -364,9 +383,9 @@ class ActiveDetectionPomdp:
             observation,
             None,
             self.discount,
-            self.start,
+            initial_x,
             self.prior,
-            x_names=tuple(f"v{i}" for i in range(nx)),
+            x_names=tuple(f"v{i}" for i in range(nx)) + tuple(f"start@v{v}" for v in starts),
             y_names=self.labels,
             a_names=tuple(f"move_v{i}" for i in range(nx)) + tuple(f"decide_{l}" for l in self.labels),
             z_names=tuple(f"z{i}" for i in range(self.n_observations)),

@@ -32,7 +32,10 @@ def problem_digest(problem: ActiveDetectionPomdp) -> str:
 
 
 def solve_cached(
-    problem: ActiveDetectionPomdp, config: SolverConfig = SolverConfig(), refresh: bool = False
+    problem: ActiveDetectionPomdp,
+    config: SolverConfig = SolverConfig(),
+    refresh: bool = False,
+    first_measurement: bool = False,
 ) -> AlphaPolicy:
     """The problem's NVP policy: from the cache when present, else solved and cached.
 
@@ -40,18 +43,20 @@ def solve_cached(
         problem: The active-detection problem.
         config: Solver settings (part of the key).
         refresh: Solve again even if a cached policy exists.
+        first_measurement: Solve from where the episodes start, after their first measurement
+            (:meth:`planning.model.pomdp.ActiveDetectionPomdp.to_momdp`); part of the key.
 
     Returns:
         The policy; ``policy.meta`` holds the bounds (reward convention), time and source.
     """
-    key = config_hash(problem_digest(problem), config)
+    key = config_hash(problem_digest(problem), config, *(("first_measurement",) if first_measurement else ()))
     path = cache_dir("policies") / f"policy-{key}.npz"
     if path.exists() and not refresh:
         try:
             return AlphaPolicy.load(path)
         except ModelFileError as exc:
             warnings.warn(f"cached policy {path} is unusable ({exc}); solving again", stacklevel=2)
-    res = solve(problem.to_momdp(), config)
+    res = solve(problem.to_momdp(first_measurement), config)
     meta = {
         "lower_bound": res.lower_bound,
         "upper_bound": res.upper_bound,
@@ -59,6 +64,7 @@ def solve_cached(
         "reason": res.reason,
         "source": problem.source,
         "key": key,
+        "first_measurement": first_measurement,
     }
     policy = AlphaPolicy(
         res.policy.vectors,
