@@ -66,12 +66,13 @@ def solve_cached(
         "key": key,
         "first_measurement": first_measurement,
     }
+    nx = problem.n_viewpoints  # the start states of ``first_measurement`` are never consulted: dropped
     policy = AlphaPolicy(
         res.policy.vectors,
         res.policy.keys,
-        res.policy.reward,
-        res.policy.available,
-        res.policy.key_of,
+        res.policy.reward[:nx],
+        res.policy.available[:nx],
+        res.policy.key_of[:nx],
         res.policy.discount,
         res.policy.a_names,
         res.policy.y_names,
