@@ -5,7 +5,9 @@ A watering can is the object of interest with 25 hypotheses (6 yaws × 4 rolls, 
 orientations, each a scene with the can alone on the table (resting on whatever side the
 roll puts down). NVP chooses the views; after a decision of the right class the accumulated
 surfaces are ICP-aligned with the model from the decided hypothesis, and the error is the
-paper's d(q₁, q₂) = arccos(2⟨q₁, q₂⟩² − 1) against the truth.
+paper's d(q₁, q₂) = arccos(2⟨q₁, q₂⟩² − 1) against the truth. A free camera placed exactly at
+viewpoints by default (the paper's); ``robot=True`` moves a simulated arm (``robot_profile``,
+``base``).
 """
 
 from __future__ import annotations
@@ -27,6 +29,7 @@ from planning.episode.scenes import check_fits
 from planning.episode.single_object import run_single_object
 from planning.studies.report import mean_ci
 from planning.studies.simulation import make_single_rig
+from robot.description import robot_config
 
 
 @dataclass(frozen=True)
@@ -44,6 +47,9 @@ class OrientationConfig:
     objects: str | None = None
     method: str = "nvp"
     units: str = "m"  # the file units of ``objects`` (m, cm or mm)
+    robot: bool = False  # move a simulated arm instead of placing the camera exactly
+    robot_profile: str = "pr2"  # a shipped profile's name or a profile file (with robot=True)
+    base: tuple[float, float, float] | None = None  # the arm's base (x, y, yaw); None: the profile's
 
 
 def grid(cfg: OrientationConfig) -> list[tuple[float, float]]:
@@ -93,7 +99,8 @@ def orientation_worker(payload: dict) -> dict:
     scene = Scene(table, (PlacedObject(name, pose),), f"orientation-{payload['index']:04d}")
     rng = np.random.default_rng([payload["seed"], payload["index"], payload["rep"]])
     start = int(rng.integers(len(stack.directions)))
-    rig, close = make_single_rig(stack, scene, rng, False, payload["rho"])
+    arm = robot_config(payload.get("robot_profile", "pr2"), payload.get("base"))
+    rig, close = make_single_rig(stack, scene, rng, payload.get("robot", False), payload["rho"], arm)
     try:
         res = run_single_object(
             rig,
