@@ -88,13 +88,15 @@ def register(sub: argparse._SubParsersAction) -> None:
             "hypotheses), true yaw and roll over 0-360 deg in --step deg steps (pitch 0), NVP "
             "then ICP; error by the quaternion metric. Default: the paper's 7.5 deg grid "
             "(2304 orientations) once each. Writes results.jsonl, results.json, "
-            "summary.md and orientation.png (like the paper's Fig. 6)."
+            "summary.md and orientation.png (like the paper's Fig. 6). Without --robot the camera is placed "
+            "exactly (the paper's); --robot [PROFILE] moves a simulated arm (alone: the PR2), --base X,Y,YAW its base."
         ),
     )
     o.add_argument("--step", type=float, default=7.5, help="grid step of true yaw and roll, degrees (default 7.5)")
     o.add_argument(
         "--rho", type=float, default=WORKING_RADIUS, help=f"viewsphere radius in metres (default {WORKING_RADIUS})"
     )
+    add_robot_args(o, optional_robot=True)
     _common(o, 1)
     o.set_defaults(func=run_orientation)
     t = bsub.add_parser(
@@ -151,6 +153,25 @@ def _profile_spec(robot: str | None) -> str:
     return str(Path(robot).expanduser().resolve())
 
 
+def _optional_arm(args: argparse.Namespace) -> RobotConfig | None:
+    """The arm of ``--robot [PROFILE]`` / ``--base`` (checked), or None for a free camera."""
+    if args.robot is None:
+        if args.base is not None:
+            raise InputError("--base places the arm: it needs --robot [PROFILE] (without it the camera moves freely)")
+        return None
+    arm = robot_from_args(args)
+    _check_arm(arm)
+    return arm
+
+
+def _check_arm(arm: RobotConfig) -> None:
+    """The profile's checks that need its geometry (ready pose, camera mount), before any training."""
+    # deferred: pybullet and the robot description, kept out of `nvp --help`
+    from robot.collision_pairs import disabled_pairs
+
+    disabled_pairs(arm)
+
+
 def _arm_record(arm: RobotConfig) -> dict[str, Any]:
     """The arm as the results record it (profile, file, base, held joints)."""
     # deferred: the stack pulls in perception, robot and scipy, kept out of `nvp --help`
@@ -175,7 +196,7 @@ def _check_resume(out: Path, config: dict[str, Any], resume: bool) -> None:
     if resume and path.exists():
         old = json.loads(path.read_text())
         old.setdefault("units", "m")  # runs from before --units were in metres
-        for key, value in (("robot_profile", "pr2"), ("base", None)):  # runs from before --robot PROFILE
+        for key, value in (("robot", False), ("robot_profile", "pr2"), ("base", None)):  # runs before --robot PROFILE
             if key in config:
                 old.setdefault(key, value)
         if old != config:
@@ -230,9 +251,7 @@ def run_simulation(args: argparse.Namespace) -> int:
     if args.scenes < 1 or args.reps < 1 or args.workers < 1:
         raise InputError("--scenes, --reps and --workers must be positive")
     interest = args.interest or "handlebottle"
-    if args.robot is None and args.base is not None:
-        raise InputError("--base places the arm: it needs --robot [PROFILE] (without it the camera moves freely)")
-    arm = robot_from_args(args) if args.robot is not None else None
+    arm = _optional_arm(args)
     cfg = StudyConfig(
         args.scenes,
         args.reps,
@@ -286,6 +305,7 @@ def run_orientation(args: argparse.Namespace) -> int:
 
     if not 0 < args.step <= 180 or args.reps < 1 or args.workers < 1:
         raise InputError("--step must be in (0, 180] degrees and --reps, --workers positive")
+    arm = _optional_arm(args)
     cfg = OrientationConfig(
         step_deg=args.step,
         reps=args.reps,
@@ -295,6 +315,9 @@ def run_orientation(args: argparse.Namespace) -> int:
         quick=args.quick,
         objects=None if args.objects is None else str(args.objects.resolve()),
         units=args.units,
+        robot=arm is not None,
+        robot_profile=_profile_spec(args.robot),
+        base=parse_base(args.base),
     )
     db, dconfig = _database(args, cfg.objects, cfg.interest, cfg.quick, cfg.n_roll)
     dconfig = replace(dconfig, n_yaw=cfg.n_yaw)
@@ -304,11 +327,13 @@ def run_orientation(args: argparse.Namespace) -> int:
     stack.ensure_solved(progress=True)
     records = _sweep(orientation_tasks(cfg), "planning.studies.orientation:orientation_worker", out, args)
     summary = summarize(records, cfg)
+    summary["arm"] = _arm_record(arm) if arm is not None else "free camera (exact viewpoints)"
     plot_orientation(records, cfg, out / "orientation.png")
     e, h = summary["orientation_error_deg"], summary["hypothesis_error_deg"]
     text = (
         (
-            f"### Orientation study ({summary['episodes']} episodes, {cfg.step_deg}° grid, {cfg.reps} rep(s))\n\n"
+            f"### Orientation study ({summary['episodes']} episodes, {cfg.step_deg}° grid, {cfg.reps} rep(s), "
+            f"{_arm_words(arm) if arm is not None else 'free camera'})\n\n"
             f"- average orientation error after ICP: {e['mean']:.1f}° ± {e['ci95']:.1f}° (paper: 39°)\n"
             f"- error of the decided hypothesis alone: {h['mean']:.1f}° ± {h['ci95']:.1f}°\n"
             f"- watering can detected (class right): {summary['detected_percent']:.1f} %\n"
@@ -336,6 +361,8 @@ def run_tabletop(args: argparse.Namespace) -> int:
     if args.setups < 1 or args.reps < 1 or args.workers < 1:
         raise InputError("--setups, --reps and --workers must be positive")
     arm = robot_from_args(args)
+    if not args.free_camera:
+        _check_arm(arm)
     cfg = TabletopConfig(
         args.setups,
         args.reps,

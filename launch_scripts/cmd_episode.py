@@ -122,6 +122,7 @@ def run(args: argparse.Namespace) -> int:
     from planning.episode.episode import EpisodeConfig
     from planning.episode.run import SimulationSetup, new_run_dir, simulate_episode, write_run
     from planning.motion.camera_motion import RadiusConfig
+    from robot.collision_pairs import disabled_pairs
 
     if args.policy not in POLICIES:
         raise InputError(f"unknown policy '{args.policy}'; choose one of {', '.join(POLICIES)}")
@@ -130,6 +131,8 @@ def run(args: argparse.Namespace) -> int:
     db = database_from_args(args)
     scene = load_scene(args.scene, db)
     robot = robot_from_args(args, scene.table)
+    if not args.free_camera:
+        disabled_pairs(robot)  # the profile's checks (ready pose, camera mount) before any training
     stack = load_detection_stack(db, detection_config(args.quick), progress=True)
     if args.policy == "nvp":
         stack.ensure_solved(progress=True)
