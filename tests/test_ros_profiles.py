@@ -146,6 +146,23 @@ def test_planner_node_reads_the_profile_and_its_parameters_override_it():
         assert planner.arm.joint_names == tuple(wire) and planner.arm.safety.acceleration == (2.5,) * 6
         assert planner.arm.config.trajectory_topic == "/arm/joint_trajectory"
         assert planner.arm.safety.upper == SafetyConfig(robot="ur5").upper
+        # One number of any type, or one per joint.
+        for value, expected in (([1.0, 2.0, 3.0, 4.0, 5.0, 6.0], (1.0, 2.0, 3.0, 4.0, 5.0, 6.0)), (3, (3.0,) * 6)):
+            planner = PlannerNode(
+                robot=ur5,
+                context=ctx.context,
+                node_name=f"planner_ur5_acc{len(nodes)}",
+                parameter_overrides=[Parameter("acceleration_limit", value=value)],
+            )
+            nodes.append(planner)
+            assert planner.arm.safety.acceleration == expected
+        with pytest.raises(InputError, match="acceleration_limit be one number or 6"):
+            PlannerNode(
+                robot=ur5,
+                context=ctx.context,
+                node_name="planner_ur5_bad_acc",
+                parameter_overrides=[Parameter("acceleration_limit", value=[1.0, 2.0])],
+            )
         with pytest.raises(InputError, match="6 arm joints of ur5"):
             PlannerNode(
                 robot=ur5,

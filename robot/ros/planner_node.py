@@ -40,6 +40,7 @@ from robot.trajectory import time_parameterize
 require_ros()
 
 from builtin_interfaces.msg import Time  # noqa: E402
+from rcl_interfaces.msg import ParameterDescriptor  # noqa: E402
 from rclpy.context import Context  # noqa: E402
 from rclpy.duration import Duration  # noqa: E402
 from rclpy.node import Node  # noqa: E402
@@ -252,7 +253,9 @@ class PlannerNode:
         defaults = parameters(profile)
         self.node = Node(node_name, context=context, parameter_overrides=list(parameter_overrides or []))
         for name, default in defaults.items():
-            self.node.declare_parameter(name, default)
+            # acceleration_limit: one number (int or float) or a list, whatever the default's type
+            descriptor = ParameterDescriptor(dynamic_typing=name == "acceleration_limit")
+            self.node.declare_parameter(name, default, descriptor)
         p = self.params = {name: self.node.get_parameter(name).value for name in defaults}
         names = tuple(p["joint_names"])
         acc = np.atleast_1d(np.asarray(p["acceleration_limit"], dtype=float))
