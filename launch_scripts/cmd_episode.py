@@ -201,7 +201,8 @@ def run(args: argparse.Namespace) -> int:
             f"{dc:>6} {o['total_cost']:>7.2f}"
         )
     s, t = results["summary"], results["totals"]
-    arm = "free camera" if args.free_camera else f"{robot.profile.name} arm, base {results['robot']['base'][:3]}"
+    x, y, yaw, z = robot.base
+    arm = "free camera" if args.free_camera else f"{robot.profile.name} (base x {x:.2f} y {y:.2f} m yaw {yaw:.2f} rad)"
     print(
         f"{arm}: {s['decided']} objects decided ({s['correct']} of {s['with_truth']} right), {s['missed']} not seen; "
         f"total cost {t['total_cost']:.2f}; {s['wall_s']:.1f} s; stop: {s['stop_reason']}"

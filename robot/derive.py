@@ -18,8 +18,11 @@ The same steps for every arm (``urdf/generate.py`` writes the shipped profiles' 
    convention, rpy (−π/2, 0, −π/2) from the camera link).
 
 What is checked (each a :class:`nvp.errors.ConfigError` naming the profile's field): the URDF
-parses, the chain, held and parked joints exist and move, the chain is one serial chain, and
-the camera's parent link is moved by the whole chain.
+parses, the chain, held and parked joints exist and move, the chain is one serial chain, its
+collision meshes are files MuJoCo reads (STL, OBJ, MSH: not COLLADA, as example-robot-data's
+Kinova has), and the camera's parent link is moved by the whole chain. The checks that need
+the arm's geometry (ready pose, camera mount) come when it is first loaded in a world
+(:mod:`robot.mount_check`).
 """
 
 from __future__ import annotations
@@ -35,6 +38,7 @@ from robot.profile import CAMERA_FRAME, CAMERA_LINK, ERD_PREFIX, RobotProfile, r
 
 OPTICAL_RPY = (-np.pi / 2, 0.0, -np.pi / 2)  # camera link (x fwd, y left, z up) → optical frame
 MOVABLE = ("revolute", "continuous", "prismatic")
+COLLISION_MESHES = (".stl", ".obj", ".msh")  # what MuJoCo (the IK's model) can read; not COLLADA (.dae)
 
 
 def _fmt(values: object) -> str:
@@ -178,6 +182,16 @@ def check_structure(root: ET.Element, profile: RobotProfile, src: Path) -> None:
                 f"{where}: chain.joints is not one serial chain: {b} does not follow {a} "
                 f"({b}'s parent is {end(joints[b], 'parent')})"
             )
+    for link in root.findall("link"):
+        for coll in link.findall("collision"):
+            for mesh in coll.iter("mesh"):
+                f = Path(mesh.get("filename", ""))
+                if f.suffix.lower() not in COLLISION_MESHES:
+                    raise ConfigError(
+                        f"{where}: urdf.source: the collision mesh {f.name} of link {link.get('name')} in {src.name} "
+                        f"is not one of {', '.join(COLLISION_MESHES)}, which MuJoCo (the IK's model) reads: "
+                        "convert the collision meshes (e.g. to STL) in a copy of the URDF"
+                    )
     parent = profile.camera.parent
     if parent not in links:
         raise ConfigError(f"{where}: camera.parent: the URDF {src.name} has no link '{parent}'")

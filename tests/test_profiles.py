@@ -172,7 +172,7 @@ q = [1.49, -0.63, -0.88, 1.57, -0.5, 1.95, -2.6]
 
 def test_a_profile_for_an_arm_that_does_not_ship_runs_a_reachability_report(tmp_path: Path) -> None:
     # Kinova's URDF in example-robot-data has COLLADA (.dae) collision meshes, which MuJoCo cannot
-    # load; the xArm 7's are STL.
+    # load (the next test); the xArm 7's are STL.
     path = tmp_path / "xarm7.toml"
     path.write_text(XARM7)
     config = robot_config(str(path))
@@ -195,6 +195,21 @@ def test_a_profile_for_an_arm_that_does_not_ship_runs_a_reachability_report(tmp_
     doc = json.loads((tmp_path / "reach" / "reachability.json").read_text())
     assert doc["summary"]["viewpoints"] == len(dirs)
     assert (tmp_path / "reach" / "viewsphere.png").stat().st_size > 500
+
+
+def test_an_arm_with_collada_collision_meshes_is_one_line_naming_urdf_source(tmp_path: Path) -> None:
+    path = tmp_path / "kinova.toml"
+    path.write_text(
+        XARM7.replace("xarm_description/urdf/xarm7.urdf", "kinova_description/robots/kinova.urdf")
+        .replace(
+            '"joint1", "joint2", "joint3", "joint4", "joint5", "joint6", "joint7"',
+            ", ".join(f'"j2s6s200_joint_{i}"' for i in range(1, 7)),
+        )
+        .replace('parent = "link7"', 'parent = "j2s6s200_link_6"')
+        .replace("q = [1.49, -0.63, -0.88, 1.57, -0.5, 1.95, -2.6]", "q = [0.0, 3.14, 3.14, 0.0, 3.14, 0.0]")
+    )
+    with pytest.raises(ConfigError, match=r"urdf.source: the collision mesh base.dae of link j2s6s200_link_base"):
+        robot_config(str(path))
 
 
 # ----------------------------------------------------------------------------------- bad input
