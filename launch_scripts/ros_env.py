@@ -41,6 +41,7 @@ def add_robot_arguments(p: argparse.ArgumentParser) -> None:
         "--torso",
         type=float,
         default=None,
+        metavar="M",
         help=f"the PR2's torso height ({TORSO_JOINT}), m (default: the profile's, 0.30); only for a "
         "profile holding that joint",
     )
