@@ -17,7 +17,10 @@ from robot.obstacles import check_base
 from robot.profile import SHIPPED
 
 ROBOT_HELP = f"the arm: a shipped profile ({', '.join(SHIPPED)}) or a robot profile file (.toml); default pr2"
-BASE_HELP = "the arm's base position and heading in the world, 'X,Y,YAW' (m, m, rad); default: the profile's"
+BASE_HELP = (
+    "the arm's base position and heading in the world, 'X,Y,YAW' (m, m, rad); default: the profile's "
+    "(a negative X is written --base=-0.3,0,0)"
+)
 
 
 def add_robot_args(p: argparse.ArgumentParser, optional_robot: bool = False) -> None:

@@ -105,7 +105,7 @@ def test_node_parameter_defaults_per_profile(tmp_path):
     for params in (planner_node.parameters(ur5), sim_arm_node.parameters(robot_config("ur5"))):
         assert params["joint_names"] == list(ur5.joints)
         assert params["trajectory_topic"] == "/scaled_joint_trajectory_controller/joint_trajectory"
-    assert planner_node.parameters("panda")["trajectory_topic"] == topics.TRAJECTORY  # no [ros] topic
+    assert planner_node.parameters("panda")["trajectory_topic"] == "/panda_arm_controller/joint_trajectory"
     assert planner_node.parameters(str(custom_profile(tmp_path)))["acceleration_limit"] == [3.0] * 3 + [5.0] * 3
 
 
