@@ -144,6 +144,16 @@ def test_a_quick_episode_decides_its_object(detection: DetectionStack, name: str
     assert json.loads((tmp_path / "episode.json").read_text())["robot"]["base"] == list(config.base)
 
 
+def test_a_base_that_puts_the_ready_pose_into_the_table_is_one_line(detection: DetectionStack) -> None:
+    table = Table()
+    pose = resting_pose(detection.db.mesh("mug")[0], table, *CENTER[:2])
+    scene = Scene(table, (PlacedObject("mug", pose),), "one")
+    setup = SimulationSetup(robot=robot_config("pr2", (0.3, -0.3, 1.57)))  # beside the table, turned left
+    check_base(setup.robot, table)  # the base itself is allowed: it stands on the floor
+    with pytest.raises(ConfigError, match=r"ready.q of robot profile .*pr2.toml is in collision .*touches table"):
+        simulate_episode(scene, detection, EpisodeConfig(policy="nvp"), setup, seed=5)
+
+
 # ------------------------------------------------------------ an arm that does not ship as a profile
 XARM7 = """
 name = "xarm7"

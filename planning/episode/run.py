@@ -11,6 +11,7 @@ from typing import Any
 import numpy as np
 
 from nvp.defaults import WORKING_RADIUS
+from nvp.errors import ConfigError
 from nvp.io import atomic_write_json, to_jsonable
 from nvp.scene import Scene, Table
 from perception.camera import DepthCamera
@@ -18,7 +19,7 @@ from planning.episode.detection_stack import DetectionStack, database_and_config
 from planning.episode.episode import EpisodeConfig, EpisodeLog, Reporter
 from planning.episode.report import episode_results, plot_beliefs, plot_paths, render_scene_picture, robot_record
 from planning.episode.table import run_episode
-from planning.motion.arm_stack import build_arm_stack
+from planning.motion.arm_stack import ArmStack, build_arm_stack
 from planning.motion.camera_motion import RadiusConfig
 from planning.motion.rig import ArmRig, FreeCameraRig
 from robot.arm_interface import ArmInterface
@@ -58,9 +59,28 @@ def make_rig(
     if not setup.use_arm:
         pose = ArmKinematics(setup.robot).camera_pose(q0)
         return FreeCameraRig(scene, stack.db, camera, rng, pose), None
-    arm = SimulatedArm(scene, stack.db, camera, rng, q0, robot=setup.robot, gui=setup.gui)
     planner_stack = build_arm_stack(Scene(scene.table, (), scene.name), robot=setup.robot, radii=setup.radii)
+    try:
+        check_start(planner_stack, q0, setup)
+        arm = SimulatedArm(scene, stack.db, camera, rng, q0, robot=setup.robot, gui=setup.gui)
+    except BaseException:
+        planner_stack.close()
+        raise
     return ArmRig(arm, planner_stack, rng), arm
+
+
+def check_start(planner: ArmStack, q0: np.ndarray, setup: SimulationSetup) -> None:
+    """ConfigError if the arm starts in collision with itself, its pedestal or the table (a ready
+    pose that does not suit the base, or a base that puts the arm into the table)."""
+    contacts = planner.world.contacts(q0)
+    if contacts:
+        c, p = contacts[0], setup.robot.profile
+        x, y, yaw, z = setup.robot.base
+        what = f"ready.q of robot profile {p.path or p.name}" if setup.start_q is None else "the start configuration"
+        raise ConfigError(
+            f"{what} is in collision with the base at ({x:.2f}, {y:.2f}, yaw {yaw:.2f}, z {z:.2f}): "
+            f"{c.link} touches {c.other}: move the base or choose another ready pose"
+        )
 
 
 def simulate_episode(
