@@ -165,11 +165,15 @@ def _optional_arm(args: argparse.Namespace) -> RobotConfig | None:
 
 
 def _check_arm(arm: RobotConfig) -> None:
-    """The profile's checks that need its geometry (ready pose, camera mount), before any training."""
+    """The profile's checks that need its geometry (ready pose, camera mount; the ready pose free
+    on the default table with this base), before any training."""
     # deferred: pybullet and the robot description, kept out of `nvp --help`
-    from robot.collision_pairs import disabled_pairs
+    from nvp.scene import Scene, Table
+    from planning.episode.run import check_start
+    from robot.world import PyBulletWorld
 
-    disabled_pairs(arm)
+    with PyBulletWorld(arm, Scene(Table()), {}) as world:
+        check_start(world, arm.profile.ready_q, arm)
 
 
 def _arm_record(arm: RobotConfig) -> dict[str, Any]:

@@ -120,9 +120,9 @@ def run(args: argparse.Namespace) -> int:
     # deferred: the stack pulls in perception, robot and scipy, kept out of `nvp --help`
     from planning.episode.detection_stack import detection_config, load_detection_stack
     from planning.episode.episode import EpisodeConfig
-    from planning.episode.run import SimulationSetup, new_run_dir, simulate_episode, write_run
+    from planning.episode.run import SimulationSetup, check_start, new_run_dir, simulate_episode, write_run
     from planning.motion.camera_motion import RadiusConfig
-    from robot.collision_pairs import disabled_pairs
+    from robot.world import PyBulletWorld
 
     if args.policy not in POLICIES:
         raise InputError(f"unknown policy '{args.policy}'; choose one of {', '.join(POLICIES)}")
@@ -131,8 +131,9 @@ def run(args: argparse.Namespace) -> int:
     db = database_from_args(args)
     scene = load_scene(args.scene, db)
     robot = robot_from_args(args, scene.table)
-    if not args.free_camera:
-        disabled_pairs(robot)  # the profile's checks (ready pose, camera mount) before any training
+    if not args.free_camera:  # the profile's checks (ready pose, camera mount; the start free) before training
+        with PyBulletWorld(robot, Scene(scene.table), {}) as world:
+            check_start(world, robot.profile.ready_q, robot)
     stack = load_detection_stack(db, detection_config(args.quick), progress=True)
     if args.policy == "nvp":
         stack.ensure_solved(progress=True)

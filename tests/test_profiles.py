@@ -320,13 +320,17 @@ def test_cli_bad_profile_exits_2_with_one_line(
     assert not (tmp_path / "run").exists()
 
 
-def test_cli_bad_base_exits_2_with_one_line(capsys: pytest.CaptureFixture[str]) -> None:
+def test_cli_bad_base_exits_2_with_one_line(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["benchmark", "simulation", "--robot", "pr2", "--base", "0.7,-0.3,0", "--quick"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "inside the table" in err[0], err
     assert main(["benchmark", "simulation", "--base", "0.2,-0.3,0", "--quick"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "--robot" in err[0], err
+    assert main(["episode", "--quick", "--base", "0.3,-0.3,1.57", "--out", str(tmp_path / "run")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "ready.q of robot profile" in err[0] and "touches table" in err[0], err
+    assert not (tmp_path / "run").exists()
 
 
 def test_robot_options_of_the_episode_and_benchmark_commands() -> None:

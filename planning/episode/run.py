@@ -19,13 +19,14 @@ from planning.episode.detection_stack import DetectionStack, database_and_config
 from planning.episode.episode import EpisodeConfig, EpisodeLog, Reporter
 from planning.episode.report import episode_results, plot_beliefs, plot_paths, render_scene_picture, robot_record
 from planning.episode.table import run_episode
-from planning.motion.arm_stack import ArmStack, build_arm_stack
+from planning.motion.arm_stack import build_arm_stack
 from planning.motion.camera_motion import RadiusConfig
 from planning.motion.rig import ArmRig, FreeCameraRig
 from robot.arm_interface import ArmInterface
 from robot.description import RobotConfig
 from robot.kinematics import ArmKinematics
 from robot.sim_arm import SimulatedArm
+from robot.world import PyBulletWorld
 
 
 @dataclass(frozen=True)
@@ -61,7 +62,7 @@ def make_rig(
         return FreeCameraRig(scene, stack.db, camera, rng, pose), None
     planner_stack = build_arm_stack(Scene(scene.table, (), scene.name), robot=setup.robot, radii=setup.radii)
     try:
-        check_start(planner_stack, q0, setup)
+        check_start(planner_stack.world, q0, setup.robot, from_profile=setup.start_q is None)
         arm = SimulatedArm(scene, stack.db, camera, rng, q0, robot=setup.robot, gui=setup.gui)
     except BaseException:
         planner_stack.close()
@@ -69,14 +70,15 @@ def make_rig(
     return ArmRig(arm, planner_stack, rng), arm
 
 
-def check_start(planner: ArmStack, q0: np.ndarray, setup: SimulationSetup) -> None:
-    """ConfigError if the arm starts in collision with itself, its pedestal or the table (a ready
-    pose that does not suit the base, or a base that puts the arm into the table)."""
-    contacts = planner.world.contacts(q0)
+def check_start(world: PyBulletWorld, q0: np.ndarray, robot: RobotConfig, from_profile: bool = True) -> None:
+    """ConfigError if the arm at ``q0`` (n,) collides in ``world`` (itself, its pedestal, the table,
+    the objects): a ready pose that does not suit the base, or a base that puts the arm into the
+    table (``from_profile``: q0 is the profile's ready pose, and the message names ready.q)."""
+    contacts = world.contacts(q0)
     if contacts:
-        c, p = contacts[0], setup.robot.profile
-        x, y, yaw, z = setup.robot.base
-        what = f"ready.q of robot profile {p.path or p.name}" if setup.start_q is None else "the start configuration"
+        c, p = contacts[0], robot.profile
+        x, y, yaw, z = robot.base
+        what = f"ready.q of robot profile {p.path or p.name}" if from_profile else "the start configuration"
         raise ConfigError(
             f"{what} is in collision with the base at ({x:.2f}, {y:.2f}, yaw {yaw:.2f}, z {z:.2f}): "
             f"{c.link} touches {c.other}: move the base or choose another ready pose"

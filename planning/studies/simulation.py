@@ -23,6 +23,7 @@ from nvp.sweep import Task
 from perception.camera import DepthCamera
 from perception.objects import ObjectDatabase
 from planning.episode.detection_stack import DetectionStack, database_and_config, load_detection_stack
+from planning.episode.run import check_start
 from planning.episode.scenes import SimulationScene, simulation_scenes
 from planning.episode.single_object import run_single_object
 from planning.motion.arm_stack import build_arm_stack
@@ -100,9 +101,14 @@ def make_single_rig(
             scene, stack.db, camera, rng, ArmKinematics().camera_pose(RobotConfig().profile.ready_q)
         ), lambda: None
     arm_config = arm_config or RobotConfig()
-    arm = SimulatedArm(scene, stack.db, camera, rng, arm_config.profile.ready_q, robot=arm_config)
     meshes = {o.name: stack.db.mesh(o.name) for o in scene.objects}
     planner = build_arm_stack(scene, meshes, robot=arm_config, radii=RadiusConfig(rho=rho))
+    try:
+        check_start(planner.world, arm_config.profile.ready_q, arm_config)
+        arm = SimulatedArm(scene, stack.db, camera, rng, arm_config.profile.ready_q, robot=arm_config)
+    except BaseException:
+        planner.close()
+        raise
     rig = ArmRig(arm, planner, rng)
 
     def close() -> None:
