@@ -90,7 +90,7 @@ def plot_viewsphere(rows: Sequence[ViewpointReach], radii: Sequence[float], path
         ax.tick_params(labelsize=7)
     fig.suptitle(
         (title + "\n" if title else "") + "green: reachable, orange: IK ok but in collision, red: IK failed "
-        "(azimuth 0° = world +x, the robot's forward)",
+        "(azimuth 0° = world +x)",
         fontsize=8,
     )
     fig.tight_layout()
@@ -183,7 +183,8 @@ def write_position_report(
         rows,
         summary["radii"],
         out / "viewsphere.png",
-        f"object at ({center[0]:.2f}, {center[1]:.2f}, {center[2]:.2f}) m",
+        (header.split(";")[0] + "\n" if header else "")
+        + f"object at ({center[0]:.2f}, {center[1]:.2f}, {center[2]:.2f}) m",
     )
 
 
