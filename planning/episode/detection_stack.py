@@ -65,7 +65,7 @@ class DetectionConfig:
     n_viewpoints: int = 42
     solver_time_s: float = 60.0
     solver_target_gap: float = 0.05
-    solve_from_first_measurement: bool = False
+    solve_from_first_measurement: bool = True
 
 
 @dataclass
