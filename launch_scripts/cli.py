@@ -31,9 +31,10 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="nvp",
         description=(
-            "Nonmyopic view planning for active object detection: a simulated PR2 arm with a "
-            "wrist depth camera decides which table-top objects are of interest, and in which "
-            "orientation, by moving the camera to the views worth their cost."
+            "Nonmyopic view planning for active object detection: an arm with a wrist depth camera "
+            "(a simulated PR2 by default; --robot panda, ur5 or a profile file on the arm commands) "
+            "decides which table-top objects are of interest, and in which orientation, by moving "
+            "the camera to the views worth their cost."
         ),
     )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
