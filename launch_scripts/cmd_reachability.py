@@ -84,7 +84,10 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
             "(the shipped one, or --objects DIR), resting at the position: its viewing radius (the distance "
             "from which its bounding sphere fits the camera's view, at least 0.5 m) and the share of the upper "
             "viewsphere the arm reaches there, or 'cannot see whole'. Writes reachability.json, summary.md "
-            "and viewsphere.png (and, with --grid, a table-top heat map) to the output directory."
+            "and viewsphere.png (and, with --grid, a table-top heat map) to the output directory. The arm is "
+            "--robot's profile at --base (default: the profile's base); --place first searches base poses "
+            "beside the table for the one that reaches the most viewpoints at the working radius "
+            "(placement.json, placement.md, placement_heatmap.png) and reports from there."
         ),
     )
     p.add_argument(
@@ -107,6 +110,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         "--torso",
         type=float,
         default=None,
+        metavar="M",
         help="the PR2's torso height in metres (its held torso_lift_joint; default the profile's 0.30)",
     )
     p.add_argument(
@@ -119,13 +123,17 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument(
         "--place-radius",
         type=float,
+        metavar="M",
         default=WORKING_RADIUS,
         help=f"viewsphere radius the base poses are scored at (m; default the working radius {WORKING_RADIUS})",
     )
-    p.add_argument("--place-step", type=float, default=0.20, help="grid step of the base positions (m; default 0.20)")
+    p.add_argument(
+        "--place-step", type=float, default=0.20, metavar="M", help="grid step of the base positions (m; default 0.20)"
+    )
     p.add_argument(
         "--place-extent",
         type=float,
+        metavar="M",
         default=0.60,
         help="how far the grid reaches beyond the table's near edge and sides (m; default 0.60)",
     )
@@ -133,7 +141,8 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         "--place-yaw",
         default="0",
         metavar="DEG[,DEG...]",
-        help="headings tried at each base position, degrees from facing the object (default 0)",
+        help="headings tried at each base position, degrees from facing the object (default 0; with a "
+        "negative first value write --place-yaw=-30,0,30)",
     )
     p.add_argument("--no-collisions", action="store_true", help="kinematics only: skip the collision check")
     p.add_argument(
