@@ -9,8 +9,9 @@
 #
 # Set-up creates .venv with the package and all its extras, and installs the system
 # library open3d needs (libusb-1.0-0) with apt-get when it is missing and we may
-# (root or password-less sudo, and NVP_NO_APT unset). A re-run with nothing changed
-# installs nothing.
+# (root or password-less sudo, and NVP_NO_APT unset); the test command also installs
+# Debian's chromium for the viewer's browser tests when it is missing. A re-run with
+# nothing changed installs nothing.
 set -euo pipefail
 cd "$(dirname "$0")"
 ROOT=$(pwd)
@@ -40,6 +41,15 @@ find_python() {
 have_libusb() {
   { /sbin/ldconfig -p 2>/dev/null || ldconfig -p 2>/dev/null; } | grep -q 'libusb-1.0.so.0' && return 0
   ls /usr/lib/*/libusb-1.0.so.0 /lib/*/libusb-1.0.so.0 >/dev/null 2>&1
+}
+
+have_chromium() { command -v chromium >/dev/null || command -v chromium-browser >/dev/null; }
+
+# The viewer's tests drive a real browser (playwright with the system chromium, no download).
+setup_browser() {
+  have_chromium && return 0
+  if may_apt && apt_install chromium; then say "installed chromium (the viewer's browser tests)"
+  else say "the viewer's browser tests need chromium: run 'sudo apt-get install -y chromium' (they fail without it)"; fi
 }
 
 setup() {
@@ -90,7 +100,7 @@ cmd=${1:-demo}; [ $# -gt 0 ] && shift
 case "$cmd" in
   setup) setup ;;
   demo)  setup; exec "$VENV/bin/nvp" episode "$@" ;;
-  test)  setup; checks; exec "$VENV/bin/python" -m pytest "$@" ;;
+  test)  setup; setup_browser; checks; exec "$VENV/bin/python" -m pytest "$@" ;;
   check) setup; checks ;;
   bench) setup; exec "$VENV/bin/python" -m bench "$@" ;;
   *) say "unknown command '$cmd' (use demo, test, check, bench or setup)"; exit 2 ;;
