@@ -8,6 +8,8 @@ from nvp.scene import Scene, Table
 from nvp.sphere import planning_directions
 from planning.motion.arm_stack import build_arm_stack
 from planning.motion.base_placement import (
+    BaseCandidate,
+    Placement,
     PlacementConfig,
     base_touches_table,
     candidate_poses,
@@ -78,6 +80,24 @@ def test_a_pr2_pressed_against_the_table_touches_it():
         assert base_touches_table(stack)
     finally:
         stack.close()
+
+
+def test_a_base_where_the_ready_pose_collides_is_flagged_and_ranks_last():
+    stack = build_arm_stack(Scene(Table()))
+    try:
+        dirs = planning_directions()[::6]
+        # The PR2 just before the near edge, facing the object: its shoulder is in the table's edge.
+        placement = search_base(stack, Table(), CENTER, dirs, PlacementConfig(), None, [(0.30, -0.40, 0.38)])
+        (cand,) = placement.candidates
+        assert cand.status == "swept" and not cand.ready_free
+        assert placement.default.ready_free and placement.best is placement.default
+    finally:
+        stack.close()
+    free = BaseCandidate(0, 0, 0, "swept", (1,), 10.0, 10.0, 0.1)
+    stuck = BaseCandidate(1, 0, 0, "swept", (1, 2, 3), 30.0, 30.0, 0.1, ready_free=False)
+    skipped = BaseCandidate(2, 0, 0, "out of reach")
+    assert Placement((0, 0, 0), PlacementConfig(), (stuck, skipped), free, 7).best is free
+    assert Placement((0, 0, 0), PlacementConfig(), (skipped, stuck), skipped, 7).best is stuck
 
 
 def test_search_picks_the_base_reaching_most_and_leaves_the_stack_there(panda, tmp_path):

@@ -8,7 +8,9 @@ and on its two sides, outside its footprint (those :func:`robot.obstacles.check_
 each heading towards c (plus optional yaw offsets); the base keeps the profile's height. A
 candidate whose fixed links (those that do not move with the arm: a PR2's base and torso, a
 Panda's link0) touch the table, or whose first joint is farther from c than the arm's reach
-plus ρ, is recorded with that reason and not swept.
+plus ρ, is recorded with that reason and not swept. A base where the profile's ready
+configuration collides (an episode would refuse to start there) is swept and reported, and
+ranks after every base where it is free.
 
 Rebuilding the arm stack per candidate costs about as much as the sweep itself (the pybullet
 world loads the robot and filters its link pairs anew: 0.3 s on 2 cores), so :func:`move_base`
@@ -85,6 +87,8 @@ class BaseCandidate:
         ik_success_percent: share of viewpoints whose IK succeeded (before the collision check), %.
         mean_manipulability: over the reachable viewpoints (None without any).
         default: this is the profile's (or the given) base pose, not a grid point.
+        ready_free: the profile's ready configuration is collision-free at this base (an episode
+            can start there: ``planning.episode.run.check_start``).
     """
 
     x: float
@@ -96,10 +100,12 @@ class BaseCandidate:
     ik_success_percent: float = 0.0
     mean_manipulability: float | None = None
     default: bool = False
+    ready_free: bool = True
 
-    def score(self) -> tuple[int, float]:
-        """What the search maximises: viewpoints reached, then their mean manipulability."""
-        return (len(self.reachable), self.mean_manipulability or 0.0)
+    def score(self) -> tuple[bool, int, float]:
+        """What the search maximises: a base an episode can start from (the ready pose free),
+        then the viewpoints reached, then their mean manipulability."""
+        return (self.status == "swept" and self.ready_free, len(self.reachable), self.mean_manipulability or 0.0)
 
 
 @dataclass(frozen=True)
@@ -114,7 +120,8 @@ class Placement:
 
     @property
     def best(self) -> BaseCandidate:
-        """The candidate (the default base included) that reaches the most viewpoints."""
+        """The candidate (the default base included) that reaches the most viewpoints, among those
+        whose ready pose is collision-free when there are any."""
         return max((*self.candidates, self.default), key=lambda c: c.score())
 
 
@@ -211,6 +218,7 @@ def _evaluate(
     shoulder, reach = stack.kinematics.reach_bound()
     if float(np.linalg.norm(center - shoulder)) > reach + config.radius:
         return skipped("out of reach")
+    ready_free = not stack.world.contacts(stack.kinematics.config.profile.ready_q, first_only=True)
     rng = np.random.default_rng(config.seed)
     radii = [*config.warm_radii, config.radius]
     rows = reachability_at(stack, center, directions, radii, config.check_collisions, rng, on_step)
@@ -226,6 +234,7 @@ def _evaluate(
         100.0 * sum(r.ik_success for r in rows) / n,
         float(np.mean([r.manipulability for r in reach_rows])) if reach_rows else None,
         default,
+        ready_free,
     )
 
 
@@ -303,6 +312,7 @@ def placement_summary(placement: Placement) -> dict:
             "ik_success_percent": c.ik_success_percent,
             "reachable_viewpoints": list(c.reachable),
             "mean_manipulability": c.mean_manipulability,
+            "ready_free": c.ready_free,
         }
 
     statuses = [c.status for c in placement.candidates]
@@ -318,6 +328,7 @@ def placement_summary(placement: Placement) -> dict:
         "swept": statuses.count("swept"),
         "base_touches_table": statuses.count("base touches the table"),
         "out_of_reach": statuses.count("out of reach"),
+        "ready_in_collision": sum(c.status == "swept" and not c.ready_free for c in placement.candidates),
         "best": row(placement.best) | {"is_default": placement.best.default},
         "default": row(placement.default),
         "grid": [row(c) for c in placement.candidates],

@@ -273,7 +273,8 @@ def placement_markdown(placement: Placement, header: str = "", top: int = 10) ->
         f"{s['extent_m']:g} m around the table's near side and sides, heading to the object "
         f"(offsets {', '.join(f'{v:g}°' for v in s['yaw_offsets_deg'])}): {s['candidates']} base poses, "
         f"{s['swept']} swept, {s['base_touches_table']} with the base touching the table, "
-        f"{s['out_of_reach']} out of reach.",
+        f"{s['out_of_reach']} out of reach; at {s['ready_in_collision']} of the swept ones the profile's ready "
+        "pose collides (an episode cannot start there: ranked last).",
         "",
         f"**Best base: {pose(best)}: {best.reach_percent:.1f} % of the viewpoints reached**"
         + (" (the default base)" if best.default else "")
@@ -282,15 +283,16 @@ def placement_markdown(placement: Placement, header: str = "", top: int = 10) ->
         f"Default base {pose(default)}: "
         + (f"{default.reach_percent:.1f} %." if default.status == "swept" else f"{default.status}."),
         "",
-        "| rank | base x (m) | base y (m) | yaw (°) | reached (%) | IK success (%) | mean manipulability |",
-        "| --- | --- | --- | --- | --- | --- | --- |",
+        "| rank | base x (m) | base y (m) | yaw (°) | reached (%) | IK success (%) | mean manipulability "
+        "| ready pose free |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
     ranked = sorted((c for c in placement.candidates if c.status == "swept"), key=lambda c: c.score(), reverse=True)
     for k, c in enumerate(ranked[:top], 1):
         m = "-" if c.mean_manipulability is None else f"{c.mean_manipulability:.4f}"
         lines.append(
             f"| {k} | {c.x:.2f} | {c.y:.2f} | {np.degrees(c.yaw):.0f} | {c.reach_percent:.1f} "
-            f"| {c.ik_success_percent:.1f} | {m} |"
+            f"| {c.ik_success_percent:.1f} | {m} | {'yes' if c.ready_free else 'no'} |"
         )
     return "\n".join(lines) + "\n"
 
