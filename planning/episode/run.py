@@ -17,6 +17,7 @@ from nvp.scene import Scene, Table
 from perception.camera import DepthCamera
 from planning.episode.detection_stack import DetectionStack, database_and_config, load_detection_stack
 from planning.episode.episode import EpisodeConfig, EpisodeLog, Reporter
+from planning.episode.recording import VIEW_FILE, CaptureRecorder, write_view
 from planning.episode.report import episode_results, plot_beliefs, plot_paths, render_scene_picture, robot_record
 from planning.episode.table import run_episode
 from planning.motion.arm_stack import build_arm_stack
@@ -93,6 +94,7 @@ def simulate_episode(
     seed: int,
     reporter: Reporter | None = None,
     on_step: Callable[[dict[str, Any]], None] | None = None,
+    recorder: CaptureRecorder | None = None,
 ) -> tuple[dict[str, Any], EpisodeLog]:
     """Runs one episode on a simulated scene; returns (results JSON, the episode log).
 
@@ -107,11 +109,22 @@ def simulate_episode(
         seed: seeds the sensor noise, the IK and the policies (one generator).
         reporter: optional progress sink.
         on_step: called with every step record as it is made (progress bars).
+        recorder: keeps the captures for the viewer (:func:`write_run` writes them to ``view.npz``).
     """
     rng = np.random.default_rng(seed)
     rig, arm = make_rig(scene, stack, setup, rng)
+    step_sink = on_step
+    if recorder is not None:
+        rec = recorder
+
+        def step_sink(step: dict[str, Any]) -> None:
+            rec.on_step(step)
+            if on_step is not None:
+                on_step(step)
+
     try:
-        log = run_episode(rig, stack, scene.table, config, rng, reporter, on_step)
+        sensor = rig if recorder is None else recorder.wrap(rig)
+        log = run_episode(sensor, stack, scene.table, config, rng, reporter, step_sink)
         results = episode_results(log, stack, scene)
         results["robot"] = robot_record(setup.robot)
         if arm is not None:
@@ -127,8 +140,16 @@ def simulate_episode(
             rig.stack.close()
 
 
-def write_run(out: Path, results: dict[str, Any], scene: Scene, stack: DetectionStack, meta: dict[str, Any]) -> None:
-    """``episode.json`` and the PNG figures of one run."""
+def write_run(
+    out: Path,
+    results: dict[str, Any],
+    scene: Scene,
+    stack: DetectionStack,
+    meta: dict[str, Any],
+    recorder: CaptureRecorder | None = None,
+) -> None:
+    """``episode.json`` and the PNG figures of one run; with the episode's ``recorder``, also
+    ``view.npz`` (what ``nvp view`` shows: :mod:`planning.episode.recording`)."""
     out.mkdir(parents=True, exist_ok=True)
     doc = {
         "meta": meta,
@@ -138,6 +159,9 @@ def write_run(out: Path, results: dict[str, Any], scene: Scene, stack: Detection
         **results,
     }
     atomic_write_json(out / "episode.json", to_jsonable(doc))
+    if recorder is not None:
+        cam = stack.config.perception.camera
+        write_view(out / VIEW_FILE, results, scene, recorder, (cam.fov_x_deg, cam.fov_y_deg), float(stack.problem.g0))
     plot_beliefs(results, stack.hypotheses.labels, out / "beliefs.png")
     plot_paths(results, stack.directions, out / "viewsphere_paths.png")
     render_scene_picture(
