@@ -32,7 +32,8 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
             "explores a table, detects every object with the VP-Tree, "
             "and for each one chooses views with the selected policy until it decides whether it is an object "
             "of interest and in which orientation (ICP-refined pose). Models are trained and cached on first "
-            "use. Writes runs/<id>/episode.json and PNG figures (beliefs, viewsphere paths, the scene)."
+            "use. Writes runs/<id>/episode.json, PNG figures (beliefs, viewsphere paths, the scene) and view.npz "
+            "(what nvp view shows)."
         ),
     )
     p.add_argument("--policy", default="nvp", help="view selection: static, random, gmi or nvp (default nvp)")
@@ -120,6 +121,7 @@ def run(args: argparse.Namespace) -> int:
     # deferred: the stack pulls in perception, robot and scipy, kept out of `nvp --help`
     from planning.episode.detection_stack import detection_config, load_detection_stack
     from planning.episode.episode import EpisodeConfig
+    from planning.episode.recording import CaptureRecorder
     from planning.episode.run import SimulationSetup, check_start, new_run_dir, simulate_episode, write_run
     from planning.motion.camera_motion import RadiusConfig
     from robot.world import PyBulletWorld
@@ -147,8 +149,9 @@ def run(args: argparse.Namespace) -> int:
         if rec["kind"] == "decide":
             bar.set_postfix_str(f"object {rec['object']}: {rec['decision']}")
 
+    recorder = CaptureRecorder()  # the captures for view.npz (nvp view)
     try:
-        results, _ = simulate_episode(scene, stack, config, setup, args.seed, on_step=on_step)
+        results, _ = simulate_episode(scene, stack, config, setup, args.seed, on_step=on_step, recorder=recorder)
     finally:
         bar.close()
     out = args.out or new_run_dir(runs_dir())
@@ -165,7 +168,7 @@ def run(args: argparse.Namespace) -> int:
         "interest": list(db.interest),
         "solver": stack.solve_info,
     }
-    write_run(out, results, scene, stack, meta)
+    write_run(out, results, scene, stack, meta, recorder)
     if args.json:
         print(
             json.dumps(
@@ -208,5 +211,5 @@ def run(args: argparse.Namespace) -> int:
         f"{arm}: {s['decided']} objects decided ({s['correct']} of {s['with_truth']} right), {s['missed']} not seen; "
         f"total cost {t['total_cost']:.2f}; {s['wall_s']:.1f} s; stop: {s['stop_reason']}"
     )
-    print(f"run: {out}/episode.json, beliefs.png, viewsphere_paths.png, scene.png")
+    print(f"run: {out}/episode.json, beliefs.png, viewsphere_paths.png, scene.png, view.npz (nvp view {out})")
     return 0
