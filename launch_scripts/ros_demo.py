@@ -8,6 +8,8 @@ Ctrl-C). Ctrl-C (SIGINT) or SIGTERM stops both cleanly (SIGINT to each process g
 after a grace period); no process is left behind. Exit status: the planner's, 130 if
 interrupted (each child then exits 130 too, without a traceback). ``--robot``, ``--base`` and
 ``--torso`` go to both processes: the simulated arm and the planner's model are the same arm.
+``--faults SPEC`` (and ``--fault-seed``) go to the simulated arm: it injects those faults on the
+wire (docs/ros.md, "Faults on the wire").
 """
 
 from __future__ import annotations
@@ -29,8 +31,10 @@ from launch_scripts.ros_env import (
     forward_robot_arguments,
     robot_config_from_args,
 )
+from launch_scripts.ros_sim_arm import add_fault_arguments
 from nvp.errors import NvpError
 from robot.ros import require_ros
+from robot.ros.faults import parse_faults
 
 HELP = "the simulated arm and the planner as two ROS 2 processes (localhost-only discovery)"
 GRACE_S = 5.0
@@ -52,6 +56,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--keep-sim", action="store_true", help="keep the simulated arm running until Ctrl-C")
     p.add_argument("--timeout", type=float, default=600.0, help="stop everything after this many seconds (600)")
     add_robot_arguments(p)
+    add_fault_arguments(p)
     add_ros_arguments(p)
 
 
@@ -76,6 +81,7 @@ def _interrupt(signum: int, frame: FrameType | None) -> None:
 def run(args: argparse.Namespace) -> int:
     require_ros()
     robot = robot_config_from_args(args)  # a bad --robot/--base/--torso stops here, not in a child
+    faults = parse_faults(args.faults)  # so does a bad --faults
     env = dict(os.environ)
     configure_environment(args, env)
     env.setdefault("ROS_DOMAIN_ID", "0")
@@ -83,6 +89,8 @@ def run(args: argparse.Namespace) -> int:
     sim_cmd = [sys.executable, "-m", "launch_scripts.ros_sim_arm", "--object", args.object, *ros]
     if args.scene:
         sim_cmd += ["--scene", str(args.scene)]
+    if faults:
+        sim_cmd += [f"--faults={faults.text()}", f"--fault-seed={args.fault_seed}"]
     plan_cmd = [
         sys.executable,
         "-m",

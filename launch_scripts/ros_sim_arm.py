@@ -28,6 +28,7 @@ from nvp.errors import InputError, NvpError
 from nvp.io import atomic_write_json
 from robot.obstacles import check_base
 from robot.ros import require_ros
+from robot.ros.faults import FAULTS, parse_faults
 
 HELP = "the simulated arm (a robot profile; default the PR2) + wrist depth camera behind the ROS 2 topics"
 
@@ -50,7 +51,20 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--status-file", type=Path, help="write the trajectory counts as JSON to this file after every event"
     )
+    add_fault_arguments(p)
     add_ros_arguments(p)
+
+
+def add_fault_arguments(p: argparse.ArgumentParser) -> None:
+    """Adds --faults SPEC and --fault-seed N (the simulated arm's fault injection)."""
+    p.add_argument(
+        "--faults",
+        default="",
+        metavar="SPEC",
+        help="inject faults on the wire: comma-separated NAME[:VALUE][@P], e.g. "
+        "drop_cloud:0.2,delay_cloud:0.1-0.5,stall_joint_states:2.0@0.3 (see docs/ros.md); known: " + ", ".join(FAULTS),
+    )
+    p.add_argument("--fault-seed", type=int, default=0, metavar="N", help="seed of the fault draws (default 0)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -59,9 +73,11 @@ def run(args: argparse.Namespace) -> int:
     interrupts = note_interrupts()
     require_ros()
     robot = robot_config_from_args(args)  # bad --robot/--base/--torso: one line, before the heavy imports
+    faults = parse_faults(args.faults)  # a bad --faults: one line, before the heavy imports too
     # heavy: rclpy, the node, pybullet and the perception layer load only when the sim runs
     import numpy as np
     import rclpy
+    from rclpy.parameter import Parameter
 
     from nvp.scene import Scene
     from perception.camera import CameraConfig, DepthCamera
@@ -100,7 +116,13 @@ def run(args: argparse.Namespace) -> int:
     node = None
     interrupted = False
     try:
-        node = SimArmNode(make_arm, status_callback=write_status if args.status_file else None, robot=robot)
+        overrides = [Parameter("faults", value=faults.text()), Parameter("fault_seed", value=int(args.fault_seed))]
+        node = SimArmNode(
+            make_arm,
+            status_callback=write_status if args.status_file else None,
+            robot=robot,
+            parameter_overrides=overrides if faults else None,
+        )
         node.get_logger().info(f"discovery: {env}")
         interrupted = spin(node, interrupts)
     except KeyboardInterrupt:  # Ctrl-C while the node was being built

@@ -22,7 +22,12 @@ by default) in a table-top scene and
   ``pose_topic`` (default ``/wrist_camera/pose``, frame ``world_frame``) with the same stamp;
 * counts trajectories received / accepted / executed / rejected / preempted and stops, captures
   and collisions (attributes of :attr:`SimArmNode.counts`), logs them and publishes them as
-  std_msgs/String JSON on ``status_topic`` (default ``/sim_arm/status``) after every event.
+  std_msgs/String JSON on ``status_topic`` (default ``/sim_arm/status``) after every event;
+* injects the faults of its ``faults`` parameter (a :mod:`robot.ros.faults` specification such as
+  ``drop_cloud:0.2,stall_joint_states:2.0@0.3``; drawn with ``fault_seed``): dropped, delayed,
+  duplicated, reordered and corrupted captures, stalled or invalid joint states, an arm that
+  stops part way, ignores a command, misses its goal or falls silent, a camera clock offset. The
+  injections are counted by name in the status (``faults``); the first of each kind is logged.
 
 The arm itself — pybullet world, kinematic motion, depth renders — is
 :class:`robot.sim_arm.SimulatedArm`, the same simulated arm the in-process episodes use; this
@@ -35,6 +40,7 @@ parameters, their defaults in :mod:`robot.ros.topics` and the robot profile (:fu
 from __future__ import annotations
 
 import dataclasses
+import functools
 import json
 import time
 from collections.abc import Callable, Sequence
@@ -47,6 +53,14 @@ from robot.description import CAMERA_FRAME, RobotConfig
 from robot.profile import RobotProfile, load_profile
 from robot.ros import conversions as cv
 from robot.ros import require_ros, topics
+from robot.ros.faults import (
+    CLOUD_CORRUPTIONS,
+    JOINT_FAULTS,
+    FaultInjector,
+    corrupt_cloud,
+    offset_positions,
+    parse_faults,
+)
 from robot.ros.safety import SafetyConfig, Verdict, check_trajectory
 from robot.sim_arm import SimulatedArm
 
@@ -80,6 +94,9 @@ def parameters(robot: RobotConfig | RobotProfile | str | None = None) -> dict[st
         "idle_capture_period": 1.0,
         "cloud_in_camera_frame": False,
         "seed": 0,
+        "faults": "",
+        "fault_seed": 0,
+        "fault_big_cloud_points": 2_000_001,
     }
 
 
@@ -147,6 +164,18 @@ class SimArmNode(Node):
         self.last_rejection = ""
         self._status_callback = status_callback
         self.log = self.get_logger()
+        try:
+            spec = parse_faults(str(self.p["faults"]))
+        except InputError:
+            self.arm.close()
+            raise
+        self.injector = FaultInjector(spec, int(self.p["fault_seed"]))
+        self._stall_until = 0.0  # monotonic time until which no joint states go out
+        self._gone_until = 0.0  # monotonic time until which the arm is silent and deaf
+        self._halt_at: float | None = None  # arm_stop: seconds into the motion at which it halts
+        self._held: list[Callable[[], None]] = []  # reorder: a capture published after the next
+        lo, hi, _, _ = self.safety.limits_for(self.joint_names)
+        self._lower, self._upper = lo, hi
 
         qos = QoSProfile(depth=10)
         self.joint_pub = self.create_publisher(JointState, self.p["joint_states_topic"], qos)
@@ -161,6 +190,7 @@ class SimArmNode(Node):
             f"joint states on {self.p['joint_states_topic']} at {rate:g} Hz, commands on "
             f"{self.p['trajectory_topic']}, clouds on {self.p['cloud_topic']} (frame "
             f"{self._cloud_frame()}), poses on {self.p['pose_topic']}"
+            + (f"; injecting faults {spec.text()} (seed {int(self.p['fault_seed'])})" if spec else "")
         )
 
     @property
@@ -192,6 +222,7 @@ class SimArmNode(Node):
             self.log.info(text)
         status = {
             **self.counts,
+            "faults": dict(self.injector.counts),
             "event": what,
             "moving": self.arm.moving,
             "configuration": self.q.tolist(),
@@ -210,7 +241,21 @@ class SimArmNode(Node):
         except Exception as exc:  # never let one message take the node down
             self.log.error(f"error while handling a trajectory: {exc!r}")
 
+    def _strikes(self, name: str) -> bool:
+        """Whether fault ``name`` strikes now (logged the first time it does)."""
+        fault = self.injector.strikes(name)
+        if fault is not None and self.injector.counts[name] == 1:
+            self.log.warning(f"fault injection: {fault.text()} struck (further ones are counted in the status)")
+        return fault is not None
+
+    @property
+    def gone(self) -> bool:
+        """The arm is silent (``arm_gone``): no joint states, no captures, commands unheard."""
+        return time.monotonic() < self._gone_until
+
     def _handle_trajectory(self, msg: JointTrajectory) -> None:
+        if self.gone:
+            return  # a node that is down hears nothing
         self.counts["received"] += 1
         q = self.q
         try:
@@ -228,6 +273,21 @@ class SimArmNode(Node):
             self.last_rejection = verdict.reason
             self._event(f"rejected a trajectory: {verdict.reason}", "warning")
             return
+        gone = self.injector.spec.get("arm_gone")
+        if gone is not None and self._strikes("arm_gone"):
+            self.arm.halt()
+            self._gone_until = time.monotonic() + gone.value
+            self._event(f"fault: the arm falls silent for {gone.value:g} s")
+            return
+        if self._strikes("arm_ignore"):
+            self._event("fault: the trajectory is ignored")
+            return
+        offset = self.injector.spec.get("arm_offset")
+        if offset is not None and len(traj.times) and self._strikes("arm_offset"):
+            P = offset_positions(traj.positions, offset.value, self._lower, self._upper)
+            traj = dataclasses.replace(traj, positions=P)
+        stop = self.injector.spec.get("arm_stop")
+        self._halt_at = stop.value * traj.duration if stop is not None and self._strikes("arm_stop") else None
         now = self._now_ns()
         stamp = cv.stamp_to_nanoseconds(msg.header.stamp)
         if self.arm.begin(traj):
@@ -244,8 +304,15 @@ class SimArmNode(Node):
             self.log.error(f"error in the control loop: {exc!r}", throttle_duration_sec=5.0)
 
     def _step(self) -> None:
+        if self.gone:
+            return
         now = self._now_ns()
         finished = False
+        if self.arm.moving and self._halt_at is not None and (now - self._start_ns) * 1e-9 >= self._halt_at:
+            self.arm.halt()
+            self._halt_at = None
+            self.counts["stopped"] += 1
+            self._event("fault: the arm stopped part way through the trajectory", "warning")
         if self.arm.moving:
             step = self.arm.follow((now - self._start_ns) * 1e-9)
             finished = step.finished
@@ -255,7 +322,8 @@ class SimArmNode(Node):
                     f"the arm is in collision at {np.round(step.q, 3).tolist()} (kinematic sim: it carries on)",
                     "warning",
                 )
-        self.joint_pub.publish(cv.joint_state_msg(self.joint_names, self.q, self.arm.velocity, self._stamp(now)))
+        if time.monotonic() >= self._stall_until:
+            self.joint_pub.publish(self._joint_state(self._stamp(now)))
         if finished:
             self.counts["executed"] += 1
             self.capture()
@@ -267,6 +335,34 @@ class SimArmNode(Node):
         ):
             self.capture()
 
+    def _joint_state(self, stamp: Time) -> JointState:
+        """The joint state to publish, with the joint faults that strike."""
+        msg = cv.joint_state_msg(self.joint_names, self.q, self.arm.velocity, stamp)
+        for name in JOINT_FAULTS:
+            if not self._strikes(name):
+                continue
+            if name == "missing_joint":
+                msg.name, msg.position, msg.velocity = msg.name[:-1], msg.position[:-1], msg.velocity[:-1]
+            elif name == "nan_joint":
+                msg.position = [float("nan"), *msg.position[1:]]
+            else:
+                msg.position = [*msg.position[:-1], float(self._upper[-1]) + 0.5]
+        return msg
+
+    def _later(self, delay: float, publish: Callable[[], None]) -> None:
+        """Calls ``publish`` once, ``delay`` seconds from now (on this node's executor)."""
+        if delay <= 0:
+            publish()
+            return
+        holder: list[Any] = []
+
+        def fire() -> None:
+            self.destroy_timer(holder[0])
+            if not self.gone:
+                publish()
+
+        holder.append(self.create_timer(delay, fire))
+
     def _startup_capture(self) -> None:
         self.destroy_timer(self._startup)
         self.capture()
@@ -274,17 +370,58 @@ class SimArmNode(Node):
 
     def capture(self) -> None:
         """Renders the wrist camera from the current configuration and publishes cloud and pose
-        with one stamp (taken after the arm came to rest)."""
+        with one stamp (taken after the arm came to rest), with the camera faults that strike."""
+        self._last_capture = time.monotonic()
+        if self.gone:
+            return
         shot = self.arm.capture()
-        stamp = self._stamp(self._now_ns())
+        stamp = self._stamp(self._now_ns() + self.injector.clock_offset_ns())
         pts = shot.points_world
         if self.p["cloud_in_camera_frame"]:
             T = shot.camera_pose
             pts = shot.points_camera if shot.points_camera is not None else (pts - T[:3, 3]) @ T[:3, :3]
-        self.pose_pub.publish(cv.pose_to_msg(shot.camera_pose, self.p["world_frame"], stamp))
-        self.cloud_pub.publish(cv.points_to_cloud_msg(pts, self._cloud_frame(), stamp))
+        frame = self._cloud_frame()
+        corruption = next((c for c in CLOUD_CORRUPTIONS if self._strikes(c)), None)
+        if corruption is not None:
+            pts = corrupt_cloud(corruption, pts, int(self.p["fault_big_cloud_points"]))
+        cloud = cv.points_to_cloud_msg(pts, "wrong_frame" if corruption == "frame_cloud" else frame, stamp)
+        if corruption == "nan_cloud":
+            cloud.is_dense = True  # NaN and inf in a cloud that claims to have none
+        elif corruption == "fields_cloud":
+            for f, n in zip(cloud.fields, "uvw"):
+                f.name = n
+        pose = cv.pose_to_msg(shot.camera_pose, self.p["world_frame"], stamp)
         self.counts["captures"] += 1
-        self._last_capture = time.monotonic()
+        parts: list[Callable[[], None]] = []
+        for what, pub, msg in (("pose", self.pose_pub, pose), ("cloud", self.cloud_pub, cloud)):
+            if self._strikes(f"drop_{what}"):
+                continue
+            copies = 2 if self._strikes(f"dup_{what}") else 1
+            delay_fault = self.injector.spec.get(f"delay_{what}")
+            delay = (
+                self.injector.delay(delay_fault) if delay_fault is not None and self._strikes(f"delay_{what}") else 0.0
+            )
+
+            def send(pub: Any = pub, msg: Any = msg, copies: int = copies) -> None:
+                for _ in range(copies):
+                    pub.publish(msg)
+
+            parts.append(functools.partial(self._later, delay, send))
+        held, self._held = self._held, []
+        if self._strikes("reorder"):
+            self._held = parts  # published after the next capture's
+        else:
+            for part in parts:
+                part()
+        for part in held:
+            part()
+        self._stall()
+
+    def _stall(self) -> None:
+        """``stall_joint_states``: no joint states for a while after a capture."""
+        stall = self.injector.spec.get("stall_joint_states")
+        if stall is not None and self._strikes("stall_joint_states"):
+            self._stall_until = time.monotonic() + stall.value
 
     def destroy_node(self, close_arm: bool = True) -> None:
         """Destroys the node and, unless ``close_arm`` is False (the process is about to exit and
