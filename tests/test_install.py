@@ -1,5 +1,5 @@
-"""A non-editable ``pip install .`` is a working nvp: it carries the robot description (package
-data of ``robot``) and every other file it needs, and runs ``nvp episode --quick`` from
+"""A non-editable ``pip install .`` is a working nvp: it carries the robot profiles and their derived
+descriptions (package data of ``robot``) and every other file it needs, and runs ``nvp episode --quick`` from
 another directory.
 
 The fresh virtual environment takes its dependencies from the running environment's
@@ -51,12 +51,19 @@ def test_installed_package_runs_an_episode_from_another_directory(tmp_path: Path
     elsewhere.mkdir()
     env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "PYTHONHOME")}
     found = _run(
-        [str(python), "-c", "import robot, robot.description as d; print(robot.__file__); print(d.URDF_TEMPLATE)"],
+        [
+            str(python),
+            "-c",
+            "import robot, robot.profile as p, robot.description as d\n"
+            "print(robot.__file__)\n"
+            "for n in p.SHIPPED:\n"
+            "    print(p.PROFILE_DIR / f'{n}.toml'); print(d.derived_urdf_path(p.load_profile(n)))",
+        ],
         cwd=elsewhere,
         env=env,
     ).stdout.split()
     assert all(Path(p).is_relative_to(site) for p in found), found
-    assert Path(found[1]).is_file()
+    assert len(found) == 7 and all(Path(p).is_file() for p in found[1:]), found  # 3 profiles + their URDFs
 
     out = tmp_path / "run"
     # NVP_CACHE_DIR: the test session's cache (conftest), so models trained by other tests are reused.
