@@ -1,0 +1,71 @@
+"""``nvp view``: a recorded episode as a 3D web page (viser) on localhost.
+
+    nvp view RUN_DIR [--port P] [--screenshot FILE.png]
+
+RUN_DIR is a run folder written by ``nvp episode`` (``episode.json`` and ``view.npz``). The
+command serves the page, prints its URL and serves until Ctrl-C; ``--screenshot`` instead
+renders one frame in a headless chromium (the system browser, through Playwright), writes the
+PNG and exits. Bad input (not a run, a run of an older format, a port in use) is one line and
+exit status 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+from nvp.errors import InputError
+
+
+def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    p = sub.add_parser(
+        "view",
+        help="look at a recorded episode in 3D in the browser (robot, table, clouds, viewsphere, beliefs)",
+        description=(
+            "Serves a 3D page (viser) of a run folder of nvp episode on localhost and prints its URL: the table "
+            "and the objects (truth faint, decided pose solid; yellow under evaluation, green of interest, red "
+            "not), the arm at each step's configuration, the camera frustum and the step's cloud, the viewsphere "
+            "of the object under evaluation (viewpoints visited blue, unreachable red, untried grey, the path "
+            "so far) and a panel with the belief bars, z, psi and the costs so far; a timeline slider and "
+            "play/pause step through the episode. --screenshot renders one frame headless and exits."
+        ),
+    )
+    p.add_argument("run_dir", type=Path, metavar="RUN_DIR", help="a run folder of nvp episode (runs/<id>/)")
+    p.add_argument("--port", type=int, default=8080, help="port on localhost (default 8080; 0: any free port)")
+    p.add_argument("--step", type=int, help="the step shown first (default the first; negative: from the end)")
+    p.add_argument(
+        "--screenshot",
+        type=Path,
+        metavar="FILE.png",
+        help="render one frame in a headless chromium (system browser), write it as PNG and exit",
+    )
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    # deferred: viser, pinocchio and the stack load only for this command, kept out of `nvp --help`
+    from planning.episode.recording import load_view
+    from planning.episode.viewer import screenshot, start_server, stop_server
+
+    if args.screenshot is not None and args.screenshot.suffix.lower() != ".png":
+        raise InputError(f"--screenshot {args.screenshot}: give a .png file")
+    record = load_view(args.run_dir)
+    server, view, url = start_server(record, args.port)
+    try:
+        if args.step is not None:
+            n = len(view.timeline)
+            if not -n <= args.step < n:
+                raise InputError(f"--step {args.step}: the run has {n} steps (0 to {n - 1}, or -1 for the last)")
+            view.slider.value = args.step % n
+        print(f"nvp view: {record.run_dir} ({len(view.timeline)} steps) at {url}", flush=True)
+        if args.screenshot is not None:
+            screenshot(url, args.screenshot)
+            print(f"screenshot: {args.screenshot}")
+            return 0
+        print("serving; Ctrl-C stops", file=sys.stderr, flush=True)
+        while True:
+            time.sleep(1.0)
+    finally:
+        stop_server(server)

@@ -1,0 +1,225 @@
+"""The episode viewer (``nvp view``): the recording (``view.npz``), its timeline, bad input, and
+the page in a real browser (Debian's chromium driven by Playwright, headless: no download)."""
+
+import json
+import socket
+
+import numpy as np
+import pytest
+
+from nvp.scene import PlacedObject, Scene, Table, resting_pose
+
+MODELS = ("handlebottle", "mug", "cerealbox")
+
+
+@pytest.fixture(scope="module")
+def run_dir(small_objects, tmp_path_factory):
+    """A recorded --quick run (the CLI) of a two-object scene: the object of interest and a mug."""
+    from launch_scripts.cli import main
+    from planning.episode.detection_stack import open_database
+
+    objects = small_objects(*MODELS)
+    db = open_database(str(objects), "handlebottle")
+    table = Table()
+    scene = Scene(
+        table,
+        (
+            PlacedObject("handlebottle", resting_pose(db.mesh("handlebottle")[0], table, 0.55, -0.30, 2.1)),
+            PlacedObject("mug", resting_pose(db.mesh("mug")[0], table, 0.60, 0.05, 0.0)),
+        ),
+        "two",
+    )
+    d = tmp_path_factory.mktemp("viewer")
+    (d / "two.json").write_text(json.dumps(scene.to_json()))
+    out = d / "run"
+    args = ["episode", "--quick", "--objects", str(objects), "--interest", "handlebottle"]
+    assert main([*args, "--scene", str(d / "two.json"), "--out", str(out), "--seed", "3"]) == 0
+    return out
+
+
+def test_view_npz_records_every_step_small_and_without_pickle(run_dir):
+    from planning.episode.recording import MAX_CLOUD_POINTS, VIEW_FORMAT, load_view
+
+    z = np.load(run_dir / "view.npz", allow_pickle=False)  # no object arrays
+    assert int(z["format"]) == VIEW_FORMAT
+    assert (run_dir / "view.npz").stat().st_size < 20e6
+    rec = load_view(run_dir)
+    doc = json.loads((run_dir / "episode.json").read_text())
+    steps = doc["steps"]
+    assert len(rec.step_capture) == len(steps) == len(rec.step_q) == len(rec.step_camera)
+    for k, s in enumerate(steps):
+        np.testing.assert_allclose(rec.step_q[k], s["q"], atol=1e-5)
+        np.testing.assert_allclose(rec.step_camera[k], s["camera_pose"], atol=1e-5)
+    assert rec.clouds and all(0 < len(c) <= MAX_CLOUD_POINTS for c in rec.clouds)
+    # Captures only accumulate, and every measurement follows a capture taken from its camera pose.
+    assert np.all(np.diff(rec.step_capture) >= 0) and 0 <= rec.step_capture.max() < len(rec.clouds)
+    for k, s in enumerate(steps):
+        if s["kind"].startswith("measure"):
+            np.testing.assert_allclose(rec.capture_pose[rec.step_capture[k]], s["camera_pose"], atol=1e-5)
+    # The clouds are in the world frame: on or above the table top, within its extent (plus noise).
+    t = rec.scene.table
+    pts = np.concatenate(rec.clouds)
+    assert np.quantile(pts[:, 2], 0.02) > t.height - 0.03
+    assert [o.name for o in rec.scene.objects] == ["handlebottle", "mug"]
+    assert rec.robot == doc["robot"] and rec.robot["profile"] == "pr2"
+
+
+def test_timeline_follows_the_step_records(run_dir):
+    from planning.episode.recording import load_view
+    from planning.episode.timeline import INTEREST, NOT_INTEREST, Timeline
+
+    rec = load_view(run_dir)
+    tl = Timeline(rec)
+    steps = rec.steps
+    assert len(tl) == len(steps)
+    for k, s in enumerate(steps):
+        st = tl[k]
+        if s["kind"].startswith("measure"):
+            assert st.focus == s["object"] and st.z == s["z"] and st.psi == s["psi"]
+            np.testing.assert_allclose(st.belief, s["belief"])
+            assert st.visited[-1] == s["viewpoint"] and st.measurements == s["measurements"]
+    last = tl[len(tl) - 1]
+    objs = {o["id"]: o for o in rec.episode["objects"]}
+    for oid, o in objs.items():
+        assert last.states[oid] == (INTEREST if o["interest"] else NOT_INTEREST)
+    assert last.total_cost == pytest.approx(rec.episode["totals"]["total_cost"])
+
+
+def _one_line_error(capsys):
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("nvp view: error:"), err
+    return err[0]
+
+
+def test_bad_input_is_one_line_and_exit_2(run_dir, tmp_path, capsys):
+    import shutil
+
+    from launch_scripts.cli import main
+
+    assert main(["view", str(tmp_path / "nothing")]) == 2
+    assert "not a folder" in _one_line_error(capsys)
+    assert main(["view", str(tmp_path)]) == 2
+    assert "not a run" in _one_line_error(capsys)
+    old = tmp_path / "old"
+    old.mkdir()
+    shutil.copy(run_dir / "episode.json", old / "episode.json")
+    assert main(["view", str(old)]) == 2
+    assert "older format" in _one_line_error(capsys)
+    future = tmp_path / "future"
+    shutil.copytree(run_dir, future)
+    arrays = dict(np.load(future / "view.npz", allow_pickle=False))
+    arrays["format"] = np.array(99)
+    np.savez_compressed(future / "view.npz", **arrays)
+    assert main(["view", str(future)]) == 2
+    assert "format 99" in _one_line_error(capsys)
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        s.listen(1)
+        port = s.getsockname()[1]
+        assert main(["view", str(run_dir), "--port", str(port)]) == 2
+        line = _one_line_error(capsys)
+        assert f"port {port}" in line and "in use" in line
+    assert main(["view", str(run_dir), "--port", "0", "--screenshot", str(tmp_path / "x.jpg")]) == 2
+    assert ".png" in _one_line_error(capsys)
+
+
+def _browser_or_fail():
+    from nvp.errors import MissingDependencyError
+    from planning.episode.viewer import chromium_path
+
+    try:
+        return chromium_path()
+    except MissingDependencyError as exc:
+        pytest.fail(f"the viewer's browser tests need chromium: {exc}")
+
+
+def _belief_lines(text):
+    """The probabilities the panel's belief bars show, in order."""
+    out = []
+    for ln in text.splitlines():
+        parts = ln.split()
+        if len(parts) >= 3 and set(parts[0]) <= set("█·") and parts[1].replace(".", "").isdigit():
+            out.append(parts[1])
+    return out
+
+
+def _changed(a, b, tol=40):
+    """(H, W) bool: pixels that differ between two screenshots."""
+    return np.abs(a.astype(int) - b.astype(int)).sum(axis=2) > tol
+
+
+@pytest.mark.slow
+def test_the_page_in_a_real_browser(run_dir, tmp_path):
+    """The page of the recorded run in headless chromium: a scene is drawn, the arm and the cloud
+    are where toggling them changes pixels, and moving the slider (keyboard, as a user would)
+    changes the panel's belief and the arm's pose."""
+    _browser_or_fail()
+    from planning.episode.recording import load_view
+    from planning.episode.viewer import Browser, start_server, stop_server
+
+    rec = load_view(run_dir)
+    first = next(k for k, s in enumerate(rec.steps) if s["kind"] == "measure")
+    server, view, url = start_server(rec)
+    try:
+        view.slider.value = first
+        with Browser(url) as b:
+            b.hide_notifications()
+            page = b.page
+            shot = b.wait_drawn()
+            canvas = shot[:, :860]  # the 3D view (the panel floats at the right)
+            assert np.mean(np.abs(canvas.astype(int) - 255).sum(axis=2) > 30) > 0.08, "the canvas is blank"
+            text0 = page.inner_text("body")
+            assert f"step {first + 1} of {len(rec.steps)}" in text0 and "belief:" in text0
+
+            def toggled(index):
+                box = page.get_by_role("checkbox").nth(index)
+                box.click()
+                off = b.wait_drawn()
+                box.click()
+                on = b.wait_drawn()
+                return _changed(on[:, :860], off[:, :860])
+
+            arm0 = toggled(0)
+            cloud0 = toggled(1)
+            assert arm0.mean() > 0.03, f"the arm covers {arm0.mean():.3f} of the view"
+            assert cloud0.mean() > 0.002, f"the cloud covers {cloud0.mean():.4f} of the view"
+            # the cloud lies on the table, below the arm's shoulders: its pixels' centre is lower
+            ys_arm, ys_cloud = np.nonzero(arm0)[0].mean(), np.nonzero(cloud0)[0].mean()
+            assert ys_cloud > ys_arm
+
+            n = len(rec.steps)
+            slider = page.get_by_role("slider").first
+            slider.focus()
+            page.keyboard.press("End")
+            page.get_by_text(f"step {n} of {n}").wait_for(timeout=10_000)
+            assert int(view.slider.value) == n - 1
+            arm1 = toggled(0)
+            overlap = (arm0 & arm1).sum() / max(1, (arm0 | arm1).sum())
+            assert overlap < 0.9, f"the arm did not move between the steps (overlap {overlap:.2f})"
+            # back to the last measurement: another belief in the panel
+            last = max(k for k, s in enumerate(rec.steps) if s["kind"].startswith("measure"))
+            slider.focus()
+            for _ in range(n - 1 - last):
+                page.keyboard.press("ArrowLeft")
+            page.get_by_text(f"step {last + 1} of {n}").wait_for(timeout=10_000)
+            text1 = page.inner_text("body")
+            assert _belief_lines(text0) and _belief_lines(text1) != _belief_lines(text0)
+            assert _belief_lines(text1) == [f"{p:.3f}" for p in rec.steps[last]["belief"]]
+            page.screenshot(path=str(tmp_path / "viewer.png"))
+    finally:
+        stop_server(server)
+
+
+@pytest.mark.slow
+def test_nvp_view_screenshot_writes_a_png(run_dir, tmp_path, capsys):
+    _browser_or_fail()
+    from PIL import Image
+
+    from launch_scripts.cli import main
+
+    out = tmp_path / "view.png"
+    assert main(["view", str(run_dir), "--port", "0", "--step", "-1", "--screenshot", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert "http://127.0.0.1:" in printed and str(out) in printed
+    img = np.asarray(Image.open(out).convert("RGB"))
+    assert img.shape[0] > 400 and np.mean(np.abs(img.astype(int) - 255).sum(axis=2) > 30) > 0.08
