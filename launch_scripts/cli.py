@@ -24,6 +24,7 @@ COMMAND_MODULES = [
     "launch_scripts.cmd_ros2",
     "launch_scripts.cmd_solve",
     "launch_scripts.cmd_train",
+    "launch_scripts.cmd_view",
 ]
 
 
