@@ -19,8 +19,9 @@ The same steps for every arm (``urdf/generate.py`` writes the shipped profiles' 
 
 What is checked (each a :class:`nvp.errors.ConfigError` naming the profile's field): the URDF
 parses, the chain, held and parked joints exist and move, the chain is one serial chain, its
-collision meshes are files MuJoCo reads (STL, OBJ, MSH: not COLLADA, as example-robot-data's
-Kinova has), and the camera's parent link is moved by the whole chain. The checks that need
+collision meshes are files MuJoCo reads (STL, OBJ, MSH) or that :mod:`robot.meshes` converts
+to STL at load time (COLLADA, as example-robot-data's Kinova has, PLY, OFF, glTF), and the
+camera's parent link is moved by the whole chain. The checks that need
 the arm's geometry (ready pose, camera mount) come when it is first loaded in a world
 (:mod:`robot.mount_check`).
 """
@@ -34,11 +35,12 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from nvp.errors import ConfigError
+from robot.meshes import CONVERTIBLE, READABLE
 from robot.profile import CAMERA_FRAME, CAMERA_LINK, ERD_PREFIX, RobotProfile, resolve_source
 
 OPTICAL_RPY = (-np.pi / 2, 0.0, -np.pi / 2)  # camera link (x fwd, y left, z up) → optical frame
 MOVABLE = ("revolute", "continuous", "prismatic")
-COLLISION_MESHES = (".stl", ".obj", ".msh")  # what MuJoCo (the IK's model) can read; not COLLADA (.dae)
+COLLISION_MESHES = READABLE + CONVERTIBLE  # MuJoCo reads the first, robot.meshes converts the others
 
 
 def _fmt(values: object) -> str:
@@ -189,8 +191,8 @@ def check_structure(root: ET.Element, profile: RobotProfile, src: Path) -> None:
                 if f.suffix.lower() not in COLLISION_MESHES:
                     raise ConfigError(
                         f"{where}: urdf.source: the collision mesh {f.name} of link {link.get('name')} in {src.name} "
-                        f"is not one of {', '.join(COLLISION_MESHES)}, which MuJoCo (the IK's model) reads: "
-                        "convert the collision meshes (e.g. to STL) in a copy of the URDF"
+                        f"is not one of {', '.join(COLLISION_MESHES)}, which MuJoCo (the IK's model) reads or "
+                        "which can be converted: convert the collision meshes (e.g. to STL) in a copy of the URDF"
                     )
     parent = profile.camera.parent
     if parent not in links:

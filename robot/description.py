@@ -26,6 +26,7 @@ from nvp.geometry import make_transform
 from nvp.io import atomic_write_text, config_hash
 from nvp.paths import cache_dir
 from robot.derive import bake_joint, derive_urdf_text
+from robot.meshes import mujoco_mesh
 from robot.profile import (
     CAMERA_FRAME,
     CAMERA_LINK,
@@ -196,6 +197,11 @@ def resolved_urdf_text(config: RobotConfig, for_mujoco: bool = False) -> str:
     ``<mujoco>`` compiler element MuJoCo needs to compile it."""
     text = _absolute_meshes(derived_urdf_path(config.profile).read_text(), config.profile)
     root = ET.fromstring(text)
+    for link in root.findall("link"):
+        for coll in link.findall("collision"):
+            for mesh in coll.iter("mesh"):
+                where = f"robot profile {config.profile.path}: link {link.get('name')}"
+                mesh.set("filename", str(mujoco_mesh(Path(mesh.get("filename", "")), where)))
     held = config.held_values
     for joint in root.findall("joint"):
         name = joint.get("name")

@@ -9,6 +9,7 @@ collision-free move between two of them, and a ``--quick`` episode decides its o
 from __future__ import annotations
 
 import json
+import re
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -30,10 +31,11 @@ from planning.motion.reachability_report import write_position_report
 from planning.studies.orientation import OrientationConfig, orientation_tasks
 from planning.studies.simulation import StudyConfig, study_tasks
 from planning.studies.tabletop import TabletopConfig, tabletop_tasks
-from robot.description import RobotConfig, robot_config
+from robot.description import RobotConfig, resolved_urdf, robot_config
+from robot.kinematics import ArmKinematics
 from robot.mujoco_model import build_mujoco_arm, mujoco_frame_pose
 from robot.obstacles import check_base
-from robot.profile import PROFILE_DIR, SHIPPED
+from robot.profile import PROFILE_DIR, SHIPPED, resolve_source
 from robot.world import PyBulletWorld
 
 CENTER = np.array([0.55, -0.30, 0.72])  # the default object position
@@ -207,7 +209,7 @@ def test_a_profile_for_an_arm_that_does_not_ship_runs_a_reachability_report(tmp_
     assert (tmp_path / "reach" / "viewsphere.png").stat().st_size > 500
 
 
-def test_an_arm_with_collada_collision_meshes_is_one_line_naming_urdf_source(tmp_path: Path) -> None:
+def _kinova(tmp_path: Path) -> Path:
     path = tmp_path / "kinova.toml"
     path.write_text(
         XARM7.replace("xarm_description/urdf/xarm7.urdf", "kinova_description/robots/kinova.urdf")
@@ -216,9 +218,46 @@ def test_an_arm_with_collada_collision_meshes_is_one_line_naming_urdf_source(tmp
             ", ".join(f'"j2s6s200_joint_{i}"' for i in range(1, 7)),
         )
         .replace('parent = "link7"', 'parent = "j2s6s200_link_6"')
+        .replace(
+            "xyz = [0.07, 0.0, 0.03]\nrpy = [0.0, -1.5707963267948966, 0.0]",
+            "xyz = [0.07, 0.0, -0.03]\nrpy = [0.0, 1.5707963267948966, 0.0]",
+        )
         .replace("q = [1.49, -0.63, -0.88, 1.57, -0.5, 1.95, -2.6]", "q = [0.0, 3.14, 3.14, 0.0, 3.14, 0.0]")
     )
-    with pytest.raises(ConfigError, match=r"urdf.source: the collision mesh base.dae of link j2s6s200_link_base"):
+    return path
+
+
+def test_an_arm_with_collada_collision_meshes_gets_them_as_stl_and_reaches_a_viewpoint(tmp_path: Path) -> None:
+    # Kinova's URDF in example-robot-data has COLLADA (.dae) collision meshes, which MuJoCo cannot
+    # load: robot.meshes converts them to STL for every loader.
+    config = robot_config(str(_kinova(tmp_path)))
+    text = resolved_urdf(config).read_text()
+    assert ".dae" not in "".join(m for m in re.findall(r"<collision>.*?</collision>", text, re.S))
+    kin = ArmKinematics(config)
+    arm = build_mujoco_arm(config)
+    rng = np.random.default_rng(0)
+    for q in (kin.random_configuration(rng) for _ in range(5)):
+        np.testing.assert_allclose(kin.camera_pose(q), mujoco_frame_pose(arm, q), atol=1e-6)
+    stack = build_arm_stack(Scene(Table()), robot=config)
+    try:
+        assert stack.world.contacts(config.profile.ready_q) == []
+        r = stack.ik.solve_viewpoint(CENTER, np.array([0.0, 0.0, 1.0]), 0.5, q_start=config.profile.ready_q, rng=rng)
+        assert r.success and not stack.world.in_collision(r.q)
+    finally:
+        stack.close()
+
+
+def test_a_collision_mesh_in_an_unknown_format_is_one_line_naming_urdf_source(tmp_path: Path) -> None:
+    src = resolve_source("example-robot-data:xarm_description/urdf/xarm7.urdf")
+    text = src.read_text()
+    block = next(b for b in re.findall(r"<collision>.*?</collision>", text, re.S) if "filename=" in b)
+    mesh = re.search(r'filename="([^"]+)"', block)
+    assert mesh is not None
+    bad = block.replace(mesh.group(1), mesh.group(1).rsplit(".", 1)[0] + ".3ds")
+    (tmp_path / "xarm7.urdf").write_text(text.replace(block, bad, 1))
+    path = tmp_path / "bad.toml"
+    path.write_text(XARM7.replace("example-robot-data:xarm_description/urdf/xarm7.urdf", str(tmp_path / "xarm7.urdf")))
+    with pytest.raises(ConfigError, match=r"urdf.source: the collision mesh .*\.3ds of link"):
         robot_config(str(path))
 
 
