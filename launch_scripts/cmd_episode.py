@@ -165,6 +165,7 @@ def run(args: argparse.Namespace) -> int:
         "quick": args.quick,
         "rho": args.rho,
         "database": db.source,
+        "units": args.units,
         "interest": list(db.interest),
         "solver": stack.solve_info,
     }
