@@ -64,6 +64,25 @@ def test_view_npz_records_every_step_small_and_without_pickle(run_dir):
     assert rec.robot == doc["robot"] and rec.robot["profile"] == "pr2"
 
 
+def test_a_long_cluttered_run_stays_under_20_mb(tmp_path):
+    """The worst case for the file's size: many full captures of incompressible (random) points."""
+    from planning.episode.recording import MAX_CLOUD_POINTS, MAX_RUN_POINTS, CaptureRecorder, load_view, write_view
+
+    rng = np.random.default_rng(0)
+    rec = CaptureRecorder()
+    n = 2 * MAX_RUN_POINTS // MAX_CLOUD_POINTS
+    rec.clouds = [rng.uniform(0, 2, (MAX_CLOUD_POINTS, 3)).astype(np.float16) for _ in range(n)]
+    rec.capture_poses = [np.eye(4)] * n
+    rec.step_capture = list(range(n))
+    steps = [{"t": k, "kind": "explore", "camera_pose": np.eye(4).tolist(), "q": [0.0] * 7} for k in range(n)]
+    (tmp_path / "episode.json").write_text(json.dumps({"steps": steps}))
+    write_view(tmp_path / "view.npz", {"steps": steps}, Scene(Table(), ()), rec, (58.0, 45.0), 1.0)
+    assert (tmp_path / "view.npz").stat().st_size < 20e6
+    view = load_view(tmp_path)
+    assert len(view.clouds) == n and MAX_RUN_POINTS * 0.9 < sum(len(c) for c in view.clouds) <= MAX_RUN_POINTS
+    assert np.isfinite(view.step_q).all() and view.robot is None
+
+
 def test_timeline_follows_the_step_records(run_dir):
     from planning.episode.recording import load_view
     from planning.episode.timeline import INTEREST, NOT_INTEREST, Timeline
@@ -75,9 +94,13 @@ def test_timeline_follows_the_step_records(run_dir):
     for k, s in enumerate(steps):
         st = tl[k]
         if s["kind"].startswith("measure"):
+            assert st.step_object == s["object"] and st.step_z == s["z"] and st.step_psi == s["psi"]
+        if s["kind"] == "measure":  # the object under evaluation, measured: the panel shows it
             assert st.focus == s["object"] and st.z == s["z"] and st.psi == s["psi"]
             np.testing.assert_allclose(st.belief, s["belief"])
             assert st.visited[-1] == s["viewpoint"] and st.measurements == s["measurements"]
+        if s["kind"] in ("move", "unreachable", "decide"):
+            assert st.focus == s["object"]
     last = tl[len(tl) - 1]
     objs = {o["id"]: o for o in rec.episode["objects"]}
     for oid, o in objs.items():
@@ -158,7 +181,7 @@ def test_the_page_in_a_real_browser(run_dir, tmp_path):
     from planning.episode.viewer import Browser, start_server, stop_server
 
     rec = load_view(run_dir)
-    first = next(k for k, s in enumerate(rec.steps) if s["kind"] == "measure")
+    first = next(k for k, s in enumerate(rec.steps) if s["kind"] == "measure")  # i measured: the panel shows it
     server, view, url = start_server(rec)
     try:
         view.slider.value = first
@@ -197,7 +220,7 @@ def test_the_page_in_a_real_browser(run_dir, tmp_path):
             overlap = (arm0 & arm1).sum() / max(1, (arm0 | arm1).sum())
             assert overlap < 0.9, f"the arm did not move between the steps (overlap {overlap:.2f})"
             # back to the last measurement: another belief in the panel
-            last = max(k for k, s in enumerate(rec.steps) if s["kind"].startswith("measure"))
+            last = max(k for k, s in enumerate(rec.steps) if s["kind"] == "measure")
             slider.focus()
             for _ in range(n - 1 - last):
                 page.keyboard.press("ArrowLeft")

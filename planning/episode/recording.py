@@ -3,8 +3,9 @@
 Per step record of ``episode.json`` (``results["steps"]``) the file keeps the arm's joint
 configuration, the camera pose and which capture was the latest one; per capture the camera pose
 it was taken from and the captured cloud, downsampled (at most :data:`MAX_CLOUD_POINTS` points,
-world frame, float16: about 0.5 mm resolution on a table 1–2 m from the origin); and the scene:
-the objects' names and true poses, the table and the arm (``results["robot"]``, the
+and :data:`MAX_RUN_POINTS` in all, so that a run stays ≤ 20 MB; world frame, float16: 1 mm
+resolution or better within 2 m of the origin); and the scene: the objects' names and true
+poses, the table and the arm (``results["robot"]``, the
 :func:`planning.episode.report.robot_record`). No pickles: strings are numpy unicode arrays and
 the JSON parts JSON text. The beliefs, observations and costs are read from ``episode.json``.
 
@@ -29,6 +30,7 @@ from robot.arm_interface import Capture
 VIEW_FORMAT = 1  # bump when the arrays' meaning changes
 VIEW_FILE = "view.npz"
 MAX_CLOUD_POINTS = 2500  # per capture: ~15 kB float16 before compression
+MAX_RUN_POINTS = 1_500_000  # per run (9 MB float16 before compression): a run stays ≤ 20 MB
 
 
 def downsample(points: np.ndarray, cap: int = MAX_CLOUD_POINTS) -> np.ndarray:
@@ -127,13 +129,18 @@ def write_view(
         if "q" in s and len(s["q"]) == n:
             q[k] = s["q"]
     cameras = np.array([s["camera_pose"] for s in steps], dtype=np.float32).reshape(-1, 4, 4)
-    sizes = [len(c) for c in recorder.clouds]
+    clouds = recorder.clouds
+    total = sum(len(c) for c in clouds)
+    if total > MAX_RUN_POINTS:  # a long cluttered episode: thin every cloud alike
+        keep = MAX_RUN_POINTS / total
+        clouds = [downsample(c, max(1, int(len(c) * keep))) for c in clouds]
+    sizes = [len(c) for c in clouds]
     arrays: dict[str, np.ndarray] = {
         "format": np.array(VIEW_FORMAT, dtype=np.int32),
         "step_q": q,
         "step_camera": cameras,
         "step_capture": np.array(recorder.step_capture, dtype=np.int32),
-        "cloud_points": (np.concatenate(recorder.clouds) if recorder.clouds else np.zeros((0, 3))).astype(np.float16),
+        "cloud_points": (np.concatenate(clouds) if clouds else np.zeros((0, 3))).astype(np.float16),
         "cloud_offsets": np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64),
         "capture_pose": np.array(recorder.capture_poses, dtype=np.float32).reshape(-1, 4, 4),
         "object_names": np.array([o.name for o in scene.objects], dtype=str).reshape(-1),

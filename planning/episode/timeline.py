@@ -17,6 +17,7 @@ from planning.episode.recording import ViewRecord
 
 MEASURE_KINDS = ("measure", "measure_turned")
 FOCUS_KINDS = ("measure", "move", "unreachable")  # steps of the object under evaluation (i)
+OWN_KINDS = (*FOCUS_KINDS, "decide")  # steps whose object is the one to show
 EVALUATING, UNDECIDED, INTEREST, NOT_INTEREST, UNSEEN = "evaluating", "undecided", "interest", "not_interest", "unseen"
 
 
@@ -27,7 +28,11 @@ class StepState:
     Attributes:
         k: the step (index into the step records).
         kind: the step's kind (measure, measure_turned, move, unreachable, decide, explore, ...).
-        focus: the object the step concerns or, without one, the object under evaluation (None: none).
+        focus: the object under evaluation (i), or the object just decided; a step about another
+            object (measured after turning to it, a failed turn) keeps i (None: none).
+        step_object: the object the step itself concerns (None: none).
+        step_z: the step's observation z, when it is a measurement.
+        step_psi: the step's occlusion state ψ, when it is a measurement.
         states: per track id, its state (:data:`EVALUATING`, :data:`UNDECIDED`, :data:`INTEREST`,
             :data:`NOT_INTEREST`); tracks not seen yet are absent.
         decided_pose: per track decided of interest, (4, 4) its estimated pose (when refined).
@@ -47,6 +52,9 @@ class StepState:
     kind: str
     focus: int | None
     states: dict[int, str]
+    step_object: int | None = None
+    step_z: int | None = None
+    step_psi: int | None = None
     decided_pose: dict[int, np.ndarray] = field(default_factory=dict)
     visited: tuple[int, ...] = ()
     unreachable: tuple[int, ...] = ()
@@ -132,7 +140,7 @@ class Timeline:
                     poses[oid] = np.asarray(s["pose"], dtype=float)
                 if current == oid:
                     current = None
-            focus = oid if oid is not None else current
+            focus = oid if kind in OWN_KINDS or current is None else current
             states = {j: decided.get(j, UNDECIDED) for j in seen}
             if focus is not None and focus not in decided:
                 states[focus] = EVALUATING
@@ -144,6 +152,9 @@ class Timeline:
                     kind=kind,
                     focus=focus,
                     states=states,
+                    step_object=oid,
+                    step_z=int(s["z"]) if kind in MEASURE_KINDS else None,
+                    step_psi=int(s["psi"]) if kind in MEASURE_KINDS else None,
                     decided_pose=dict(poses),
                     visited=tuple(visited.get(focus, ())) if focus is not None else (),
                     unreachable=tuple(unreachable.get(focus, ())) if focus is not None else (),

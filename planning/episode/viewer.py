@@ -245,7 +245,12 @@ class EpisodeView:
         """The panel's markdown for a step: the step, the object under evaluation, z and ψ, the
         costs so far and the belief bars."""
         n = len(self.timeline)
-        lines = [f"**step {st.k + 1} of {n}** (t {self.record.steps[st.k].get('t', '?')}): {st.kind}"]
+        head = f"**step {st.k + 1} of {n}** (t {self.record.steps[st.k].get('t', '?')}): {st.kind}"
+        if st.step_object is not None:
+            head += f" of object {st.step_object}"
+            if st.step_z is not None and st.step_object != st.focus:
+                head += f" (z {st.step_z}, ψ {st.step_psi})"
+        lines = [head]
         if st.focus is None:
             decided = sum(v in (INTEREST, NOT_INTEREST) for v in st.states.values())
             lines.append(f"no object under evaluation; {decided} of {len(st.states)} objects seen decided")
