@@ -182,3 +182,12 @@ def test_poses(config):
     assert "non-finite" in check_pose(pose((0, 0, np.nan, 1)), config).reason
     assert "non-finite" in check_pose(pose((0, 0, 0, 1), p=(np.inf, 0, 0)), config).reason
     assert "frame" in check_pose(pose((0, 0, 0, 1), frame="odom"), config, frames=("world",)).reason
+
+
+def test_joint_states_beyond_the_limits_are_rejected(config):
+    # r_elbow_flex_joint's upper limit is 0: a little beyond is encoder noise, 0.5 rad is not.
+    near = [*Q0[:3], 0.04, *Q0[4:]]
+    assert check_joint_state(joint_state(position=near), config)
+    v = check_joint_state(joint_state(position=[*Q0[:3], 0.5, *Q0[4:]]), config)
+    assert not v and "r_elbow_flex_joint" in v.reason and "outside its limits" in v.reason
+    assert not check_joint_state(joint_state(position=near), SafetyConfig(state_limit_tolerance=0.01))

@@ -92,6 +92,9 @@ PARAMETERS: dict[str, Any] = {  # the PR2's defaults (parameters() gives any pro
     "allow_extra_joints": False,
     "max_cloud_points": 2_000_000,
     "best_effort_sensors": False,
+    "max_clock_skew": 1.0,  # s between a capture's stamp and the joint states'
+    "state_limit_tolerance": 0.05,  # rad beyond the limits at which a joint state is rejected
+    "arm_timeout": 30.0,  # s to hold for an arm gone silent before the episode stops
 }
 
 # Fig. 7 of the paper: yellow = under evaluation, green = of interest, red = not of interest.
@@ -271,6 +274,7 @@ class PlannerNode:
             acceleration=tuple(np.broadcast_to(acc, (profile.dof,)).tolist()),
             allow_extra_joints=bool(p["allow_extra_joints"]),
             max_cloud_points=int(p["max_cloud_points"]),
+            state_limit_tolerance=float(p["state_limit_tolerance"]),
             robot=profile,
         )
         config = RosArmConfig(
@@ -287,6 +291,8 @@ class PlannerNode:
             execute_margin=float(p["execute_margin"]),
             capture_timeout=float(p["capture_timeout"]),
             best_effort_sensors=bool(p["best_effort_sensors"]),
+            max_clock_skew=float(p["max_clock_skew"]),
+            arm_timeout=float(p["arm_timeout"]),
             robot=profile,
         )
         self.arm = RosArm(self.node, config, safety)

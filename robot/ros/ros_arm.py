@@ -19,15 +19,21 @@ background thread (:class:`BackgroundSpinner`). It
   :meth:`RosArm.stop`, stops commanding at once — a motion being awaited returns False, later
   commands are refused until :meth:`RosArm.resume` — and publishes a trajectory holding the
   current position (an empty trajectory, which a ros2_control controller treats as "stop
-  here", if the state is stale).
+  here", if the state is stale);
+* logs each kind of fault once, with its reason (a dropped message, a missed arrival, a
+  missing capture), and counts every occurrence by kind (:attr:`RosArm.faults`): a stream of bad
+  messages is one log line, not a storm. A capture whose stamp is more than ``max_clock_skew``
+  ahead of or behind the planner's clock when it arrives is dropped (the camera's clock is off
+  the arm's, or the capture was held up on the way); camera, arm and planner must share a clock.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import re
 import threading
 import time
-from collections import OrderedDict
+from collections import Counter, OrderedDict
 from dataclasses import dataclass
 
 import numpy as np
@@ -71,6 +77,10 @@ class RosArmConfig:
         hold_time: time_from_start of the single point of a hold-position trajectory, s.
         best_effort_sensors: Subscribe cloud and pose best-effort (for cameras publishing with
             the sensor-data QoS); reliable otherwise.
+        arm_timeout: How long :meth:`RosArm.wait_for_arm` holds for an arm gone silent (no fresh
+            joint state) before the caller gives up, s.
+        max_clock_skew: Largest accepted distance between a capture's stamp and the planner's
+            clock on arrival, s (camera, arm and planner must share a clock).
         robot: The robot profile (a shipped name, a file or a :class:`RobotProfile`) giving the
             default joint names, trajectory topic and safety limits; default the PR2's.
     """
@@ -89,6 +99,8 @@ class RosArmConfig:
     capture_timeout: float = 10.0
     hold_time: float = 0.1
     best_effort_sensors: bool = False
+    max_clock_skew: float = 1.0
+    arm_timeout: float = 30.0
     robot: str | RobotProfile = DEFAULT_PROFILE
 
     def __post_init__(self) -> None:
@@ -139,6 +151,8 @@ class RosArm:
         counts: published / rejected trajectories, holds, stops, rejected joint states,
             clouds and poses, and assembled captures.
         last_rejection: Why the last command was refused.
+        faults: Occurrences by kind of every fault seen (dropped messages, refused commands,
+            missed arrivals, missing captures); the first of each kind is logged.
     """
 
     def __init__(self, node: Node, config: RosArmConfig | None = None, safety: SafetyConfig | None = None) -> None:
@@ -166,9 +180,22 @@ class RosArm:
         self._owned: tuple[Node, BackgroundSpinner] | None = None
         self.counts = {
             k: 0
-            for k in ("published", "rejected", "holds", "stops", "bad_states", "bad_clouds", "bad_poses", "captures")
+            for k in (
+                "published",
+                "rejected",
+                "holds",
+                "stops",
+                "bad_states",
+                "bad_clouds",
+                "bad_poses",
+                "bad_captures",
+                "captures",
+                "missed",
+            )
         }
         self.last_rejection = ""
+        self.faults: Counter[str] = Counter()
+        self._fault_lock = threading.Lock()
         reliable = QoSProfile(depth=10)
         sensors = (
             QoSProfile(depth=5, reliability=ReliabilityPolicy.BEST_EFFORT)
@@ -207,8 +234,23 @@ class RosArm:
             self._owned = None
 
     # -- incoming -----------------------------------------------------------------------------
+    def note_fault(self, text: str, level: str = "warning") -> None:
+        """Counts a fault under its kind (``text`` with its numbers blanked) and logs the first of each kind."""
+        kind = re.sub(r"[-+]?\d[\d.]*(e[-+]?\d+)?", "#", text)
+        with self._fault_lock:
+            self.faults[kind] += 1
+            first = self.faults[kind] == 1
+        if not first:
+            return
+        line = f"{text} (first of its kind; the rest are counted)"
+        # One call site per severity: rclpy refuses a severity change at the same call site.
+        if level == "error":
+            self.log.error(line)
+        else:
+            self.log.warning(line)
+
     def _warn(self, what: str, reason: str) -> None:
-        self.log.warning(f"dropped {what}: {reason}", throttle_duration_sec=2.0)
+        self.note_fault(f"dropped {what}: {reason}")
 
     def _on_state(self, msg: JointState) -> None:
         verdict = check_joint_state(msg, self.safety)
@@ -254,6 +296,16 @@ class RosArm:
             return
         frame, pts = self._clouds.pop(stamp)
         T = self._poses.pop(stamp)
+        skew = (stamp - self.node.get_clock().now().nanoseconds) * 1e-9
+        if abs(skew) > self.config.max_clock_skew:
+            self.counts["bad_captures"] += 1
+            self._warn(
+                "a capture",
+                f"its stamp is {abs(skew):.2f} s {'ahead of' if skew > 0 else 'behind'} this clock "
+                f"(more than max_clock_skew {self.config.max_clock_skew:g} s: a camera clock off the arm's, "
+                "or a capture held up on the way)",
+            )
+            return
         R, t = T[:3, :3], T[:3, 3]
         if frame == self.config.world_frame:
             pw, pc = pts, (pts - t) @ R
@@ -289,6 +341,27 @@ class RosArm:
         with self._cv:
             return bool(self._cv.wait_for(self._fresh, timeout=timeout))
 
+    def alive(self) -> bool:
+        """There is a fresh joint state now (the arm is on the wire)."""
+        with self._cv:
+            return self._fresh()
+
+    def wait_for_arm(self, timeout: float | None = None) -> bool:
+        """Holds (commands nothing) until a fresh joint state and a capture newer than it arrive,
+        up to ``timeout`` s (default ``arm_timeout``); False if the arm did not come back or a stop
+        was requested."""
+        deadline = time.monotonic() + (self.config.arm_timeout if timeout is None else timeout)
+        with self._cv:
+            if not self._cv.wait_for(
+                lambda: self._stopped or self._fresh(), timeout=max(0.0, deadline - time.monotonic())
+            ):
+                return False
+            since = self._state_ns
+            ok = self._cv.wait_for(
+                lambda: self._stopped or self._latest_ns >= since, timeout=max(0.0, deadline - time.monotonic())
+            )
+            return bool(ok) and not self._stopped
+
     def configuration(self) -> np.ndarray:
         """(n,) current joint positions in ``joint_names`` order (waits up to ``state_timeout``)."""
         with self._cv:
@@ -310,7 +383,7 @@ class RosArm:
     def _refuse(self, reason: str) -> bool:
         self.counts["rejected"] += 1
         self.last_rejection = reason
-        self.log.error(f"trajectory not sent: {reason}")
+        self.note_fault(f"trajectory not sent: {reason}", "error")
         return False
 
     def execute(self, trajectory: Trajectory) -> bool:
@@ -345,14 +418,16 @@ class RosArm:
                 return False
             if not arrived():
                 err = float(np.max(np.abs(self._q - goal)))
-                self.log.error(
+                self.counts["missed"] += 1
+                self.note_fault(
                     f"the arm did not reach the trajectory's end within {cfg.execute_margin:g} s of its "
-                    f"{trajectory.duration:.2f} s duration (still {err:.3f} rad away)"
+                    f"{trajectory.duration:.2f} s duration (still {err:.3f} rad away)",
+                    "error",
                 )
                 return False
             self._motion_end_ns = end = self._state_ns
             if not self._cv.wait_for(lambda: self._stopped or self._latest_ns >= end, timeout=cfg.capture_timeout):
-                self.log.warning(
+                self.note_fault(
                     f"no capture on {cfg.cloud_topic} + {cfg.pose_topic} within "
                     f"{cfg.capture_timeout:g} s after the motion"
                 )

@@ -77,6 +77,9 @@ class SafetyConfig:
             current state, rad.
         max_duration: longest accepted trajectory, s.
         max_state_age: joint states older than this (by receipt time) are stale, s.
+        state_limit_tolerance: joint states with a position further than this beyond its
+            limits are rejected (an encoder glitch or a wrong joint), rad. A trajectory from
+            such a state would fail its own checks anyway.
         allow_extra_joints: accept joint states that also carry other joints (a whole-robot
             ``/joint_states``, as a real PR2 publishes); they are ignored. Off: such states
             are rejected as naming unknown joints.
@@ -98,6 +101,7 @@ class SafetyConfig:
     start_tolerance: float = 0.05
     max_duration: float = 120.0
     max_state_age: float = 0.5
+    state_limit_tolerance: float = 0.05
     allow_extra_joints: bool = False
     max_cloud_points: int = 2_000_000
     max_coordinate: float = 50.0
@@ -147,6 +151,7 @@ class SafetyConfig:
             "start_tolerance",
             "max_duration",
             "max_state_age",
+            "state_limit_tolerance",
             "max_coordinate",
             "quaternion_tolerance",
         ):
@@ -280,7 +285,8 @@ def check_trajectory(
 def check_joint_state(msg: Any, config: SafetyConfig) -> Verdict:
     """Whether an incoming ``sensor_msgs/JointState`` is usable: consistent lengths, no
     duplicate or unknown names (unless ``allow_extra_joints``), every arm joint present
-    with a finite position (and finite velocity, if velocities are sent)."""
+    with a finite position within its limits (± ``state_limit_tolerance``), and finite
+    velocities, if velocities are sent."""
     names = [str(n) for n in msg.name]
     n = len(names)
     if len(msg.position) != n:
@@ -301,6 +307,14 @@ def check_joint_state(msg: Any, config: SafetyConfig) -> Verdict:
     pos = np.asarray(msg.position, dtype=float)[idx]
     if not np.all(np.isfinite(pos)):
         return _reject(f"non-finite position of {[config.joint_names[i] for i in np.flatnonzero(~np.isfinite(pos))]}")
+    lower, upper = np.asarray(config.lower, dtype=float), np.asarray(config.upper, dtype=float)
+    tol = config.state_limit_tolerance
+    out = np.flatnonzero((pos < lower - tol) | (pos > upper + tol))
+    if len(out):
+        j = int(out[0])
+        return _reject(
+            f"{config.joint_names[j]} = {pos[j]:.4f} rad is outside its limits [{lower[j]:.4f}, {upper[j]:.4f}]"
+        )
     if len(msg.velocity) and not np.all(np.isfinite(np.asarray(msg.velocity, dtype=float)[idx])):
         return _reject("non-finite joint velocity")
     return ACCEPTED
