@@ -20,6 +20,7 @@ from planning.episode.episode import EpisodeConfig, EpisodeLog, Reporter
 from planning.episode.recording import VIEW_FILE, CaptureRecorder, write_view
 from planning.episode.report import episode_results, plot_beliefs, plot_paths, render_scene_picture, robot_record
 from planning.episode.table import run_episode
+from planning.episode.wire_rig import EpisodeStopped, RecordingReporter, WireArm, WireRig
 from planning.motion.arm_stack import build_arm_stack
 from planning.motion.camera_motion import RadiusConfig
 from planning.motion.rig import ArmRig, FreeCameraRig
@@ -190,13 +191,19 @@ def ros_runner(
     seed: int = 0,
     rho: float = WORKING_RADIUS,
     robot: RobotConfig | None = None,
+    move_tries: int = 2,
 ) -> dict[str, Any]:
     """Algorithm 1 against an arm on the ROS 2 wire (``robot.ros.ros_arm.RosArm``).
 
     The planner knows the default table (its collision model plans around it and around the
     objects it perceives) and the arm (``robot``: profile, held joints, base; default the PR2),
     whose model it plans with; the truth is unknown, so the result has decisions but no costs of
-    decisions. Returns a JSON-ready dict (``executed``: every commanded motion completed).
+    decisions. Returns a JSON-ready dict (``executed``: every commanded motion completed;
+    ``status``: ``finished``, or why the episode stopped — ``arm_lost``, ``no_capture``,
+    ``stop_requested`` —; ``faults``: the arm's fault counts by kind). On an arm that can say
+    whether it is alive (``RosArm``), the rig tolerates the wire's faults
+    (:class:`planning.episode.wire_rig.WireRig`: a missed arrival is re-planned from the reported
+    state up to ``move_tries`` times in all, a lost arm is held for); the status is reported too.
     """
     db, config = database_and_config(objects, interest, quick)
     stack = load_detection_stack(db, config, progress=False)
@@ -205,12 +212,28 @@ def ros_runner(
     table = Table()
     planner = build_arm_stack(Scene(table), robot=robot or RobotConfig(), radii=RadiusConfig(rho=rho))
     rng = np.random.default_rng(seed)
+    recorder = RecordingReporter(reporter)
+    faults = getattr(arm, "faults", {})
     try:
-        rig = ArmRig(arm, planner, rng)
-        log = run_episode(rig, stack, table, EpisodeConfig(policy=policy, rho=rho), rng, reporter)
+        arm_rig = ArmRig(arm, planner, rng)
+        rig = WireRig(arm_rig, arm, recorder, move_tries) if isinstance(arm, WireArm) else arm_rig
+        log = run_episode(rig, stack, table, EpisodeConfig(policy=policy, rho=rho), rng, recorder)
         results = episode_results(log, stack, None)
+    except EpisodeStopped as stop:
+        halt = getattr(arm, "stop", None)
+        if stop.status != "stop_requested" and callable(halt):
+            halt()  # hold where it is (or an empty trajectory if the state is stale): nothing moves on
+        recorder.status({"phase": "stopped", "status": stop.status, "reason": stop.reason})
+        return {
+            "executed": False,
+            "status": stop.status,
+            "reason": stop.reason,
+            "decisions": recorder.decisions,
+            "faults": dict(faults),
+        }
     finally:
         planner.close()
+    recorder.status({"phase": "finished", "status": "finished", "decisions": len(recorder.decisions)})
     failed = [
         s
         for s in log.steps
@@ -218,6 +241,8 @@ def ros_runner(
     ]
     return {
         "executed": not failed,
+        "status": "finished",
+        "faults": dict(faults),
         "summary": results["summary"],
         "totals": results["totals"],
         "decisions": [
