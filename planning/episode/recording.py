@@ -230,3 +230,31 @@ def load_view(run_dir: Path) -> ViewRecord:
         fov_deg=(fx, fy),
         g0=float(data["g0"]),
     )
+
+
+def live_record(
+    episode: dict[str, Any], recorder: CaptureRecorder, scene: Scene, fov_deg: tuple[float, float], g0: float
+) -> ViewRecord:
+    """The :class:`ViewRecord` of an episode still running (or just run, not yet written):
+    ``episode`` is ``episode.json``'s content so far (``steps``, ``hypotheses``, ``viewpoints``,
+    ``robot``, ``meta``; ``objects`` once known), the captures are ``recorder``'s."""
+    steps = list(episode.get("steps", []))
+    robot = episode.get("robot")
+    n = len((robot or {}).get("joints", [])) or max((len(s.get("q", [])) for s in steps), default=0)
+    q = np.full((len(steps), n), np.nan, dtype=np.float32)
+    for k, s in enumerate(steps):
+        if "q" in s and len(s["q"]) == n:
+            q[k] = s["q"]
+    return ViewRecord(
+        run_dir=Path("<live>"),
+        episode={**episode, "steps": steps},
+        step_q=q,
+        step_camera=np.array([s["camera_pose"] for s in steps], dtype=float).reshape(-1, 4, 4),
+        step_capture=np.array(recorder.step_capture[: len(steps)], dtype=np.int32),
+        clouds=[c.astype(np.float32) for c in recorder.clouds],
+        capture_pose=np.array(recorder.capture_poses, dtype=float).reshape(-1, 4, 4),
+        scene=scene,
+        robot=robot,
+        fov_deg=fov_deg,
+        g0=g0,
+    )

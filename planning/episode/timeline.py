@@ -15,6 +15,7 @@ import numpy as np
 
 from planning.episode.recording import ViewRecord
 
+MATCH_RADIUS = 0.08  # m, as planning.episode.report matches tracks to the truth
 MEASURE_KINDS = ("measure", "measure_turned")
 FOCUS_KINDS = ("measure", "move", "unreachable")  # steps of the object under evaluation (i)
 OWN_KINDS = (*FOCUS_KINDS, "decide")  # steps whose object is the one to show
@@ -46,6 +47,7 @@ class StepState:
         focus_cost: the focus object's cost so far: g₀·measurements + movement (+ λ·J_D once decided).
         total_cost: every object's cost so far.
         decision: the focus object's decision label (None: undecided).
+        decisions: per track decided so far, its decision label.
     """
 
     k: int
@@ -66,6 +68,7 @@ class StepState:
     focus_cost: float = 0.0
     total_cost: float = 0.0
     decision: str | None = None
+    decisions: dict[int, str] = field(default_factory=dict)
 
 
 class Timeline:
@@ -89,7 +92,30 @@ class Timeline:
         self.truth_of = {oid: int(o["truth"]["object_index"]) for oid, o in objs.items() if o.get("truth")}
         self.centroid = {oid: np.asarray(o["centroid"], dtype=float) for oid, o in objs.items()}
         self.viewpoints = np.asarray(ep.get("viewpoints", []), dtype=float).reshape(-1, 3)
+        self._estimate_missing(record.steps)
         self.states = self._replay(record.steps)
+
+    def _estimate_missing(self, steps: list[dict[str, Any]]) -> None:
+        """Centroids and truth matches of the objects without a final record (an episode still
+        running): the centroid from the latest measurement (the camera faces it at distance ρ)
+        or decision, the truth the nearest scene object within :data:`MATCH_RADIUS` in (x, y)."""
+        for s in steps:
+            oid = s.get("object")
+            if oid is None or int(oid) in self.objects:
+                continue
+            if s.get("kind") == "decide" and s.get("centroid") is not None:
+                self.centroid[int(oid)] = np.asarray(s["centroid"], dtype=float)
+            elif s.get("kind") in MEASURE_KINDS and s.get("rho") is not None:
+                cam = np.asarray(s["camera_pose"], dtype=float)
+                self.centroid[int(oid)] = cam[:3, 3] + float(s["rho"]) * cam[:3, 2]
+        positions = [np.asarray(o.pose, dtype=float)[:2, 3] for o in self.record.scene.objects]
+        for oid, c in self.centroid.items():
+            if oid in self.truth_of or not positions:
+                continue
+            d = [float(np.linalg.norm(p - c[:2])) for p in positions]
+            j = int(np.argmin(d))
+            if d[j] <= MATCH_RADIUS and j not in self.truth_of.values():
+                self.truth_of[oid] = j
 
     def __len__(self) -> int:
         return len(self.states)
@@ -166,6 +192,7 @@ class Timeline:
                     focus_cost=cost.get(focus, 0.0) if focus is not None else 0.0,
                     total_cost=float(sum(cost.values())),
                     decision=decided_label.get(focus) if focus is not None else None,
+                    decisions=dict(decided_label),
                 )
             )
         return out

@@ -27,9 +27,10 @@ import numpy as np
 
 from nvp.errors import InputError, MissingDependencyError
 from nvp.geometry import matrix_to_quaternion
+from nvp.scene import Scene
 from perception.objects import ObjectDatabase
 from planning.episode.detection_stack import open_database
-from planning.episode.recording import ViewRecord
+from planning.episode.recording import CaptureRecorder, ViewRecord, live_record
 from planning.episode.report import robot_from_record
 from planning.episode.timeline import EVALUATING, INTEREST, NOT_INTEREST, UNDECIDED, UNSEEN, StepState, Timeline
 from planning.episode.view_robot import RobotMeshes
@@ -113,14 +114,16 @@ class EpisodeView:
         n = max(1, len(self.timeline))
         self.playing = False
         self._lock = threading.Lock()
-        free_camera = bool(record.episode.get("meta", {}).get("free_camera")) or not np.isfinite(record.step_q).any()
+        free_camera = bool(record.episode.get("meta", {}).get("free_camera")) or (
+            len(record.step_q) > 0 and not np.isfinite(record.step_q).any()
+        )
         self.arm = None if free_camera or record.step_q.shape[1] == 0 else RobotMeshes(robot_from_record(record.robot))
         scene = server.scene
         scene.set_up_direction("+z")
         self._static_scene()
         gui = server.gui
         gui.configure_theme(control_width="large")
-        self.slider = gui.add_slider("step", min=0, max=n - 1, step=1, initial_value=0)
+        self.slider = gui.add_slider("step", min=0, max=max(n - 1, 1), step=1, initial_value=0)
         self.play = gui.add_button("play / pause")
         self.show_arm = gui.add_checkbox("arm", initial_value=True)
         self.show_cloud = gui.add_checkbox("cloud", initial_value=True)
@@ -182,8 +185,7 @@ class EpisodeView:
                 position=pose[:3, 3],
             )
         for oid, pose in st.decided_pose.items():
-            label = self.timeline.objects.get(oid, {}).get("decision") or ""
-            cls = label.split("@")[0]
+            cls = st.decisions.get(oid, "").split("@")[0]
             if cls not in self.db.names:
                 continue
             v, f = self.db.mesh(cls)
@@ -289,6 +291,20 @@ class EpisodeView:
             self._viewsphere(st)
             self.panel.content = self.panel_text(st)
 
+    def update(self, record: ViewRecord) -> None:
+        """Shows a newer ``record`` of the same episode (a live one): the slider grows and, when
+        it was at the last step, follows the new last step."""
+        with self._lock:
+            follow = int(self.slider.value) >= len(self.timeline) - 1
+            self.record = record
+            self.timeline = Timeline(record)
+            n = len(self.timeline)
+            self.slider.max = max(n - 1, 1)
+        if follow and int(self.slider.value) != n - 1:
+            self.slider.value = n - 1  # on_update draws it
+        else:
+            self.show(int(self.slider.value))
+
     # -- play / pause -----------------------------------------------------------------------
     def toggle_play(self) -> None:
         self.playing = not self.playing
@@ -307,12 +323,15 @@ class EpisodeView:
             self.slider.value = k + 1  # on_update draws it
 
 
-def start_server(record: ViewRecord, port: int = DEFAULT_PORT, host: str = HOST) -> tuple[Any, EpisodeView, str]:
+def start_server(
+    record: ViewRecord, port: int = DEFAULT_PORT, host: str = HOST, db: ObjectDatabase | None = None
+) -> tuple[Any, EpisodeView, str]:
     """Serves the page of ``record`` on ``host:port`` (checked free first; 0: any free port);
-    returns (the server, the page, its URL)."""
+    returns (the server, the page, its URL). ``db``: the run's object database (default: the
+    one its meta names)."""
     viser = _viser()
     port = check_port(port, host)
-    db = database_of(record)
+    db = db or database_of(record)
     with contextlib.redirect_stdout(io.StringIO()):  # viser prints a banner of its own; the caller prints the URL
         server = viser.ViserServer(host=host, port=port, verbose=False)
     try:
@@ -321,6 +340,67 @@ def start_server(record: ViewRecord, port: int = DEFAULT_PORT, host: str = HOST)
         stop_server(server)
         raise
     return server, view, f"http://{host}:{server.get_port()}/"
+
+
+class LiveEpisode:
+    """The page of an episode as it runs (``nvp episode --view``): every step record grows the
+    timeline, and the page follows the last step unless the slider was moved back.
+
+    Args:
+        scene: the true scene.
+        db: the object database.
+        labels: the hypotheses' labels.
+        viewpoints: (X, 3) the planning viewpoints.
+        robot: the run's robot record (:func:`planning.episode.report.robot_record`).
+        meta: the run's meta (``free_camera``, ``rho``).
+        recorder: the episode's capture recorder (its clouds are shown).
+        fov_deg: the camera's field of view, degrees.
+        g0: the cost of one measurement.
+        port: the port on localhost (0: any free one).
+
+    Attributes:
+        url: the page's address.
+        view: the page.
+    """
+
+    def __init__(
+        self,
+        scene: Scene,
+        db: ObjectDatabase,
+        labels: list[str],
+        viewpoints: np.ndarray,
+        robot: dict[str, Any],
+        meta: dict[str, Any],
+        recorder: CaptureRecorder,
+        fov_deg: tuple[float, float],
+        g0: float,
+        port: int = DEFAULT_PORT,
+    ) -> None:
+        self.scene, self.recorder, self.fov_deg, self.g0 = scene, recorder, fov_deg, g0
+        self.doc: dict[str, Any] = {
+            "meta": meta,
+            "hypotheses": list(labels),
+            "viewpoints": np.asarray(viewpoints, dtype=float).round(6).tolist(),
+            "robot": robot,
+            "steps": [],
+        }
+        self.server, self.view, self.url = start_server(self._record(), port, db=db)
+
+    def _record(self) -> ViewRecord:
+        return live_record(self.doc, self.recorder, self.scene, self.fov_deg, self.g0)
+
+    def step(self, rec: dict[str, Any]) -> None:
+        """A step record just made (after the recorder's :meth:`~CaptureRecorder.on_step`)."""
+        self.doc["steps"].append(rec)
+        self.view.update(self._record())
+
+    def finish(self, episode: dict[str, Any]) -> None:
+        """The whole episode (``episode.json``'s content: decisions and truth matched)."""
+        self.doc = {**self.doc, **episode}
+        self.view.update(self._record())
+
+    def stop(self) -> None:
+        stop_server(self.server)
 
 
 def stop_server(server: Any) -> None:
