@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import time
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -19,6 +20,7 @@ from nvp.scene import Scene
 
 if TYPE_CHECKING:
     from perception.objects import ObjectDatabase
+    from planning.episode.viewer import LiveEpisode
 
 POLICIES = ("static", "random", "gmi", "nvp")
 
@@ -71,6 +73,13 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         help="small models that train in seconds (smoke tests; a less accurate detector, 10-s solve)",
     )
     p.add_argument("--out", type=Path, help="output directory (default runs/episode-<time>)")
+    p.add_argument(
+        "--view",
+        action="store_true",
+        help="watch the episode live in the browser (the page of nvp view, on localhost; its URL is printed on "
+        "stderr); once the episode is done the page stays up until Ctrl-C",
+    )
+    p.add_argument("--port", type=int, default=8080, help="the --view page's port (default 8080; 0: any free port)")
     p.add_argument("--json", action="store_true", help="print the results summary as JSON on stdout")
     p.set_defaults(func=run)
 
@@ -117,11 +126,30 @@ def database_from_args(args: argparse.Namespace) -> ObjectDatabase:
 
 
 def run(args: argparse.Namespace) -> int:
+    """The episode; with ``--view``, then the page until Ctrl-C."""
+    live: list[LiveEpisode] = []
+    try:
+        code = run_episode(args, live)
+        if live and code == 0:
+            print(f"nvp episode: the page stays at {live[0].url} until Ctrl-C", file=sys.stderr, flush=True)
+            try:
+                while True:
+                    time.sleep(1.0)
+            except KeyboardInterrupt:
+                pass
+        return code
+    finally:
+        for view in live:
+            view.stop()
 
+
+def run_episode(args: argparse.Namespace, live: list[LiveEpisode]) -> int:
+    """Runs the episode and writes the run; a ``--view`` page is appended to ``live``."""
     # deferred: the stack pulls in perception, robot and scipy, kept out of `nvp --help`
     from planning.episode.detection_stack import detection_config, load_detection_stack
     from planning.episode.episode import EpisodeConfig
     from planning.episode.recording import CaptureRecorder
+    from planning.episode.report import robot_record
     from planning.episode.run import SimulationSetup, check_start, new_run_dir, simulate_episode, write_run
     from planning.motion.camera_motion import RadiusConfig
     from robot.world import PyBulletWorld
@@ -130,6 +158,10 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"unknown policy '{args.policy}'; choose one of {', '.join(POLICIES)}")
     if not np.isfinite(args.rho) or not 0.2 <= args.rho <= 1.5:
         raise InputError(f"--rho must be between 0.2 and 1.5 m, got {args.rho}")
+    if args.view:
+        from planning.episode.viewer import check_port  # deferred: the viewer's stack, for --view only
+
+        check_port(args.port)  # before the training, not after
     db = database_from_args(args)
     scene = load_scene(args.scene, db)
     robot = robot_from_args(args, scene.table)
@@ -144,12 +176,34 @@ def run(args: argparse.Namespace) -> int:
     config = EpisodeConfig(policy=args.policy, rho=args.rho)
     bar = tqdm(desc=f"episode ({args.policy})", unit=" step", file=sys.stderr, disable=None)
 
+    recorder = CaptureRecorder()  # the captures for view.npz (nvp view)
+    if args.view:
+        from planning.episode.viewer import LiveEpisode  # deferred: viser, for --view only
+
+        cam = stack.config.perception.camera
+        live.append(
+            LiveEpisode(
+                scene,
+                db,
+                stack.hypotheses.labels,
+                stack.directions,
+                robot_record(robot),
+                {"free_camera": args.free_camera, "rho": args.rho, "database": db.source},
+                recorder,
+                (cam.fov_x_deg, cam.fov_y_deg),
+                float(stack.problem.g0),
+                args.port,
+            )
+        )
+        print(f"nvp episode: watch it at {live[0].url}", file=sys.stderr, flush=True)
+
     def on_step(rec: dict[str, Any]) -> None:
         bar.update(1)
         if rec["kind"] == "decide":
             bar.set_postfix_str(f"object {rec['object']}: {rec['decision']}")
+        for view in live:
+            view.step(rec)
 
-    recorder = CaptureRecorder()  # the captures for view.npz (nvp view)
     try:
         results, _ = simulate_episode(scene, stack, config, setup, args.seed, on_step=on_step, recorder=recorder)
     finally:
@@ -170,6 +224,8 @@ def run(args: argparse.Namespace) -> int:
         "solver": stack.solve_info,
     }
     write_run(out, results, scene, stack, meta, recorder)
+    for view in live:  # decisions matched to the truth, as the run folder has them
+        view.finish(json.loads((out / "episode.json").read_text()))
     if args.json:
         print(
             json.dumps(
