@@ -142,6 +142,9 @@ def test_bad_input_is_one_line_and_exit_2(run_dir, tmp_path, capsys):
         assert main(["view", str(run_dir), "--port", str(port)]) == 2
         line = _one_line_error(capsys)
         assert f"port {port}" in line and "in use" in line
+        assert main(["episode", "--quick", "--view", "--port", str(port)]) == 2  # before any training
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and f"port {port}" in err[0] and err[0].startswith("nvp episode: error:")
     assert main(["view", str(run_dir), "--port", "0", "--screenshot", str(tmp_path / "x.jpg")]) == 2
     assert ".png" in _one_line_error(capsys)
 
@@ -246,3 +249,59 @@ def test_nvp_view_screenshot_writes_a_png(run_dir, tmp_path, capsys):
     assert "http://127.0.0.1:" in printed and str(out) in printed
     img = np.asarray(Image.open(out).convert("RGB"))
     assert img.shape[0] > 400 and np.mean(np.abs(img.astype(int) - 255).sum(axis=2) > 30) > 0.08
+
+
+def test_live_page_follows_the_episode_as_it_runs(run_dir):
+    """``nvp episode --view``'s page, fed a recorded run's steps one by one as the episode would."""
+    from planning.episode.recording import CaptureRecorder, load_view
+    from planning.episode.viewer import LiveEpisode, database_of
+
+    rec = load_view(run_dir)
+    ep = rec.episode
+    recorder = CaptureRecorder()
+    live = LiveEpisode(
+        rec.scene,
+        database_of(rec),
+        ep["hypotheses"],
+        np.array(ep["viewpoints"]),
+        ep["robot"],
+        {"free_camera": False, "rho": 0.5},
+        recorder,
+        rec.fov_deg,
+        rec.g0,
+        port=0,
+    )
+    try:
+        view = live.view
+        assert view.panel.content == "this run has no steps"
+        n = len(rec.steps)
+        for k, step in enumerate(rec.steps[: n // 2]):
+            while len(recorder.clouds) <= rec.step_capture[k]:  # the captures made before this step
+                recorder.clouds.append(rec.clouds[len(recorder.clouds)].astype(np.float16))
+                recorder.capture_poses.append(rec.capture_pose[len(recorder.capture_poses)])
+            recorder.step_capture.append(int(rec.step_capture[k]))
+            live.step(step)
+            assert len(view.timeline) == k + 1 and int(view.slider.value) == k  # it follows the last step
+            assert view.panel.content.startswith(f"**step {k + 1} of {k + 1}**")
+        # the objects seen so far are matched to the truth from their estimated centroids, as at the end
+        final = _truth_of(rec)
+        assert view.timeline.truth_of and all(final[oid] == j for oid, j in view.timeline.truth_of.items())
+        view.slider.value = 0  # looking back: new steps do not move the slider
+        recorder.step_capture.append(int(rec.step_capture[n // 2]))
+        live.step(rec.steps[n // 2])
+        assert int(view.slider.value) == 0 and f"of {n // 2 + 1}**" in view.panel.content
+        recorder.clouds = [c.astype(np.float16) for c in rec.clouds]
+        recorder.capture_poses = list(rec.capture_pose)
+        recorder.step_capture = [int(c) for c in rec.step_capture]
+        live.finish(ep)  # the whole episode: every step, decisions matched to the truth
+        assert len(view.timeline) == n and view.timeline.truth_of == final
+        view.slider.value = n - 1
+        assert view.panel.content.startswith(f"**step {n} of {n}**")
+    finally:
+        live.stop()
+
+
+def _truth_of(rec):
+    from planning.episode.timeline import Timeline
+
+    return Timeline(rec).truth_of
