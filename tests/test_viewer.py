@@ -123,6 +123,11 @@ def test_bad_input_is_one_line_and_exit_2(run_dir, tmp_path, capsys):
     assert "not a folder" in _one_line_error(capsys)
     assert main(["view", str(tmp_path)]) == 2
     assert "not a run" in _one_line_error(capsys)
+    bench = tmp_path / "benchmark-tabletop"
+    bench.mkdir()
+    (bench / "results.jsonl").write_text("{}\n")
+    assert main(["view", str(bench)]) == 2
+    assert "benchmark" in _one_line_error(capsys)
     old = tmp_path / "old"
     old.mkdir()
     shutil.copy(run_dir / "episode.json", old / "episode.json")

@@ -194,6 +194,11 @@ def load_view(run_dir: Path) -> ViewRecord:
     if not run_dir.is_dir():
         raise InputError(f"{run_dir} is not a folder: give a run folder written by nvp episode (runs/<id>/)")
     if not (run_dir / "episode.json").is_file():
+        if (run_dir / "results.jsonl").is_file():
+            raise InputError(
+                f"{run_dir} is a benchmark's folder: its episodes keep no recording for the viewer (yet); "
+                "view a run folder of nvp episode"
+            )
         raise InputError(f"{run_dir} is not a run: it has no episode.json (a run folder of nvp episode is)")
     if not (run_dir / VIEW_FILE).is_file():
         raise InputError(

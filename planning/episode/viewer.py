@@ -125,7 +125,7 @@ class EpisodeView:
         gui.configure_theme(control_width="large")
         self.slider = gui.add_slider("step", min=0, max=max(n - 1, 1), step=1, initial_value=0)
         self.play = gui.add_button("play / pause")
-        self.show_arm = gui.add_checkbox("arm", initial_value=True)
+        self.show_arm = gui.add_checkbox("arm", initial_value=True, visible=self.arm is not None)
         self.show_cloud = gui.add_checkbox("cloud", initial_value=True)
         self.show_sphere = gui.add_checkbox("viewsphere", initial_value=True)
         self.panel = gui.add_markdown("")
