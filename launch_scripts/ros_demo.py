@@ -6,7 +6,7 @@ in its own process group, with localhost-only discovery and one ROS_DOMAIN_ID. W
 planner's runner finishes, the simulated arm is stopped too (``--keep-sim`` keeps it until
 Ctrl-C). Ctrl-C (SIGINT) or SIGTERM stops both cleanly (SIGINT to each process group, SIGKILL
 after a grace period); no process is left behind. Exit status: the planner's, 130 if
-interrupted (each child then exits 130 too, without a traceback). ``--robot``, ``--base`` and
+interrupted (143 after a SIGTERM; each child then exits 130, without a traceback). ``--robot``, ``--base`` and
 ``--torso`` go to both processes: the simulated arm and the planner's model are the same arm.
 ``--faults SPEC`` (and ``--fault-seed``) go to the simulated arm: it injects those faults on the
 wire (docs/ros.md, "Faults on the wire").
@@ -74,7 +74,11 @@ def _stop(proc: subprocess.Popen[bytes], sig: int = signal.SIGINT) -> None:
         pass
 
 
+_TERMINATED: list[int] = []  # SIGTERM seen: the demo exits 143 rather than 130
+
+
 def _interrupt(signum: int, frame: FrameType | None) -> None:
+    _TERMINATED.append(signum)
     raise KeyboardInterrupt
 
 
@@ -135,7 +139,7 @@ def run(args: argparse.Namespace) -> int:
         return code
     except KeyboardInterrupt:
         print("ros2 demo: interrupted, stopping both processes", file=sys.stderr)
-        return 130
+        return 143 if _TERMINATED else 130
     finally:
         # Stopping is already under way: a second Ctrl-C must not leave the children behind.
         signal.signal(signal.SIGINT, signal.SIG_IGN)

@@ -136,27 +136,40 @@ def forward_arguments(args: argparse.Namespace) -> list[str]:
     return out
 
 
-def note_interrupts() -> threading.Event:
-    """Installs a SIGINT handler that records the interrupt, then raises KeyboardInterrupt as usual.
+class Interrupts(threading.Event):
+    """Set once SIGINT or SIGTERM arrived; :attr:`signum` says which (SIGINT until one did)."""
+
+    signum: int = signal.SIGINT
+
+    def exit_status(self) -> int:
+        """The exit status of a process stopped by the signal: 130 (SIGINT) or 143 (SIGTERM)."""
+        return 128 + int(self.signum)
+
+
+def note_interrupts() -> Interrupts:
+    """Installs SIGINT and SIGTERM handlers that record the interrupt, then raise
+    KeyboardInterrupt (the same clean stop for both; :meth:`Interrupts.exit_status` tells them apart).
 
     Call it before ``rclpy.init`` (whose handler chains to it). The record tells a Ctrl-C from a
     real failure when the interrupt surfaces as another error: a library that catches the
     KeyboardInterrupt of an interrupted import and fails with ImportError (open3d does), or an
     rclpy call on the context the signal has just shut down (RCLError).
     """
-    seen = threading.Event()
+    seen = Interrupts()
 
     def handler(signum: int, frame: FrameType | None) -> None:
+        seen.signum = signum
         seen.set()
         raise KeyboardInterrupt
 
     signal.signal(signal.SIGINT, handler)
+    signal.signal(signal.SIGTERM, handler)
     return seen
 
 
 def spin(node: Node, interrupts: threading.Event | None = None) -> bool:
     """Spins ``node`` until Ctrl-C (SIGINT), SIGTERM or an external shutdown; True if it was
-    interrupted (the caller exits with status 130), False if the executor simply stopped.
+    interrupted (the caller exits with status 130, or 143 after SIGTERM), False if the executor simply stopped.
 
     Args:
         node: The node.

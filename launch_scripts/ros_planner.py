@@ -111,7 +111,7 @@ def run(args: argparse.Namespace) -> int:
         rclpy.try_shutdown()
     if interrupted:
         print("ros_planner: interrupted", file=sys.stderr)
-        return 130
+        return interrupts.exit_status()
     data = to_jsonable(result if isinstance(result, dict) else {"result": result})
     if args.result_json:
         atomic_write_json(args.result_json, data)

@@ -2,7 +2,7 @@
 
 Runs :class:`robot.ros.sim_arm_node.SimArmNode` around :class:`robot.sim_arm.SimulatedArm` — joint
 states at 50 Hz, trajectory commands executed with their timing, a depth cloud and camera pose
-after every motion — until Ctrl-C (exit status 130). The arm is a robot profile
+after every motion — until Ctrl-C (exit status 130) or SIGTERM (143). The arm is a robot profile
 (``--robot pr2|panda|ur5|PROFILE.toml``, default pr2) standing at ``--base X,Y,YAW`` (default:
 the profile's base); its joint names and trajectory topic default to the profile's.
 Topics and frames are node parameters (``-p NAME:=VALUE``); see docs/ros.md.
@@ -111,7 +111,7 @@ def run(args: argparse.Namespace) -> int:
         atomic_write_json(args.status_file, status)
 
     if interrupts.is_set():  # Ctrl-C while loading, swallowed there (an open3d import cut short)
-        return 130
+        return interrupts.exit_status()
     rclpy.init(args=ros_arguments(args))
     node = None
     interrupted = False
@@ -133,7 +133,7 @@ def run(args: argparse.Namespace) -> int:
             # OS: pybullet's disconnect segfaulted now and then after a Ctrl-C (1 run in ~40).
             node.destroy_node(close_arm=False)
         rclpy.try_shutdown()
-    return 130 if interrupted else 0
+    return interrupts.exit_status() if interrupted else 0
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -1,6 +1,7 @@
-"""Ctrl-C (SIGINT) stops every ROS 2 process quietly with exit status 130: no traceback (the
-planner used to print rclpy's RCLError from flushing its reports after the context was shut
-down), and the demo leaves no child behind."""
+"""Ctrl-C (SIGINT) stops every ROS 2 process quietly with exit status 130, SIGTERM with 143: no
+traceback (the planner used to print rclpy's RCLError from flushing its reports after the context
+was shut down), and the demo leaves no child behind. The signal arrives at several points: while
+waiting for discovery, at rest, while the planner loads its models, mid-trajectory."""
 
 import os
 import signal
@@ -73,3 +74,61 @@ def _cmdline(d: Path) -> bytes:
         return (d / "cmdline").read_bytes()
     except OSError:
         return b""
+
+
+def _terminate_when(proc: subprocess.Popen, log: Path, line: str, timeout: float = 90.0) -> str:
+    """Sends SIGTERM to ``proc`` once ``line`` appears in its log; returns the whole log."""
+    try:
+        assert wait_until(lambda: line in log.read_text(), timeout), f"never printed {line!r}:\n{log.read_text()}"
+        assert proc.poll() is None, f"exited early ({proc.returncode}):\n{log.read_text()}"
+        os.kill(proc.pid, signal.SIGTERM)
+        proc.wait(timeout=30)
+    finally:
+        stop(proc)
+    return log.read_text()
+
+
+def test_sigterm_stops_the_sim_and_the_waiting_planner_with_143(tmp_path):
+    for name, args, line in (
+        ("sim", ["-m", "launch_scripts.ros_sim_arm"], "start-up capture published"),
+        ("planner", ["-m", "launch_scripts.ros_planner", "--runner", "probe"], "waiting for joint states"),
+    ):
+        log = tmp_path / f"{name}.log"
+        proc = start(args, ros_env(fresh_domain_id()), log)
+        text = _terminate_when(proc, log, line)
+        assert proc.returncode == 143, (name, text)
+        _assert_quiet(text)
+
+
+@pytest.mark.slow
+def test_sigterm_to_the_planner_while_it_loads_its_models_and_to_the_demo_mid_trajectory(tmp_path):
+    # The planner process, its arm up: SIGTERM once connected, while it loads (or solves) its models.
+    domain = fresh_domain_id()
+    env = ros_env(domain)
+    sim = start(["-m", "launch_scripts.ros_sim_arm"], env, tmp_path / "sim.log")
+    try:
+        log = tmp_path / "planner.log"
+        planner = start(["-m", "launch_scripts.ros_planner", "--runner", "episode", "--quick"], env, log)
+        text = _terminate_when(planner, log, "runner 'episode'")
+        assert planner.returncode == 143, text
+        _assert_quiet(text)
+    finally:
+        stop(sim)
+    # The demo, while the arm executes one of the episode's trajectories.
+    domain = fresh_domain_id()
+    log = tmp_path / "demo.log"
+    demo = start(
+        ["-m", "launch_scripts.ros_demo", "--runner", "episode", "--quick", "--domain-id", str(domain)],
+        ros_env(domain),
+        log,
+    )
+    text = _terminate_when(demo, log, "executing a trajectory", timeout=180.0)
+    assert demo.returncode == 143, text
+    _assert_quiet(text)
+    assert "ros2 demo: interrupted" in text
+    children = [
+        d.name
+        for d in Path("/proc").iterdir()
+        if d.name.isdigit() and f"--domain-id\x00{domain}".encode() in _cmdline(d)
+    ]
+    assert children == [], f"processes left behind: {children}"
