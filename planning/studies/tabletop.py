@@ -19,6 +19,7 @@ from nvp.sweep import Task
 from perception.objects import ObjectDatabase
 from planning.episode.detection_stack import DetectionStack, database_and_config, load_detection_stack
 from planning.episode.episode import EpisodeConfig
+from planning.episode.recording import CaptureRecorder
 from planning.episode.run import SimulationSetup, simulate_episode
 from planning.episode.scenes import TabletopScene, tabletop_layouts
 from planning.motion.camera_motion import RadiusConfig
@@ -60,9 +61,11 @@ def _context(
     return db, stack, tabletop_layouts(db, n_setups=setups, seed=seed)
 
 
-def tabletop_worker(payload: dict) -> dict:
-    """One set-up, one repetition of the whole Algorithm 1."""
-
+def tabletop_episode(
+    payload: dict, recorder: CaptureRecorder | None = None
+) -> tuple[dict, TabletopScene, DetectionStack]:
+    """One set-up, one repetition of the whole Algorithm 1: (results, the layout, the stack);
+    ``recorder`` keeps the captures for the viewer (``nvp view BENCH --episode KEY`` replays it)."""
     db, stack, scenes = _context(
         payload["objects"],
         payload["interest"],
@@ -72,16 +75,23 @@ def tabletop_worker(payload: dict) -> dict:
         payload.get("units", "m"),
     )
     layout = scenes[payload["setup"]]
-    scene = layout.scene
     robot = robot_config(payload.get("robot_profile", "pr2"), payload.get("base"))
     setup = SimulationSetup(use_arm=not payload["free_camera"], robot=robot, radii=RadiusConfig(rho=payload["rho"]))
     results, _ = simulate_episode(
-        scene,
+        layout.scene,
         stack,
         EpisodeConfig(policy=payload["method"], rho=payload["rho"]),
         setup,
         seed=int(np.random.default_rng([payload["seed"], payload["setup"], payload["rep"]]).integers(2**31)),
+        recorder=recorder,
     )
+    return results, layout, stack
+
+
+def tabletop_worker(payload: dict) -> dict:
+    """One set-up, one repetition of the whole Algorithm 1."""
+    results, layout, _ = tabletop_episode(payload)
+    scene = layout.scene
     objects = [
         {k: o[k] for k in ("id", "decided_index", "measurements", "movement", "decision_cost", "total_cost")}
         | {
