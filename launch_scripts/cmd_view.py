@@ -1,8 +1,12 @@
 """``nvp view``: a recorded episode as a 3D web page (viser) on localhost.
 
-    nvp view RUN_DIR [--port P] [--screenshot FILE.png]
+    nvp view RUN_DIR [--port P] [--step K] [--screenshot FILE.png]
+    nvp view runs/benchmark-tabletop/ --episode SS-RR [...]
 
-RUN_DIR is a run folder written by ``nvp episode`` (``episode.json`` and ``view.npz``). The
+RUN_DIR is a run folder written by ``nvp episode`` (``episode.json`` and ``view.npz``); with
+``--episode``, a folder of ``nvp benchmark tabletop`` and one of its episodes, replayed from the
+study's configuration and seed into ``BENCH/episodes/SS-RR/`` (once; its totals are checked
+against the recorded line). The
 command serves the page, prints its URL and serves until Ctrl-C; ``--screenshot`` instead
 renders one frame in a headless chromium (the system browser, through Playwright), writes the
 PNG and exits. Bad input (not a run, a run of an older format, a port in use) is one line and
@@ -32,7 +36,18 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
             "play/pause step through the episode. --screenshot renders one frame headless and exits."
         ),
     )
-    p.add_argument("run_dir", type=Path, metavar="RUN_DIR", help="a run folder of nvp episode (runs/<id>/)")
+    p.add_argument(
+        "run_dir",
+        type=Path,
+        metavar="RUN_DIR",
+        help="a run folder of nvp episode (runs/<id>/), or with --episode a folder of nvp benchmark tabletop",
+    )
+    p.add_argument(
+        "--episode",
+        metavar="SS-RR",
+        help="an episode of the benchmark in RUN_DIR (set-up SS, repetition RR, the key in its results.jsonl): "
+        "replayed with the study's configuration and seed (same result) into RUN_DIR/episodes/SS-RR/, then shown",
+    )
     p.add_argument("--port", type=int, default=8080, help="port on localhost (default 8080; 0: any free port)")
     p.add_argument("--step", type=int, help="the step shown first (default the first; negative: from the end)")
     p.add_argument(
@@ -51,7 +66,22 @@ def run(args: argparse.Namespace) -> int:
 
     if args.screenshot is not None and args.screenshot.suffix.lower() != ".png":
         raise InputError(f"--screenshot {args.screenshot}: give a .png file")
-    record = load_view(args.run_dir)
+    run_dir = args.run_dir
+    if args.episode is not None:
+        # deferred: the study's stack (trained models) loads only for a benchmark episode
+        from planning.studies.replay import replay_episode
+
+        replay = replay_episode(args.run_dir, args.episode)
+        how = "recorded before" if replay.reused else "replayed"
+        print(
+            f"nvp view: episode {args.episode} of {args.run_dir} {how} in {replay.run_dir} "
+            f"(total cost {replay.replayed_total:.3f}; the benchmark recorded {replay.recorded_total:.3f})",
+            flush=True,
+        )
+        if not replay.matches:
+            print("nvp view: warning: the replay differs from the benchmark's episode", file=sys.stderr)
+        run_dir = replay.run_dir
+    record = load_view(run_dir)
     server, view, url = start_server(record, args.port)
     try:
         if args.step is not None:

@@ -128,6 +128,11 @@ def test_bad_input_is_one_line_and_exit_2(run_dir, tmp_path, capsys):
     (bench / "results.jsonl").write_text("{}\n")
     assert main(["view", str(bench)]) == 2
     assert "benchmark" in _one_line_error(capsys)
+    assert main(["view", str(bench), "--episode", "00-00"]) == 2  # no config.json
+    assert "not a benchmark" in _one_line_error(capsys)
+    (bench / "config.json").write_text(json.dumps({"study": "simulation"}))
+    assert main(["view", str(bench), "--episode", "00-00"]) == 2
+    assert "single-object" in _one_line_error(capsys)
     old = tmp_path / "old"
     old.mkdir()
     shutil.copy(run_dir / "episode.json", old / "episode.json")
@@ -310,3 +315,31 @@ def _truth_of(rec):
     from planning.episode.timeline import Timeline
 
     return Timeline(rec).truth_of
+
+
+@pytest.mark.slow
+def test_a_benchmark_episode_is_replayed_for_the_viewer(small_objects, tmp_path, capsys):
+    """``nvp view BENCH --episode KEY``: the episode run again from the study's configuration and
+    seed is the one the benchmark recorded (its costs object by object), kept for a second look."""
+    from launch_scripts.cli import main
+    from nvp.io import read_jsonl
+    from planning.episode.recording import load_view
+    from planning.studies.replay import replay_episode
+
+    bench = tmp_path / "benchmark-tabletop"
+    objects = small_objects(*MODELS)
+    args = ["benchmark", "tabletop", "--quick", "--setups", "1", "--reps", "1", "--workers", "1"]
+    assert main([*args, "--objects", str(objects), "--interest", "handlebottle", "--out", str(bench)]) == 0
+    capsys.readouterr()
+    replay = replay_episode(bench, "00-00")
+    assert not replay.reused and replay.matches
+    rec = load_view(replay.run_dir)
+    assert rec.steps and rec.episode["meta"]["episode"] == "00-00"
+    recorded = read_jsonl(bench / "results.jsonl")[0]
+    assert [o["total_cost"] for o in rec.episode["objects"]] == pytest.approx(
+        [o["total_cost"] for o in recorded["objects"]]
+    )
+    assert replay_episode(bench, "00-00").reused
+    assert main(["view", str(bench), "--episode", "03-01"]) == 2
+    line = _one_line_error(capsys)
+    assert "no such episode" in line and "00-00" in line
