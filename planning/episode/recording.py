@@ -196,8 +196,8 @@ def load_view(run_dir: Path) -> ViewRecord:
     if not (run_dir / "episode.json").is_file():
         if (run_dir / "results.jsonl").is_file():
             raise InputError(
-                f"{run_dir} is a benchmark's folder: its episodes keep no recording for the viewer (yet); "
-                "view a run folder of nvp episode"
+                f"{run_dir} is a benchmark's folder: pick one of its episodes with --episode SS-RR "
+                "(episodes of nvp benchmark tabletop)"
             )
         raise InputError(f"{run_dir} is not a run: it has no episode.json (a run folder of nvp episode is)")
     if not (run_dir / VIEW_FILE).is_file():
