@@ -95,7 +95,10 @@ def run(args: argparse.Namespace) -> int:
             print(f"screenshot: {args.screenshot}")
             return 0
         print("serving; Ctrl-C stops", file=sys.stderr, flush=True)
-        while True:
-            time.sleep(1.0)
+        try:
+            while True:
+                time.sleep(1.0)
+        except KeyboardInterrupt:  # the way to stop serving: not an interruption of work
+            return 0
     finally:
         stop_server(server)
