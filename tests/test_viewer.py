@@ -159,6 +159,18 @@ def test_bad_input_is_one_line_and_exit_2(run_dir, tmp_path, capsys):
     assert ".png" in _one_line_error(capsys)
 
 
+def test_screenshot_without_a_browser_is_one_line(run_dir, tmp_path, capsys, monkeypatch):
+    from launch_scripts.cli import main
+
+    monkeypatch.setenv("NVP_CHROMIUM", str(tmp_path / "no-chromium"))
+    assert main(["view", str(run_dir), "--port", "0", "--screenshot", str(tmp_path / "x.png")]) == 2
+    captured = capsys.readouterr()
+    assert "http://127.0.0.1:" in captured.out  # the page is served without a browser
+    err = captured.err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("nvp view: error:") and "chromium" in err[0]
+    assert not (tmp_path / "x.png").exists()
+
+
 def _browser_or_fail():
     from nvp.errors import MissingDependencyError
     from planning.episode.viewer import chromium_path
