@@ -191,6 +191,31 @@ def _belief_lines(text):
     return out
 
 
+def _projector(server, size=(1280, 800)):
+    """World points (N, 3) → pixels (N, 2) of the page's initial view (its camera: position,
+    look-at, vertical field of view, z up; the canvas fills the viewport)."""
+    cam = server.initial_camera
+    P, L, fov = np.asarray(cam.position), np.asarray(cam.look_at), float(cam.fov)
+    f = (L - P) / np.linalg.norm(L - P)
+    r = np.cross(f, [0.0, 0.0, 1.0])
+    r /= np.linalg.norm(r)
+    u = np.cross(r, f)
+    focal = (size[1] / 2) / np.tan(fov / 2)
+
+    def project(X):
+        d = np.atleast_2d(X) - P
+        z = d @ f
+        return np.stack([size[0] / 2 + focal * (d @ r) / z, size[1] / 2 - focal * (d @ u) / z], axis=1)
+
+    return project
+
+
+def _near(mask, pixel, radius=15):
+    """Whether ``mask`` (H, W) has changed pixels within ``radius`` of ``pixel`` (x, y)."""
+    x, y = (int(round(v)) for v in pixel)
+    return bool(mask[max(0, y - radius) : y + radius, max(0, x - radius) : x + radius].any())
+
+
 def _changed(a, b, tol=40):
     """(H, W) bool: pixels that differ between two screenshots."""
     return np.abs(a.astype(int) - b.astype(int)).sum(axis=2) > tol
@@ -231,9 +256,15 @@ def test_the_page_in_a_real_browser(run_dir, tmp_path):
             cloud0 = toggled(1)
             assert arm0.mean() > 0.03, f"the arm covers {arm0.mean():.3f} of the view"
             assert cloud0.mean() > 0.002, f"the cloud covers {cloud0.mean():.4f} of the view"
-            # the cloud lies on the table, below the arm's shoulders: its pixels' centre is lower
-            ys_arm, ys_cloud = np.nonzero(arm0)[0].mean(), np.nonzero(cloud0)[0].mean()
-            assert ys_cloud > ys_arm
+            # where they must be: the cloud's pixels where its points project, the arm at the
+            # wrist camera's projected position
+            project = _projector(server)
+            uv = project(rec.clouds[rec.step_capture[first]])
+            lo, hi = uv.min(axis=0) - 10, uv.max(axis=0) + 10
+            ys, xs = np.nonzero(cloud0)
+            inside = (xs >= lo[0]) & (xs <= hi[0]) & (ys >= lo[1]) & (ys <= hi[1])
+            assert inside.mean() > 0.8, f"{inside.mean():.2f} of the cloud's pixels where its points project"
+            assert _near(arm0, project(rec.step_camera[first][:3, 3])[0]), "no arm at the wrist camera"
 
             n = len(rec.steps)
             slider = page.get_by_role("slider").first
@@ -242,6 +273,7 @@ def test_the_page_in_a_real_browser(run_dir, tmp_path):
             page.get_by_text(f"step {n} of {n}").wait_for(timeout=10_000)
             assert int(view.slider.value) == n - 1
             arm1 = toggled(0)
+            assert _near(arm1, project(rec.step_camera[n - 1][:3, 3])[0]), "no arm at the wrist camera"
             overlap = (arm0 & arm1).sum() / max(1, (arm0 | arm1).sum())
             assert overlap < 0.9, f"the arm did not move between the steps (overlap {overlap:.2f})"
             # back to the last measurement: another belief in the panel
