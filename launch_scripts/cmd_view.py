@@ -101,4 +101,4 @@ def run(args: argparse.Namespace) -> int:
         except KeyboardInterrupt:  # the way to stop serving: not an interruption of work
             return 0
     finally:
-        stop_server(server)
+        stop_server(server, view)

@@ -287,7 +287,7 @@ def test_the_page_in_a_real_browser(run_dir, tmp_path):
             assert _belief_lines(text1) == [f"{p:.3f}" for p in rec.steps[last]["belief"]]
             page.screenshot(path=str(tmp_path / "viewer.png"))
     finally:
-        stop_server(server)
+        stop_server(server, view)
 
 
 @pytest.mark.slow

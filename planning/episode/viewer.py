@@ -114,6 +114,7 @@ class EpisodeView:
         n = max(1, len(self.timeline))
         self.playing = False
         self._lock = threading.Lock()
+        self._closed = threading.Event()
         free_camera = bool(record.episode.get("meta", {}).get("free_camera")) or (
             len(record.step_q) > 0 and not np.isfinite(record.step_q).any()
         )
@@ -311,9 +312,12 @@ class EpisodeView:
         if self.playing and int(self.slider.value) >= len(self.timeline) - 1:
             self.slider.value = 0
 
+    def close(self) -> None:
+        """Ends the play loop (the server is stopped by :func:`stop_server`)."""
+        self._closed.set()
+
     def _play_loop(self) -> None:
-        while True:
-            time.sleep(PLAY_PERIOD_S)
+        while not self._closed.wait(PLAY_PERIOD_S):
             if not self.playing:
                 continue
             k = int(self.slider.value)
@@ -400,11 +404,13 @@ class LiveEpisode:
         self.view.update(self._record())
 
     def stop(self) -> None:
-        stop_server(self.server)
+        stop_server(self.server, self.view)
 
 
-def stop_server(server: Any) -> None:
-    """Stops a viser server (quietly)."""
+def stop_server(server: Any, view: EpisodeView | None = None) -> None:
+    """Stops a viser server (quietly) and the play loop of its page ``view``."""
+    if view is not None:
+        view.close()
     with contextlib.redirect_stdout(io.StringIO()):
         server.stop()
 
