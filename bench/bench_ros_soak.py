@@ -136,6 +136,11 @@ def soak(episodes: int, fault_rate: float, work: Path) -> dict[str, Any]:
         while not Path(str(traffic) + ".planner").exists() and time.monotonic() < deadline:
             time.sleep(0.1)
         for k in range(episodes):
+            if not rclpy.ok():  # SIGINT/SIGTERM shut the context down: stop the soak
+                break
+            # The previous arm's last state must age out (max_state_age) before the next arm comes
+            # up, or the planner would take it for the new arm's.
+            time.sleep(1.0)
             faulty = bool(rng.random() < fault_rate)
             spec = ",".join(sorted(rng.choice(POOL, 3, replace=False))) if faulty else ""
             status = work / f"sim{k}.json"
@@ -155,8 +160,14 @@ def soak(episodes: int, fault_rate: float, work: Path) -> dict[str, Any]:
                 work / f"sim{k}.log",
             )
             crashed = False
+            started = time.time()
             try:
                 planner.arm.resume()
+                # The recorder too must hear the new arm before the planner commands it.
+                seen = Path(str(traffic) + ".state")
+                limit = time.monotonic() + 60
+                while time.monotonic() < limit and not (seen.exists() and float(seen.read_text() or 0) > started):
+                    time.sleep(0.1)
                 if not planner.arm.wait_for_arm(60.0):
                     outcomes["no_arm"] += 1
                     continue

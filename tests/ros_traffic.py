@@ -2,8 +2,10 @@
 
 ``python tests/ros_traffic.py OUT [TRAJECTORY_TOPIC]`` (domain and discovery from the
 environment). It subscribes the trajectory topic (default the PR2's), ``/joint_states`` and the
-planner's status topic, writes ``OUT.ready`` once subscribed, and appends one JSON line to OUT per
-message: ``{"kind": "trajectory", names, times, positions, velocities, "state": the latest joint
+planner's status topic, writes ``OUT.ready`` once subscribed, ``OUT.planner`` once it discovered
+the planner's command publisher (start the arm after that: no command goes unrecorded) and
+``OUT.state``, the wall time of a recent valid joint state, every half second; it appends one JSON
+line to OUT per message: ``{"kind": "trajectory", names, times, positions, velocities, "state": the latest joint
 state that passed the safety checks (in the trajectory's joint order) or null, "state_age": its
 age at receipt, s}``, ``{"kind": "stop"}`` for an empty trajectory, ``{"kind": "status", "data":
 ...}`` for a planner status. A separate process, so that the test re-checks what went over the
@@ -41,10 +43,15 @@ def main() -> int:
         with out.open("a") as f:
             f.write(json.dumps(rec) + "\n")
 
+    seen = Path(str(out) + ".state")
+
     def on_state(msg: JointState) -> None:
         if check_joint_state(msg, safety):
             state["q"] = dict(zip(msg.name, msg.position))
             state["received"] = time.monotonic()
+            if state["received"] - state.get("noted", -1.0) > 0.5:
+                seen.write_text(f"{time.time()}\n")  # wall time of a recent valid state (for a new arm)
+                state["noted"] = state["received"]
 
     def on_trajectory(msg: JointTrajectory) -> None:
         if not msg.points:
