@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import datetime as dt
 import json
 import math
@@ -13,7 +12,7 @@ from typing import TYPE_CHECKING, Any
 
 from launch_scripts.robot_args import add_robot_args, robot_from_args
 from nvp.defaults import WORKING_RADIUS
-from nvp.errors import ConfigError, InputError
+from nvp.errors import InputError
 from nvp.io import atomic_write_json
 from nvp.paths import runs_dir
 from nvp.scene import DEFAULT_INTEREST_XY, Scene, Table
@@ -105,14 +104,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         help="also sweep a grid of table positions (default 5,5) and plot a heat map",
     )
     p.add_argument("--radii", default=DEFAULT_RADII, help=f"viewsphere radii in metres (default {DEFAULT_RADII})")
-    add_robot_args(p)
-    p.add_argument(
-        "--torso",
-        type=float,
-        default=None,
-        metavar="M",
-        help="the PR2's torso height in metres (its held torso_lift_joint; default the profile's 0.30)",
-    )
+    add_robot_args(p, torso=True)
     p.add_argument(
         "--place",
         action="store_true",
@@ -158,22 +150,6 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("--out", type=Path, help="output directory (default runs/reachability-<time>)")
     p.add_argument("--json", action="store_true", help="print the summary as JSON on stdout")
     p.set_defaults(func=run)
-
-
-def robot_of(args: argparse.Namespace, table: Table) -> RobotConfig:
-    """The arm of ``--robot``/``--base``, with ``--torso`` as the PR2's held torso joint."""
-    config = robot_from_args(args, table)
-    if args.torso is not None:
-        if "torso_lift_joint" not in dict(config.profile.held):
-            raise InputError(
-                f"--torso sets the held joint torso_lift_joint (the PR2's); profile {config.profile.name} has none "
-                f"(held joints: {', '.join(k for k, _ in config.profile.held) or 'none'})"
-            )
-        try:
-            config = dataclasses.replace(config, held=(("torso_lift_joint", args.torso),))
-        except ConfigError as exc:
-            raise InputError(f"--torso {args.torso}: {exc}") from None
-    return config
 
 
 def profile_line(config: RobotConfig) -> str:
@@ -224,7 +200,7 @@ def run(args: argparse.Namespace) -> int:
         raise InputError("--place searches for the base pose: give --place or --base, not both")
     radii = _floats(args.radii, tuple(range(1, 50)), "--radii")
     table = Table()
-    robot = robot_of(args, table)
+    robot = robot_from_args(args, table)
     place = placement_config(args, radii) if args.place else None
     views = [] if args.no_object_table else object_views(args)
     if args.position:

@@ -23,13 +23,12 @@ import time
 from pathlib import Path
 from types import FrameType
 
+from launch_scripts.robot_args import add_robot_args, robot_from_args
 from launch_scripts.ros_env import (
-    add_robot_arguments,
     add_ros_arguments,
     configure_environment,
     forward_arguments,
     forward_robot_arguments,
-    robot_config_from_args,
 )
 from launch_scripts.ros_sim_arm import add_fault_arguments
 from nvp.errors import NvpError
@@ -55,7 +54,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--result-json", type=Path, help="write the planner's result to this JSON file")
     p.add_argument("--keep-sim", action="store_true", help="keep the simulated arm running until Ctrl-C")
     p.add_argument("--timeout", type=float, default=600.0, help="stop everything after this many seconds (600)")
-    add_robot_arguments(p)
+    add_robot_args(p, torso=True)
     add_fault_arguments(p)
     add_ros_arguments(p)
 
@@ -84,7 +83,7 @@ def _interrupt(signum: int, frame: FrameType | None) -> None:
 
 def run(args: argparse.Namespace) -> int:
     require_ros()
-    robot = robot_config_from_args(args)  # a bad --robot/--base/--torso stops here, not in a child
+    robot = robot_from_args(args)  # a bad --robot/--base/--torso stops here, not in a child
     faults = parse_faults(args.faults)  # so does a bad --faults
     env = dict(os.environ)
     configure_environment(args, env)

@@ -13,7 +13,6 @@ PR2's ``--torso`` (its held ``torso_lift_joint``), shared by ``nvp ros2 sim|plan
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import os
 import signal
 import threading
@@ -22,43 +21,12 @@ from pathlib import Path
 from types import FrameType
 from typing import TYPE_CHECKING
 
-from launch_scripts.robot_args import add_robot_args, robot_from_args
 from nvp.errors import InputError
-from nvp.scene import Table
-from robot.description import RobotConfig
 
 if TYPE_CHECKING:  # rclpy is the ros extra: imported only where a node runs
     from rclpy.node import Node
 
 MAX_DOMAIN_ID = 101  # the largest id whose DDS ports are valid on every platform
-TORSO_JOINT = "torso_lift_joint"  # the PR2's held joint that --torso sets
-
-
-def add_robot_arguments(p: argparse.ArgumentParser) -> None:
-    """Adds --robot PROFILE, --base X,Y,YAW and --torso (the PR2's torso height)."""
-    add_robot_args(p)
-    p.add_argument(
-        "--torso",
-        type=float,
-        default=None,
-        metavar="M",
-        help=f"the PR2's torso height ({TORSO_JOINT}), m (default: the profile's, 0.30); only for a "
-        "profile holding that joint",
-    )
-
-
-def robot_config_from_args(args: argparse.Namespace, table: Table | None = None) -> RobotConfig:
-    """The RobotConfig of --robot, --base and --torso, its base checked against ``table``."""
-    config = robot_from_args(args, table)
-    if getattr(args, "torso", None) is None:
-        return config
-    held = dict(config.profile.held)
-    if TORSO_JOINT not in held:
-        raise InputError(
-            f"--torso sets the PR2's {TORSO_JOINT}; the robot profile {config.profile.name} holds no such joint "
-            f"(held: {', '.join(sorted(held)) or 'none'})"
-        )
-    return dataclasses.replace(config, held=((TORSO_JOINT, float(args.torso)),))
 
 
 def forward_robot_arguments(args: argparse.Namespace) -> list[str]:

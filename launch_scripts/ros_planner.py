@@ -23,12 +23,11 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from launch_scripts.robot_args import add_robot_args, robot_from_args
 from launch_scripts.ros_env import (
-    add_robot_arguments,
     add_ros_arguments,
     configure_environment,
     note_interrupts,
-    robot_config_from_args,
     ros_arguments,
 )
 from nvp.errors import NvpError
@@ -55,7 +54,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--quick", action="store_true", help="episode runner: small, fast-to-train models")
     p.add_argument("--objects", help="episode runner: directory of object meshes (default: the shipped database)")
     p.add_argument("--interest", help="episode runner: objects of interest (default handlebottle)")
-    add_robot_arguments(p)
+    add_robot_args(p, torso=True)
     add_ros_arguments(p)
 
 
@@ -75,7 +74,7 @@ def episode_runner(
 def run(args: argparse.Namespace) -> int:
     interrupts = note_interrupts()
     require_ros()
-    robot = robot_config_from_args(args)  # bad --robot/--base/--torso: one line, before rclpy is up
+    robot = robot_from_args(args)  # bad --robot/--base/--torso: one line, before rclpy is up
     # the ros extra: rclpy and the node load only when the planner runs, after note_interrupts()
     import rclpy
 

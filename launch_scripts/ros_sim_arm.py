@@ -15,12 +15,11 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from launch_scripts.robot_args import add_robot_args, robot_from_args
 from launch_scripts.ros_env import (
-    add_robot_arguments,
     add_ros_arguments,
     configure_environment,
     note_interrupts,
-    robot_config_from_args,
     ros_arguments,
     spin,
 )
@@ -46,7 +45,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="start configuration, rad, one value per joint of the arm's chain, written "
         "--initial-q=-0.99,-0.48,... (default: the profile's ready pose)",
     )
-    add_robot_arguments(p)
+    add_robot_args(p, torso=True)
     p.add_argument("--noise", type=float, default=None, help="depth noise sigma, m (default: the camera's, 0.002)")
     p.add_argument(
         "--status-file", type=Path, help="write the trajectory counts as JSON to this file after every event"
@@ -72,7 +71,7 @@ def run(args: argparse.Namespace) -> int:
     into :class:`robot.sim_arm.SimulatedArm`) and spins its node; 130 if interrupted."""
     interrupts = note_interrupts()
     require_ros()
-    robot = robot_config_from_args(args)  # bad --robot/--base/--torso: one line, before the heavy imports
+    robot = robot_from_args(args)  # bad --robot/--base/--torso: one line, before the heavy imports
     faults = parse_faults(args.faults)  # a bad --faults: one line, before the heavy imports too
     # heavy: rclpy, the node, pybullet and the perception layer load only when the sim runs
     import numpy as np

@@ -179,15 +179,16 @@ def test_planner_node_reads_the_profile_and_its_parameters_override_it():
 
 # -- the command-line options --------------------------------------------------------------------
 def parse(*argv: str) -> argparse.Namespace:
-    from launch_scripts.ros_env import add_robot_arguments
+    from launch_scripts.robot_args import add_robot_args
 
     p = argparse.ArgumentParser()
-    add_robot_arguments(p)
+    add_robot_args(p, torso=True)
     return p.parse_args(list(argv))
 
 
 def test_robot_options_and_the_pr2_torso(tmp_path):
-    from launch_scripts.ros_env import forward_robot_arguments, robot_config_from_args
+    from launch_scripts.robot_args import robot_from_args as robot_config_from_args
+    from launch_scripts.ros_env import forward_robot_arguments
 
     assert robot_config_from_args(parse()) == RobotConfig()
     pr2 = robot_config_from_args(parse("--torso", "0.2"))
