@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -99,6 +100,26 @@ def plot_viewsphere(rows: Sequence[ViewpointReach], radii: Sequence[float], path
     plt.close(fig)
 
 
+def _percent_grid(ax: Any, V: np.ndarray, xs: np.ndarray, ys: np.ndarray, half: float, table: Table) -> Any:
+    """Draws (Y, X) percentages over grid centres ``xs``, ``ys`` (cells of half-width ``half`` when
+    a direction has one centre) with the table's outline; returns the image (for a colour bar)."""
+    dx = (xs[1] - xs[0]) / 2 if len(xs) > 1 else half
+    dy = (ys[1] - ys[0]) / 2 if len(ys) > 1 else half
+    im = ax.imshow(
+        V,
+        origin="lower",
+        extent=(xs[0] - dx, xs[-1] + dx, ys[0] - dy, ys[-1] + dy),
+        vmin=0,
+        vmax=100,
+        cmap="viridis",
+        aspect="equal",
+    )
+    lo = np.asarray(table.center_xy) - np.asarray(table.size_xy) / 2
+    hi = np.asarray(table.center_xy) + np.asarray(table.size_xy) / 2
+    ax.plot([lo[0], hi[0], hi[0], lo[0], lo[0]], [lo[1], lo[1], hi[1], hi[1], lo[1]], "k-", lw=1)
+    return im
+
+
 def plot_heatmap(
     grid_xy: np.ndarray,
     values: np.ndarray,
@@ -118,20 +139,9 @@ def plot_heatmap(
     for (x, y), v in zip(grid_xy, values):
         V[np.searchsorted(ys, y), np.searchsorted(xs, x)] = v
     fig, ax = plt.subplots(figsize=(5, 6))
+    im = _percent_grid(ax, V, xs, ys, 0.05, table)
     lo = np.asarray(table.center_xy) - np.asarray(table.size_xy) / 2
     hi = np.asarray(table.center_xy) + np.asarray(table.size_xy) / 2
-    dx = (xs[1] - xs[0]) / 2 if len(xs) > 1 else 0.05
-    dy = (ys[1] - ys[0]) / 2 if len(ys) > 1 else 0.05
-    im = ax.imshow(
-        V,
-        origin="lower",
-        extent=(xs[0] - dx, xs[-1] + dx, ys[0] - dy, ys[-1] + dy),
-        vmin=0,
-        vmax=100,
-        cmap="viridis",
-        aspect="equal",
-    )
-    ax.plot([lo[0], hi[0], hi[0], lo[0], lo[0]], [lo[1], lo[1], hi[1], hi[1], lo[1]], "k-", lw=1)
     ax.plot([base_xy[0]], [base_xy[1]], "r^", ms=10)
     ax.annotate("robot base", base_xy, textcoords="offset points", xytext=(5, 5), fontsize=8)
     ax.set_xlim(min(base_xy[0] - 0.1, lo[0] - 0.05), hi[0] + 0.05)
@@ -210,24 +220,11 @@ def plot_base_heatmap(placement: Placement, table: Table, path: Path, title: str
         i, j = np.searchsorted(ys, round(c.y, 9)), np.searchsorted(xs, round(c.x, 9))
         V[i, j] = max(c.reach_percent, 0.0 if np.isnan(V[i, j]) else V[i, j])
     fig, ax = plt.subplots(figsize=(6, 6.5))
-    dx = (xs[1] - xs[0]) / 2 if len(xs) > 1 else placement.config.step / 2
-    dy = (ys[1] - ys[0]) / 2 if len(ys) > 1 else placement.config.step / 2
-    im = ax.imshow(
-        V,
-        origin="lower",
-        extent=(xs[0] - dx, xs[-1] + dx, ys[0] - dy, ys[-1] + dy),
-        vmin=0,
-        vmax=100,
-        cmap="viridis",
-        aspect="equal",
-    )
+    im = _percent_grid(ax, V, xs, ys, placement.config.step / 2, table)
     for status, marker in (("base touches the table", "x"), ("out of reach", ".")):
         pts = [(c.x, c.y) for c in cands if c.status == status]
         if pts:
             ax.plot(*np.array(pts).T, marker, color="0.6", ls="none", ms=6, label=status)
-    lo = np.asarray(table.center_xy) - np.asarray(table.size_xy) / 2
-    hi = np.asarray(table.center_xy) + np.asarray(table.size_xy) / 2
-    ax.plot([lo[0], hi[0], hi[0], lo[0], lo[0]], [lo[1], lo[1], hi[1], hi[1], lo[1]], "k-", lw=1)
     cx, cy, _ = placement.center
     ax.plot([cx], [cy], "o", color="tab:red", ms=7, label="object")
     best, default = placement.best, placement.default
