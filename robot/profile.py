@@ -189,10 +189,6 @@ def resolve_source(spec: str, base_dir: Path | None = None) -> Path:
     return p.resolve()
 
 
-def _where(path: Path, key: str) -> str:
-    return f"robot profile {path}: [{key}]" if "." not in key else f"robot profile {path}: {key}"
-
-
 def _table(data: Mapping[str, Any], name: str, path: Path, required: bool = True) -> dict[str, Any]:
     t = data.get(name)
     if t is None:
