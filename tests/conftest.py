@@ -70,3 +70,14 @@ def tiny_trained(tiny_cache: Path) -> TinyTrained:
     cfg = PerceptionConfig.tiny()
     tree, model, info = load_or_train(db, cfg, progress=False, workers=1, with_info=True)
     return db, cfg, tree, model, info
+
+
+@pytest.fixture
+def procs() -> Iterator[list]:
+    """Processes a ROS test starts (``helpers_ros.start``), stopped in reverse order at its end."""
+    from helpers_ros import stop  # the ROS tests' helpers: only where a test starts ROS processes
+
+    started: list = []
+    yield started
+    for p in reversed(started):
+        stop(p)

@@ -4,12 +4,15 @@ that are always cleaned up, and plain stand-ins for messages."""
 from __future__ import annotations
 
 import itertools
+import json
 import os
 import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 from types import SimpleNamespace
+from typing import Any
 
 import numpy as np
 
@@ -53,6 +56,14 @@ def stop(proc: subprocess.Popen, grace: float = 5.0) -> None:
             os.killpg(proc.pid, signal.SIGKILL)
         except (ProcessLookupError, PermissionError):
             pass
+
+
+def read_json(path: Path) -> Any:
+    """The JSON document at ``path``, or None while it is missing or half-written."""
+    try:
+        return json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None
 
 
 def wait_until(predicate, timeout: float, period: float = 0.05) -> bool:

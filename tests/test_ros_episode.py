@@ -8,7 +8,7 @@ import pytest
 
 pytest.importorskip("rclpy")
 
-from helpers_ros import RosContext, fresh_domain_id, ros_env, start, stop, wait_until  # noqa: E402
+from helpers_ros import RosContext, fresh_domain_id, ros_env, start, wait_until  # noqa: E402
 
 from robot.profile import load_profile  # noqa: E402
 from robot.ros import topics  # noqa: E402
@@ -16,14 +16,6 @@ from robot.ros import topics  # noqa: E402
 READY_Q = load_profile("pr2").ready_q
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
-
-
-@pytest.fixture
-def procs():
-    started = []
-    yield started
-    for p in reversed(started):
-        stop(p)
 
 
 def test_a_short_episode_over_ros_ends_with_a_decision(small_objects, tmp_path, procs):

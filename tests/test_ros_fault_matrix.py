@@ -22,7 +22,7 @@ import pytest
 
 pytest.importorskip("rclpy")
 
-from helpers_ros import fresh_domain_id, ros_env, start, stop, wait_until  # noqa: E402
+from helpers_ros import fresh_domain_id, read_json, ros_env, start, wait_until  # noqa: E402
 
 from robot.profile import load_profile  # noqa: E402
 from robot.ros.safety import SafetyConfig, check_trajectory  # noqa: E402
@@ -56,21 +56,6 @@ def objects(small_objects):
     db, cfg = database_and_config(str(objs), "handlebottle", quick=True)
     load_detection_stack(db, cfg, progress=False, workers=1).ensure_solved()
     return objs
-
-
-@pytest.fixture
-def procs():
-    started = []
-    yield started
-    for p in reversed(started):
-        stop(p)
-
-
-def read_json(path: Path):
-    try:
-        return json.loads(path.read_text())
-    except (OSError, ValueError):
-        return None
 
 
 def records(path: Path) -> list[dict]:

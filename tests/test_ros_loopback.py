@@ -12,7 +12,7 @@ import pytest
 
 pytest.importorskip("rclpy")
 
-from helpers_ros import RosContext, fresh_domain_id, ros_env, start, stop, wait_until  # noqa: E402
+from helpers_ros import RosContext, fresh_domain_id, read_json, ros_env, start, wait_until  # noqa: E402
 
 from robot.profile import load_profile  # noqa: E402
 from robot.ros import topics  # noqa: E402
@@ -23,21 +23,6 @@ READY_Q = load_profile("pr2").ready_q
 pytestmark = pytest.mark.ros
 
 SIM = ["-m", "launch_scripts.ros_sim_arm", "--initial-q=" + ",".join(map(str, READY_Q))]
-
-
-@pytest.fixture
-def procs():
-    started = []
-    yield started
-    for p in reversed(started):
-        stop(p)
-
-
-def read_json(path: Path):
-    try:
-        return json.loads(path.read_text())
-    except (OSError, ValueError):
-        return None
 
 
 def domain_processes(domain_id: int) -> list[int]:
