@@ -55,6 +55,8 @@ POOL = (
     "arm_ignore:0.1",
     "arm_offset:0.1@0.15",
     "arm_gone:2.0@0.05",
+    "clock_drift:0.3",
+    "clock_rate:0.02",
 )
 PLANNER_PARAMS = {"execute_margin": 1.5, "capture_timeout": 3.0, "max_cloud_points": 200_000}
 

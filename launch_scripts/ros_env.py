@@ -13,10 +13,11 @@ PR2's ``--torso`` (its held ``torso_lift_joint``), shared by ``nvp ros2 sim|plan
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import signal
 import threading
-from collections.abc import MutableMapping
+from collections.abc import Iterator, MutableMapping
 from pathlib import Path
 from types import FrameType
 from typing import TYPE_CHECKING
@@ -112,6 +113,23 @@ class Interrupts(threading.Event):
     def exit_status(self) -> int:
         """The exit status of a process stopped by the signal: 130 (SIGINT) or 143 (SIGTERM)."""
         return 128 + int(self.signum)
+
+    @contextlib.contextmanager
+    def deferred(self) -> Iterator[None]:
+        """Within the block, SIGINT and SIGTERM are only recorded (no KeyboardInterrupt): for work
+        that must not be cut in half, such as writing a finished episode's result. The caller
+        checks :meth:`is_set` afterwards."""
+
+        def record(signum: int, frame: FrameType | None) -> None:
+            self.signum = signum
+            self.set()
+
+        previous = {s: signal.signal(s, record) for s in (signal.SIGINT, signal.SIGTERM)}
+        try:
+            yield
+        finally:
+            for s, h in previous.items():
+                signal.signal(s, h)
 
 
 def note_interrupts() -> Interrupts:

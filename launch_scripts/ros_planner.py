@@ -85,7 +85,7 @@ def run(args: argparse.Namespace) -> int:
     rclpy.init(args=ros_arguments(args))
     planner = None
     result: Any = None
-    interrupted = False
+    finished = interrupted = False
     try:
         planner = PlannerNode(robot=robot)
         planner.node.get_logger().info(
@@ -93,6 +93,7 @@ def run(args: argparse.Namespace) -> int:
             f"discovery: {env}"
         )
         result = planner.run(runner)
+        finished = True
     except KeyboardInterrupt:
         interrupted = True
     except Exception:
@@ -108,13 +109,18 @@ def run(args: argparse.Namespace) -> int:
         except KeyboardInterrupt:  # a second Ctrl-C while lingering
             interrupted = True
         rclpy.try_shutdown()
-    if interrupted:
+    if finished:
+        # The episode is over: a signal during the report flush (close) or now does not lose its
+        # result; it is written whole, then the process exits with the signal's status.
+        with interrupts.deferred():
+            data = to_jsonable(result if isinstance(result, dict) else {"result": result})
+            if args.result_json:
+                atomic_write_json(args.result_json, data)
+            print(json.dumps(data))
+            sys.stdout.flush()
+    if interrupted or interrupts.is_set():
         print("ros_planner: interrupted", file=sys.stderr)
         return interrupts.exit_status()
-    data = to_jsonable(result if isinstance(result, dict) else {"result": result})
-    if args.result_json:
-        atomic_write_json(args.result_json, data)
-    print(json.dumps(data))
     return 0 if data.get("executed", True) else 1
 
 

@@ -8,7 +8,8 @@ within tolerance of a valid joint state that was fresh when the command went out
 matrix within a few minutes on 2 cores, fault classes share episodes: the message faults
 (captures and joint states) in one, the arm's misbehaviour (stops part way, ignored commands,
 missed goals, silences, and a real kill and restart of the sim process) in another, and one short
-episode each for an arm that never comes back and a camera clock the planner cannot trust.
+episode each for an arm that never comes back, a camera clock the planner cannot trust and one
+that drifts until it cannot.
 """
 
 import json
@@ -229,6 +230,20 @@ def test_an_arm_that_does_not_come_back_stops_the_episode(objects, tmp_path, pro
     assert assert_every_command_safe(traffic, logs) == 1
     assert [r["kind"] for r in traffic if r["kind"] != "status"][-1] == "stop"  # stale state: an empty trajectory
     assert phases(traffic)[-2:] == ["arm_lost", "stopped"], phases(traffic)
+
+
+def test_a_camera_clock_drifting_at_a_rate_is_trusted_until_it_is_off_then_stops_with_no_capture(
+    objects, tmp_path, procs
+):
+    # 2 s per s from the first motion: the capture before it is on time and taken; every capture
+    # after that motion (which takes well over 0.5 s) is more than max_clock_skew (1 s) behind.
+    res, traffic, sim, logs = run_case(tmp_path, procs, objects, "clock_rate:-2.0", timeout=120)
+    assert res["status"] == "no_capture" and not res["executed"], f"{res}\n{logs}"
+    assert "behind this clock" in " | ".join(res["faults"]), res["faults"]
+    assert assert_every_command_safe(traffic, logs) >= 2  # the motion, then the hold at the stop
+    trajectories = [r for r in traffic if r["kind"] == "trajectory"]
+    assert len(trajectories[0]["positions"]) > 1, "the first capture was used: a motion went out"
+    assert sim["captures"] >= 3 and phases(traffic)[-1] == "stopped"
 
 
 def test_a_camera_clock_off_the_arms_stops_with_no_capture(objects, tmp_path, procs):

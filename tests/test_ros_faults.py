@@ -56,6 +56,8 @@ def test_the_injector_strikes_at_the_rate_given_with_its_seed_and_counts():
     assert 0.45 < np.mean([a.strikes("stall_joint_states") is not None for _ in range(2000)]) < 0.55
     assert a.strikes("arm_ignore") is None and a.strikes("nan_joint") is None  # rate 0; not in the spec
     assert a.clock_offset_ns() == 0 and FaultInjector(parse_faults("clock_drift:0.25")).clock_offset_ns() == 250_000_000
+    drifting = FaultInjector(parse_faults("clock_drift:0.25,clock_rate:-0.01"))
+    assert drifting.clock_offset_ns(0.0) == 250_000_000 and drifting.clock_offset_ns(10.0) == 150_000_000
     r = FaultInjector(parse_faults("delay_cloud:0.1-0.3"))
     delays = [r.delay(r.spec.faults[0]) for _ in range(200)]
     assert 0.1 <= min(delays) < 0.15 and 0.25 < max(delays) <= 0.3

@@ -1,8 +1,10 @@
 """Ctrl-C (SIGINT) stops every ROS 2 process quietly with exit status 130, SIGTERM with 143: no
 traceback (the planner used to print rclpy's RCLError from flushing its reports after the context
 was shut down), and the demo leaves no child behind. The signal arrives at several points: while
-waiting for discovery, at rest, while the planner loads its models, mid-trajectory."""
+waiting for discovery, at rest, while the planner loads its models, mid-trajectory, during the
+report flush after a finished episode (whose result is still written)."""
 
+import json
 import os
 import signal
 import subprocess
@@ -132,3 +134,43 @@ def test_sigterm_to_the_planner_while_it_loads_its_models_and_to_the_demo_mid_tr
         if d.name.isdigit() and f"--domain-id\x00{domain}".encode() in _cmdline(d)
     ]
     assert children == [], f"processes left behind: {children}"
+
+
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
+def test_a_signal_during_the_report_flush_keeps_the_finished_result(tmp_path, signum):
+    # The probe episode finishes; the planner then lingers 30 s flushing its reports, and the
+    # signal comes in the middle: exit 130/143, quiet, and the result is written whole.
+    domain = fresh_domain_id()
+    env = ros_env(domain)
+    sim = start(["-m", "launch_scripts.ros_sim_arm"], env, tmp_path / "sim.log")
+    try:
+        log, result = tmp_path / "planner.log", tmp_path / "result.json"
+        planner = start(
+            [
+                "-m",
+                "launch_scripts.ros_planner",
+                "--runner",
+                "probe",
+                "--result-json",
+                str(result),
+                "-p",
+                "shutdown_linger_s:=30.0",
+            ],
+            env,
+            log,
+        )
+        try:
+            assert wait_until(lambda: "flushing the reports" in log.read_text(), 90.0), log.read_text()
+            assert planner.poll() is None, log.read_text()
+            os.kill(planner.pid, signum)
+            planner.wait(timeout=20)  # well before the 30 s linger would have ended
+        finally:
+            stop(planner)
+        text = log.read_text()
+        assert planner.returncode == 128 + signum, text
+        _assert_quiet(text)
+        assert "ros_planner: interrupted" in text
+        data = json.loads(result.read_text())
+        assert data["executed"] and data["decision"] == "probe", data
+    finally:
+        stop(sim)

@@ -291,7 +291,7 @@ class _Parser:
                 sel = ~sel
             if not sel.any():
                 raise ModelFileError("'start exclude:' leaves no state", self.path, line)
-            dist: FloatArray = sel / sel.sum()
+            dist: FloatArray = sel / sel.sum()  # annotated here: mypy 2.5 types the quotient as Any
             return dist
         if words == ["uniform"]:
             return np.full(nS, 1.0 / nS)
@@ -309,8 +309,7 @@ class _Parser:
             raise ModelFileError(
                 f"'start:' distribution must be >= 0 and sum to 1 (sums to {p.sum():.6g})", self.path, line
             )
-        dist = p / p.sum()
-        return dist
+        return np.asarray(p / p.sum(), dtype=float)
 
     # -- entries --------------------------------------------------------------------------
     def _t(self) -> None:

@@ -78,7 +78,8 @@ class Viewsphere:
     def positions(self, center: npt.ArrayLike, radius: float | None = None) -> FloatArray:
         """(N, 3) sensor positions c + ρ·d."""
         rho = self.radius if radius is None else radius
-        return np.asarray(center, dtype=float) + rho * self.directions
+        c: FloatArray = np.asarray(center, dtype=float)
+        return c + rho * self.directions
 
     def nearest(self, direction: npt.ArrayLike) -> int:
         """Index of the viewpoint closest in angle to a direction from the centroid."""

@@ -17,8 +17,10 @@ seeded generator, which fault strikes when, and counts every injection by name.
 
 Not injected here: a real process kill and restart of the simulated arm (``arm_gone`` makes the
 node fall silent and come back, which is what the wire sees; the fault-matrix test also kills
-and restarts the process), network partitions between other nodes, and a camera whose clock
-drifts at a rate (``clock_drift`` is a constant offset).
+and restarts the process) and network partitions between other nodes. A camera clock that is
+off the joint states' is ``clock_drift`` (a constant offset) and ``clock_rate`` (an offset that
+grows at VALUE seconds per second from the arm's first commanded motion, so that an episode
+starts in sync and drifts out); both together add.
 """
 
 from __future__ import annotations
@@ -53,6 +55,7 @@ FAULTS: dict[str, tuple[str, str, str, str]] = {
     "arm_ignore": ("rate", "probability", "1", "per trajectory: accepted but never executed"),
     "arm_offset": ("valued", "radians", "0.1", "per trajectory: executed with the first joint off by VALUE"),
     "clock_drift": ("valued", "seconds", "-1.0", "always: the camera's stamps run VALUE s off the joint states'"),
+    "clock_rate": ("valued", "s per s", "0.1", "always: the camera's stamps drift VALUE s per s from the first motion"),
     "arm_gone": ("valued", "seconds", "5.0", "per trajectory: the arm falls silent for S s (no states, no captures)"),
 }
 
@@ -190,10 +193,12 @@ class FaultInjector:
         """The delay of a struck ``delay_*`` fault, s (fixed, or uniform in [value, high])."""
         return fault.value if fault.high == fault.value else float(self.rng.uniform(fault.value, fault.high))
 
-    def clock_offset_ns(self) -> int:
-        """The camera's constant stamp offset (``clock_drift``), ns; 0 without it."""
-        f = self.spec.get("clock_drift")
-        return 0 if f is None else int(round(f.value * 1e9))
+    def clock_offset_ns(self, elapsed: float = 0.0) -> int:
+        """The camera's stamp offset ``elapsed`` s after the arm's first motion began, ns: ``clock_drift``'s
+        constant plus ``clock_rate`` × ``elapsed``; 0 without either."""
+        drift, rate = self.spec.get("clock_drift"), self.spec.get("clock_rate")
+        offset = (0.0 if drift is None else drift.value) + (0.0 if rate is None else rate.value * elapsed)
+        return int(round(offset * 1e9))
 
 
 def corrupt_cloud(name: str, points: np.ndarray, big_points: int) -> np.ndarray:

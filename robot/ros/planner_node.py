@@ -312,6 +312,7 @@ class PlannerNode:
         """Lingers (``shutdown_linger_s``) and flushes the reports, then stops spinning and destroys
         the node; after a Ctrl-C (the context already shut down) it skips straight to the end."""
         if self.node.context.ok():
+            self.node.get_logger().info("flushing the reports ...")
             time.sleep(max(0.0, float(self.params["shutdown_linger_s"])))  # the spinner keeps discovery going
             self.reporter.flush()
         self._spinner.stop()

@@ -170,6 +170,7 @@ class SimArmNode(Node):
             self.arm.close()
             raise
         self.injector = FaultInjector(spec, int(self.p["fault_seed"]))
+        self._first_motion_ns: int | None = None  # clock_rate drifts from the first motion
         self._stall_until = 0.0  # monotonic time until which no joint states go out
         self._gone_until = 0.0  # monotonic time until which the arm is silent and deaf
         self._halt_at: float | None = None  # arm_stop: seconds into the motion at which it halts
@@ -236,6 +237,8 @@ class SimArmNode(Node):
 
     # -- commands ---------------------------------------------------------------------------
     def _on_trajectory(self, msg: JointTrajectory) -> None:
+        if self._first_motion_ns is None and msg.points:
+            self._first_motion_ns = self._now_ns()
         try:
             self._handle_trajectory(msg)
         except Exception as exc:  # never let one message take the node down
@@ -375,7 +378,9 @@ class SimArmNode(Node):
         if self.gone:
             return
         shot = self.arm.capture()
-        stamp = self._stamp(self._now_ns() + self.injector.clock_offset_ns())
+        now = self._now_ns()
+        drifting = 0.0 if self._first_motion_ns is None else (now - self._first_motion_ns) * 1e-9
+        stamp = self._stamp(now + self.injector.clock_offset_ns(drifting))
         pts = shot.points_world
         if self.p["cloud_in_camera_frame"]:
             T = shot.camera_pose
