@@ -110,6 +110,16 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     t.add_argument("--setups", type=int, default=12, help="table set-ups (default 12)")
     t.add_argument("--policy", default="nvp", help="view selection policy (default nvp)")
+    t.add_argument(
+        "--planner",
+        choices=("sequential", "occlusion", "both"),
+        default="sequential",
+        help=(
+            "sequential: the paper's Algorithm 1 (default); occlusion: each object's views planned with the "
+            "occlusion states predicted from the perceived scene (nvp only); both: the two on the same set-ups, "
+            "repetitions and seeds, compared in comparison.md"
+        ),
+    )
     t.add_argument("--free-camera", action="store_true", help="a free camera instead of the arm")
     add_robot_args(t)
     t.add_argument(
@@ -203,6 +213,8 @@ def _check_resume(out: Path, config: dict[str, Any], resume: bool) -> None:
         for key, value in (("robot", False), ("robot_profile", "pr2"), ("base", None)):  # runs before --robot PROFILE
             if key in config:
                 old.setdefault(key, value)
+        if old.get("study") == "tabletop":
+            old.setdefault("planner", "sequential")  # runs before --planner
         if old != config:
             raise InputError(
                 f"--resume: {out} holds a run with another configuration; use another --out "
@@ -362,6 +374,8 @@ def run_tabletop(args: argparse.Namespace) -> int:
 
     if args.policy not in METHODS:
         raise InputError(f"unknown policy '{args.policy}'; choose one of {', '.join(METHODS)}")
+    if args.planner != "sequential" and args.policy != "nvp":
+        raise InputError(f"--planner {args.planner} adapts the nvp policy; it cannot run with --policy {args.policy}")
     if args.setups < 1 or args.reps < 1 or args.workers < 1:
         raise InputError("--setups, --reps and --workers must be positive")
     arm = robot_from_args(args)
@@ -380,6 +394,7 @@ def run_tabletop(args: argparse.Namespace) -> int:
         args.units,
         robot_profile=_profile_spec(args.robot),
         base=parse_base(args.base),
+        planner=args.planner,
     )
     db, dconfig = _database(args, cfg.objects, cfg.interest, cfg.quick)
     out = _out_dir(args, "tabletop")
@@ -388,6 +403,8 @@ def run_tabletop(args: argparse.Namespace) -> int:
     if cfg.method == "nvp":
         stack.ensure_solved(progress=True)
     records = _sweep(tabletop_tasks(cfg), "planning.studies.tabletop:tabletop_worker", out, args)
+    if cfg.planner == "both":
+        return _finish_planners(args, out, cfg, records, stack)
     agg = aggregate_tabletop(records, stack)
     agg["config"] = asdict(cfg)
     if not cfg.free_camera:
@@ -395,7 +412,8 @@ def run_tabletop(args: argparse.Namespace) -> int:
     table = markdown_table(
         agg,
         f"Cluttered tables: {cfg.setups} set-ups × {cfg.reps} repetitions, "
-        f"{'free camera' if cfg.free_camera else _arm_words(arm)}, {cfg.method}",
+        f"{'free camera' if cfg.free_camera else _arm_words(arm)}, {cfg.method}"
+        + ("" if cfg.planner == "sequential" else f", {cfg.planner} planner"),
         unit="objects",
     )
     table += (
@@ -412,3 +430,35 @@ def run_tabletop(args: argparse.Namespace) -> int:
     )
     plot_study(agg, out / "study.png", "overall average total cost per object")
     return _finish(args, out, agg, table, "table.md", "study.png")
+
+
+def _finish_planners(args: argparse.Namespace, out: Path, cfg: Any, records: list[dict[str, Any]], stack: Any) -> int:
+    """``--planner both``: every planner's Table II (``table-PLANNER.md``) and their comparison
+    (``comparison.md``, ``results.json``)."""
+    # deferred: the studies pull in perception, robot and scipy, kept out of `nvp --help`
+    from planning.studies.planner_comparison import compare_planners, comparison_markdown
+    from planning.studies.report import markdown_table
+    from planning.studies.tabletop import aggregate_tabletop, planners_of
+
+    data: dict[str, Any] = {"config": asdict(cfg), "planners": {}}
+    for planner in planners_of(cfg.planner):
+        rs = [r for r in records if r.get("planner", "sequential") == planner]
+        agg = aggregate_tabletop(rs, stack)
+        data["planners"][planner] = agg
+        atomic_write_text(
+            out / f"table-{planner}.md",
+            markdown_table(agg, f"Cluttered tables, {planner} planner: {cfg.setups} × {cfg.reps}", unit="objects"),
+        )
+    data["comparison"] = compare_planners(records, stack)
+    text = (
+        f"### Planners on the same cluttered tables ({cfg.setups} set-ups × {cfg.reps} repetitions each, "
+        f"{'free camera' if cfg.free_camera else 'simulated arm'})\n\n" + comparison_markdown(data["comparison"])
+    )
+    atomic_write_json(out / "results.json", data)
+    atomic_write_text(out / "comparison.md", text)
+    if args.json:
+        print(json.dumps(data["comparison"], indent=2))
+    else:
+        print(text)
+        print(f"results: {out}/results.json, comparison.md, table-PLANNER.md, results.jsonl")
+    return 0

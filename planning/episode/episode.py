@@ -33,7 +33,7 @@ import heapq
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any, Protocol
+from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
@@ -65,6 +65,10 @@ class EpisodeConfig:
         refine: ICP-refine the pose of objects decided to be of interest.
         min_cluster_points: clusters with fewer points are not measured.
         camera_far: depth used to mark table cells as seen, m.
+        planner: ``sequential`` (the paper's: each object's policy plans with ψ = ψ∅) or
+            ``occlusion`` (the occlusion state of every viewpoint predicted from the perceived
+            scene before each step, and planned with: ``planning.policies.occlusion_aware``;
+            needs the nvp policy).
     """
 
     policy: str = "nvp"
@@ -78,6 +82,14 @@ class EpisodeConfig:
     refine: bool = True
     min_cluster_points: int = 40
     camera_far: float = 1.6
+    planner: str = "sequential"
+
+
+@runtime_checkable
+class OcclusionPlanner(Protocol):
+    """A policy that plans with the predicted occlusion state of every viewpoint (issue 16)."""
+
+    def set_occlusion(self, psi: np.ndarray | None) -> None: ...
 
 
 class Reporter(Protocol):
@@ -152,6 +164,9 @@ class Episode:
         reporter: optional progress sink.
         log_steps: keep a record of every step (needs a rig: its pose goes into each record).
         on_step: called with every step record as it is made (progress bars).
+        predict_occlusion: object id ↦ (X,) predicted occlusion state ψ̂ of every viewpoint, given
+            before each step to a policy that plans with it (:class:`OcclusionPlanner`); None: no
+            prediction (the paper's ψ = ψ∅).
 
     Attributes:
         tracks: every object seen, by id.
@@ -163,6 +178,7 @@ class Episode:
         joint_path_length: Σ‖Δq‖ of every rig motion, rad.
         explore_moves: exploration moves tried.
         stop_reason: why the loop ended.
+        plan_s: seconds of every occlusion prediction + policy step (with ``predict_occlusion``).
     """
 
     def __init__(
@@ -182,6 +198,7 @@ class Episode:
         reporter: Reporter | None = None,
         log_steps: bool = True,
         on_step: Callable[[dict[str, Any]], None] | None = None,
+        predict_occlusion: Callable[[int], np.ndarray] | None = None,
     ) -> None:
         self.source, self.problem, self.make_policy, self.rng = source, problem, make_policy, rng
         self.movement, self.rig, self.directions, self.rho = movement, rig, directions, rho
@@ -198,6 +215,9 @@ class Episode:
         self.joint_path_length = 0.0
         self.explore_moves = 0
         self.stop_reason = "iteration limit"
+        self.predict_occlusion = predict_occlusion
+        self.plan_s: list[float] = []
+        self._plan_info: dict[str, Any] = {}
 
     # ------------------------------------------------------------------------------ the loop
 
@@ -279,12 +299,33 @@ class Episode:
             assert self.current is not None
             ev = self.tracks[self.current]
             self.report_status(ev)
+            t_plan = time.perf_counter()
+            psi = self.predicted_occlusion(ev)
             action, forced = ev.next_action(self.problem.decision_cost, self.max_measurements)
+            if psi is not None:
+                self.plan_s.append(time.perf_counter() - t_plan)
+                target = int(psi[action.index]) if action.kind == "move" else None
+                self._plan_info = {"predicted_psi": target, "plan_s": round(self.plan_s[-1], 4)}
             if action.kind == "decide":
                 self.decide(ev, action.index, forced)
                 continue
             if self.move(ev, action.index):
                 return True
+
+    def predicted_occlusion(self, ev: ObjectEvaluation) -> np.ndarray | None:
+        """ψ̂ of every viewpoint for object i, handed to its policy before it is asked (None: the
+        episode predicts nothing, or the policy would not be asked)."""
+        self._plan_info = {}
+        if (
+            self.predict_occlusion is None
+            or not isinstance(ev.policy, OcclusionPlanner)
+            or ev.viewpoint is None
+            or ev.measurements >= self.max_measurements
+        ):
+            return None
+        psi = np.asarray(self.predict_occlusion(ev.oid), dtype=np.int64)
+        ev.policy.set_occlusion(psi)
+        return psi
 
     def decide(self, ev: ObjectEvaluation, hypothesis: int, forced: str = "") -> None:
         """Line 30: (ĉ^i, r̂^i) ← the hypothesis; i ← unassigned."""
@@ -305,7 +346,7 @@ class Episode:
             "centroid": self.source.centroid(ev.oid).tolist(),
             "pose": None if ev.pose is None else ev.pose.tolist(),
         }
-        self.record("decide", **info)
+        self.record("decide", **info, **self._plan_info)
         if self.reporter is not None:
             self.reporter.decision(info)
 
@@ -330,7 +371,15 @@ class Episode:
         extra = {"view_radius": round(rho, 6)} if large else {}
         if not move.success:
             ev.mark_unreachable(target)
-            self.record("unreachable", object=ev.oid, viewpoint=int(target), reason=move.reason, move_s=move_s, **extra)
+            self.record(
+                "unreachable",
+                object=ev.oid,
+                viewpoint=int(target),
+                reason=move.reason,
+                move_s=move_s,
+                **extra,
+                **self._plan_info,
+            )
             return False
         ev.moved(target, distance)
         self.record(
@@ -344,6 +393,7 @@ class Episode:
             movement=round(ev.movement, 6),
             move_s=move_s,
             **extra,
+            **self._plan_info,
         )
         return True
 

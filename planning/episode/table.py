@@ -14,6 +14,9 @@ table episode:
   table is explored (or the exploration budget is spent).
 * conclude: after a decision of an object of interest, align its accumulated surfaces with the
   decided model by ICP (``perception.refine``).
+* predicted occlusion (the ``occlusion`` planner, issue 16): ψ̂ of every planning viewpoint of an
+  object from the perceived scene — its accumulated cloud, the other objects' clouds and the grid's
+  occupied cells (``perception.occlusion_prediction``), never the true scene.
 
 :func:`run_episode` builds the :class:`~planning.episode.episode.Episode` and runs it.
 """
@@ -26,20 +29,24 @@ from typing import Any
 
 import numpy as np
 
+from nvp.errors import InputError
 from nvp.scene import Table
 from nvp.sphere import great_circle_distances, nearest_direction
+from perception.occlusion_prediction import OcclusionPredictionConfig, occluder_points, predict_states
 from perception.refine import ModelSurface, model_surface, refine_pose
 from perception.segmentation import Cluster, TableOccupancyGrid, segment
 from perception.viewing import bounding_radius, viewing_radius
 from planning.episode.detection_stack import DetectionStack
 from planning.episode.episode import Episode, EpisodeConfig, EpisodeLog, Reporter
 from planning.episode.evaluation import ObjectEvaluation
+from planning.episode.occlusion_planning import occlusion_policy
 from planning.motion.rig import Rig
 from robot.arm_interface import Capture
 
 EXPLORE_DIRECTIONS = np.array([[-0.5, 0.0, 0.866], [0.0, 0.0, 1.0], [-0.64, -0.35, 0.68], [-0.64, 0.35, 0.68]])
 EXPLORE_DIRECTIONS.setflags(write=False)
 GIVE_UP_RADIUS = 0.15  # m: an unreachable exploration target marks the table around it explored
+PLANNERS = ("sequential", "occlusion")
 
 
 class TableObservations:
@@ -59,6 +66,7 @@ class TableObservations:
         self.rig, self.stack, self.table, self.config = rig, stack, table, config
         self.grid = TableOccupancyGrid(table)
         self._surfaces: dict[str, ModelSurface] = {}
+        self.prediction = OcclusionPredictionConfig()
 
     def centroid(self, oid: int) -> np.ndarray:
         return self.grid.object_centroid(oid)
@@ -68,6 +76,16 @@ class TableObservations:
         bounding sphere of its accumulated points about its centroid estimate), never below ρ."""
         extent = bounding_radius(self.grid.object_points(oid), self.grid.object_centroid(oid))
         return viewing_radius(extent, self.stack.config.perception.camera, base=rho)
+
+    def predicted_occlusion(self, oid: int) -> np.ndarray:
+        """(X,) ψ̂ of object ``oid`` from each planning viewpoint at its viewing radius, predicted
+        from the perceived scene (``perception.occlusion_prediction``)."""
+        centroid = self.grid.object_centroid(oid)
+        eyes = centroid + self.view_radius(oid, self.config.rho) * self.stack.directions
+        cfg = self.prediction
+        occluders = occluder_points(self.grid, oid, cfg.column_step)
+        camera, occlusion = self.stack.config.perception.camera, self.stack.detector.occlusion
+        return predict_states(self.grid.object_points(oid), occluders, centroid, eyes, camera, occlusion, cfg)
 
     def clusters(self, capture: Capture) -> list[tuple[int, Cluster]]:
         """Line 8: the capture's clusters with their object ids; the grid is updated (data
@@ -209,10 +227,15 @@ def run_episode(
     t_start = time.perf_counter()
     rng = rng or np.random.default_rng(0)
     source = TableObservations(rig, stack, table, config)
+    if config.planner not in PLANNERS:
+        raise InputError(f"unknown planner '{config.planner}'; choose one of {', '.join(PLANNERS)}")
+    occlusion = config.planner == "occlusion"
+    if occlusion and config.policy != "nvp":
+        raise InputError(f"the occlusion planner adapts the nvp policy, not '{config.policy}' (--policy nvp)")
     episode = Episode(
         source,
         stack.problem,
-        lambda: stack.policy(config.policy),
+        (lambda: occlusion_policy(stack)) if occlusion else (lambda: stack.policy(config.policy)),
         rng,
         great_circle_distances(stack.directions),
         rig=rig,
@@ -224,6 +247,7 @@ def run_episode(
         hypotheses=stack.hypotheses,
         reporter=reporter,
         on_step=on_step,
+        predict_occlusion=source.predicted_occlusion if occlusion else None,
     )
     episode.run()
     return EpisodeLog(

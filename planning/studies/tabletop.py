@@ -5,6 +5,13 @@ objects; 10 repetitions per set-up (different sensor noise and policy randomness
 simulated arm (a robot profile's, the PR2 by default) explores the table and decides every
 object it sees with NVP. Per object the paper's costs; the table gives, per true hypothesis,
 the predicted %, measurements, movement, decision and total cost.
+
+``planner`` (issue 16): ``sequential`` (the paper's Algorithm 1, the default), ``occlusion`` (each
+object's views planned with the occlusion states predicted from the perceived scene), or ``both``
+(the two on the same set-ups, repetitions and seeds; ``planning.studies.planner_comparison``
+compares them). Every object record carries both cost accountings: the paper's (every
+measurement folded into its belief charged to it) and ours (only the measurements taken while it
+was the object being evaluated, i.e. chosen for it: ``own_measurements``, ``own_total_cost``).
 """
 
 from __future__ import annotations
@@ -41,12 +48,30 @@ class TabletopConfig:
     units: str = "m"  # the file units of ``objects`` (m, cm or mm)
     robot_profile: str = "pr2"  # a shipped profile's name or a profile file (unless free_camera)
     base: tuple[float, float, float] | None = None  # the arm's base (x, y, yaw); None: the profile's
+    planner: str = "sequential"  # sequential, occlusion or both (issue 16)
+
+
+PLANNERS = ("sequential", "occlusion")
+
+
+def planners_of(planner: str) -> tuple[str, ...]:
+    """The planners a run's ``planner`` setting stands for (``both``: every one of :data:`PLANNERS`)."""
+    return PLANNERS if planner == "both" else (planner,)
 
 
 def tabletop_tasks(cfg: TabletopConfig) -> list[Task]:
+    """One task per planner, set-up and repetition (the sequential planner's keys are ``SS-RR`` as
+    before the planners existed, the others' ``PLANNER-SS-RR``); a set-up's repetition has the
+    same seed under every planner."""
     base = asdict(cfg)
     return [
-        Task(f"{s:02d}-{r:02d}", {**base, "setup": s, "rep": r}) for s in range(cfg.setups) for r in range(cfg.reps)
+        Task(
+            f"{s:02d}-{r:02d}" if planner == "sequential" else f"{planner}-{s:02d}-{r:02d}",
+            {**base, "planner": planner, "setup": s, "rep": r},
+        )
+        for planner in planners_of(cfg.planner)
+        for s in range(cfg.setups)
+        for r in range(cfg.reps)
     ]
 
 
@@ -80,7 +105,7 @@ def tabletop_episode(
     results, _ = simulate_episode(
         layout.scene,
         stack,
-        EpisodeConfig(policy=payload["method"], rho=payload["rho"]),
+        EpisodeConfig(policy=payload["method"], rho=payload["rho"], planner=payload.get("planner", "sequential")),
         setup,
         seed=int(np.random.default_rng([payload["seed"], payload["setup"], payload["rep"]]).integers(2**31)),
         recorder=recorder,
@@ -90,20 +115,29 @@ def tabletop_episode(
 
 def tabletop_worker(payload: dict) -> dict:
     """One set-up, one repetition of the whole Algorithm 1."""
-    results, layout, _ = tabletop_episode(payload)
+    results, layout, stack = tabletop_episode(payload)
     scene = layout.scene
+    steps = results.get("steps", [])
+    own = own_measurements(steps)
+    g0 = float(stack.problem.g0)
     objects = [
         {k: o[k] for k in ("id", "decided_index", "measurements", "movement", "decision_cost", "total_cost")}
         | {
             "true": o["truth"]["index"] if o["truth"] else None,
             "true_name": o["truth"]["name"] if o["truth"] else None,
             "orientation_error_deg": o.get("orientation_error_deg"),
+            "own_measurements": own.get(o["id"], 0),
+            "own_total_cost": g0 * own.get(o["id"], 0) + o["movement"] + (o["decision_cost"] or 0.0),
         }
         for o in results["objects"]
     ]
+    plan_s = [float(s["plan_s"]) for s in steps if "plan_s" in s]
     return {
         "setup": payload["setup"],
         "rep": payload["rep"],
+        "planner": payload.get("planner", "sequential"),
+        "plan_s": plan_s,
+        "psi_predicted_measured": predicted_and_measured(steps),
         "objects": objects,
         "missed": results["missed"],
         "summary": results["summary"],
@@ -111,6 +145,30 @@ def tabletop_worker(payload: dict) -> dict:
         "objects_placed": len(scene.objects),
         "objects_asked": layout.interest_asked + layout.others_asked,
     }
+
+
+def own_measurements(steps: list[dict]) -> dict[int, int]:
+    """Per object id, the measurements taken while it was the object being evaluated (the camera
+    sent there by its own policy: ``measure`` steps; ``measure_turned`` ones were taken for another
+    object, or after exploration, and only turned to it)."""
+    out: dict[int, int] = {}
+    for s in steps:
+        if s.get("kind") == "measure":
+            out[int(s["object"])] = out.get(int(s["object"]), 0) + 1
+    return out
+
+
+def predicted_and_measured(steps: list[dict]) -> list[list[int]]:
+    """[ψ̂, ψ] pairs: the occlusion state predicted for each move's target and the one then measured
+    there (moves of the occlusion planner followed by the object's measurement)."""
+    pending: dict[int, int] = {}
+    out = []
+    for s in steps:
+        if s.get("kind") == "move" and s.get("predicted_psi") is not None:
+            pending[int(s["object"])] = int(s["predicted_psi"])
+        elif s.get("kind") == "measure" and int(s["object"]) in pending:
+            out.append([pending.pop(int(s["object"])), int(s["psi"])])
+    return out
 
 
 def aggregate_tabletop(records: list[dict], stack: DetectionStack) -> dict:

@@ -1,0 +1,210 @@
+"""Predicted occlusion states ψ̂(x) of an object from the perceived scene (issue 16).
+
+The paper plans with ψ = ψ∅ ("the future sequence of viewpoints is planned with the
+assumption that there are no occlusions") and names the occlusion model in planning as its
+first improvement. The robot already perceives what could occlude: the table occupancy grid
+and the accumulated clouds of the other objects. This module predicts, for every candidate
+sensor position, the occlusion state the detector would measure on the object from there —
+from the *perceived* scene only, never the true one:
+
+1. surface samples of the object: its accumulated cloud, thinned to one point per voxel;
+2. occluders: the other objects' accumulated clouds, plus the columns of their occupied
+   grid cells (each cell filled from the table up to the highest point seen in it, so that
+   an occluder seen from one side still blocks rays through its unseen inside);
+3. for each sensor position, a z-buffer in the depth camera's own image (its intrinsics, the
+   look-at frame the detector measures in): an object sample is visible when no occluder
+   sample lies nearer in its pixel (by ``depth_margin``) and it is not behind the object's
+   own nearer surface (``self_margin``);
+4. ψ̂ = the detector's rule (:func:`perception.occlusion.occlusion_state`) on the visible
+   samples — ``FULL`` when too few are left (a viewpoint worth no measurement).
+
+Interface::
+
+    occ = occluder_points(grid, oid)                          # (K, 3) world
+    psi = predict_states(grid.object_points(oid), occ, centroid, eyes, camera_cfg, occlusion_cfg)
+
+Cost: one z-buffer over the object's image box per sensor position (≈ 1 ms each; 42
+positions ≈ 40 ms on this machine, see docs/planning.md).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import ndimage
+
+from nvp.errors import InputError
+from nvp.geometry import look_at_rotation
+from perception.camera import CameraConfig
+from perception.occlusion import FULL, OcclusionConfig, occlusion_state
+from perception.segmentation import TableOccupancyGrid
+
+
+@dataclass(frozen=True)
+class OcclusionPredictionConfig:
+    """Parameters of the prediction (metres).
+
+    Attributes:
+        sample_voxel: the object's accumulated cloud is thinned to one sample per voxel of this size.
+        splat: half-side of the square an occluder sample covers, at its depth (the grid's cells
+            are 1 cm, its clouds 4 mm voxels: a 6 mm half-side closes the gaps between samples).
+        depth_margin: an occluder sample hides an object sample only when nearer by this much.
+        self_margin: an object sample more than this behind the object's own nearest sample in
+            its pixel is on its far side (hidden by the object itself).
+        column_step: vertical spacing of the samples filling an occupied grid cell's column.
+        max_splat_px: cap on the splat's half-side in pixels (very near views).
+    """
+
+    sample_voxel: float = 0.008
+    splat: float = 0.006
+    depth_margin: float = 0.015
+    self_margin: float = 0.02
+    column_step: float = 0.01
+    max_splat_px: int = 6
+
+    def __post_init__(self) -> None:
+        for name in ("sample_voxel", "splat", "depth_margin", "self_margin", "column_step"):
+            v = getattr(self, name)
+            if not (np.isfinite(v) and v > 0):
+                raise InputError(f"occlusion prediction {name} must be a positive number, got {v}")
+        if self.max_splat_px < 0:
+            raise InputError(f"occlusion prediction max_splat_px must be >= 0, got {self.max_splat_px}")
+
+
+def thin(points: np.ndarray, voxel: float) -> np.ndarray:
+    """(M, 3) the first point of every occupied voxel of size ``voxel`` (finite rows of (N, 3) only)."""
+    p = np.asarray(points, dtype=float).reshape(-1, 3)
+    p = p[np.all(np.isfinite(p), axis=1)]
+    if len(p) == 0:
+        return p
+    keys = np.floor(p / voxel).astype(np.int64)
+    _, first = np.unique(keys, axis=0, return_index=True)
+    return p[np.sort(first)]
+
+
+def occluder_points(grid: TableOccupancyGrid, oid: int, step: float = 0.01) -> np.ndarray:
+    """(K, 3) world samples of everything perceived on the table except object ``oid``.
+
+    The other objects' accumulated points, and for each of their occupied grid cells a column of
+    samples at the cell's centre from the table top up to the highest point seen in that cell.
+
+    Args:
+        grid: the table occupancy grid (the perceived scene).
+        oid: the object under evaluation (left out).
+        step: vertical spacing of the column samples, m.
+    """
+    parts = [np.zeros((0, 3))]
+    c, h = grid.config.cell_size, float(grid.table.height)
+    for j in grid.object_ids():
+        if j == oid:
+            continue
+        pts = grid.object_points(j)
+        pts = pts[np.all(np.isfinite(pts), axis=1)]
+        if len(pts) == 0:
+            continue
+        parts.append(pts)
+        ij = np.floor((pts[:, :2] - grid.origin) / c).astype(np.int64)
+        ok = (ij[:, 0] >= 0) & (ij[:, 0] < grid.shape[0]) & (ij[:, 1] >= 0) & (ij[:, 1] < grid.shape[1])
+        if not ok.any():
+            continue
+        flat = np.ravel_multi_index((ij[ok, 0], ij[ok, 1]), grid.shape)
+        cells, inv = np.unique(flat, return_inverse=True)
+        top = np.full(len(cells), -np.inf)
+        np.maximum.at(top, inv, pts[ok, 2])
+        n = np.maximum(np.ceil((top - h) / step).astype(np.int64), 0)
+        if n.sum() == 0:
+            continue
+        ci, cj = np.unravel_index(np.repeat(cells, n), grid.shape)
+        k = np.arange(int(n.sum())) - np.repeat(np.cumsum(n) - n, n)  # 0 … n−1 within each column
+        z = h + (k + 0.5) * step
+        xy = grid.origin + (np.column_stack([ci, cj]) + 0.5) * c
+        parts.append(np.column_stack([xy, np.minimum(z, np.repeat(top, n))]))
+    return np.concatenate(parts)
+
+
+def _nearest_depth(u: np.ndarray, v: np.ndarray, z: np.ndarray, r: int, box: tuple[int, int, int, int]) -> np.ndarray:
+    """(H_b, W_b) the least depth of samples splatted over squares of half-side ``r`` px in ``box``.
+
+    Args:
+        u, v: (K,) int pixel columns and rows. z: (K,) depths. r: the squares' half-side, px.
+        box: (u0, v0, u1, v1) the image box (inclusive lower, exclusive upper bounds).
+    """
+    u0, v0, u1, v1 = box
+    buf = np.full((v1 - v0 + 2 * r, u1 - u0 + 2 * r), np.inf)  # padded by r: splats from outside reach in
+    a, b = u - u0 + r, v - v0 + r
+    ok = (a >= 0) & (a < buf.shape[1]) & (b >= 0) & (b < buf.shape[0])
+    np.minimum.at(buf, (b[ok], a[ok]), z[ok])
+    if r > 0:
+        buf = ndimage.minimum_filter(buf, size=2 * r + 1, mode="constant", cval=np.inf)
+    return buf[r : buf.shape[0] - r, r : buf.shape[1] - r]
+
+
+def predict_states(
+    object_points: np.ndarray,
+    occluders: np.ndarray,
+    centroid: np.ndarray,
+    eyes: np.ndarray,
+    camera: CameraConfig = CameraConfig(),
+    occlusion: OcclusionConfig = OcclusionConfig(),
+    config: OcclusionPredictionConfig = OcclusionPredictionConfig(),
+) -> np.ndarray:
+    """ψ̂ for every sensor position: the occlusion state the detector would measure from there.
+
+    Args:
+        object_points: (N, 3) the object's perceived points, world frame.
+        occluders: (K, 3) perceived occluder samples, world frame (:func:`occluder_points`).
+        centroid: (3,) the object's centroid estimate (the sensor faces it, as the detector's frame).
+        eyes: (X, 3) sensor positions, world frame.
+        camera: the depth camera's intrinsics.
+        occlusion: ε, E and the voxel size of the occlusion states.
+        config: the prediction's parameters.
+
+    Returns:
+        (X,) int64 occlusion states (bit masks, ``FULL`` = 15 for nothing measurable).
+    """
+    eyes = np.asarray(eyes, dtype=float).reshape(-1, 3)
+    c = np.asarray(centroid, dtype=float)
+    if not np.all(np.isfinite(eyes)) or not np.all(np.isfinite(c)) or c.shape != (3,):
+        raise InputError("predict_states: centroid (3,) and eyes (X, 3) must be finite")
+    samples = thin(object_points, config.sample_voxel)
+    occ = np.asarray(occluders, dtype=float).reshape(-1, 3)
+    occ = occ[np.all(np.isfinite(occ), axis=1)]
+    out = np.full(len(eyes), FULL, dtype=np.int64)
+    if len(samples) == 0:
+        return out
+    w, h = camera.width, camera.height
+    fx = (w / 2.0) / np.tan(np.radians(camera.fov_x_deg) / 2.0)
+    fy = (h / 2.0) / np.tan(np.radians(camera.fov_y_deg) / 2.0)
+    for i, eye in enumerate(eyes):
+        if np.linalg.norm(c - eye) < 1e-6:
+            continue
+        R = look_at_rotation(eye, c)
+        s = (samples - eye) @ R
+        front = s[:, 2] > camera.near
+        su = np.floor(fx * s[:, 0] / np.where(front, s[:, 2], 1.0) + w / 2.0).astype(np.int64)
+        sv = np.floor(fy * s[:, 1] / np.where(front, s[:, 2], 1.0) + h / 2.0).astype(np.int64)
+        inside = front & (su >= 0) & (su < w) & (sv >= 0) & (sv < h)
+        if not inside.any():
+            continue
+        u0, u1 = int(su[inside].min()), int(su[inside].max()) + 1
+        v0, v1 = int(sv[inside].min()), int(sv[inside].max()) + 1
+        box = (u0, v0, u1, v1)
+        iu, iv, iz = su[inside] - u0, sv[inside] - v0, s[inside, 2]
+        # one splat size per view: the samples' and occluders' depths differ little against the distance
+        r = int(min(np.ceil(config.splat * fx / float(np.median(iz))), config.max_splat_px))
+        own = _nearest_depth(su[inside], sv[inside], iz, r, box)
+        visible = inside.copy()
+        visible[inside] = iz <= own[iv, iu] + config.self_margin
+        if len(occ):
+            o = (occ - eye) @ R
+            near = (o[:, 2] > camera.near) & (o[:, 2] < iz.max())
+            o = o[near]
+            ou = np.floor(fx * o[:, 0] / o[:, 2] + w / 2.0).astype(np.int64)
+            ov = np.floor(fy * o[:, 1] / o[:, 2] + h / 2.0).astype(np.int64)
+            hit = (ou + r >= u0) & (ou - r < u1) & (ov + r >= v0) & (ov - r < v1)
+            if hit.any():
+                blocker = _nearest_depth(ou[hit], ov[hit], o[hit, 2], r, box)
+                visible[inside] &= ~(blocker[iv, iu] < iz - config.depth_margin)
+        out[i] = occlusion_state(s[visible], occlusion)
+    return out

@@ -1,0 +1,63 @@
+"""The observation models h_z(x, c, r, ψ) of every occlusion state, on the planning viewpoints and
+hypotheses, for the occlusion-aware planner (``planning.policies.occlusion_aware``).
+
+ψ∅ is the stack's own problem's h; ψ = full is uniform (no information, as the nominal model
+stores it); a partial state is mapped by the paper's four steps
+(:meth:`perception.observation_model.ObservationModel.planning_model`), computed the first time a
+prediction asks for it and kept for the process (≈ 0.3 s per state on the default model; at most
+14 such states).
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from perception.occlusion import FULL, NONE
+from planning.episode.detection_stack import DetectionStack
+from planning.policies.occlusion_aware import OcclusionAwareNvpPolicy
+
+
+class OcclusionModels:
+    """ψ ↦ (X, M, Z) h_z(x, c, r, ψ) for one detection stack, computed once per state.
+
+    Attributes:
+        build_s: seconds spent mapping each partial state (for reports).
+    """
+
+    def __init__(self, stack: DetectionStack) -> None:
+        self.stack = stack
+        self._h: dict[int, np.ndarray] = {NONE: np.asarray(stack.problem.h)}
+        self.build_s: dict[int, float] = {}
+
+    def __call__(self, psi: int) -> np.ndarray:
+        psi = int(psi)
+        if psi not in self._h:
+            t0 = time.perf_counter()
+            if psi == FULL:
+                h = np.full(self.stack.problem.h.shape, 1.0 / self.stack.problem.n_observations)
+            else:
+                stack = self.stack
+                h = stack.observation_model.planning_model(stack.directions, stack.hypothesis_tuples, psi)
+            h.setflags(write=False)
+            self._h[psi] = h
+            self.build_s[psi] = time.perf_counter() - t0
+        return self._h[psi]
+
+
+_MODELS: dict[int, tuple[DetectionStack, OcclusionModels]] = {}
+
+
+def occlusion_models(stack: DetectionStack) -> OcclusionModels:
+    """The (process-wide) :class:`OcclusionModels` of ``stack`` (the stack is kept with them, so
+    its id is not reused while they are)."""
+    key = id(stack)
+    if key not in _MODELS or _MODELS[key][0] is not stack:
+        _MODELS[key] = (stack, OcclusionModels(stack))
+    return _MODELS[key][1]
+
+
+def occlusion_policy(stack: DetectionStack) -> OcclusionAwareNvpPolicy:
+    """A fresh occlusion-aware NVP policy on the stack's solved policy and its occlusion models."""
+    return OcclusionAwareNvpPolicy(stack.problem, stack.ensure_solved(), occlusion_models(stack))
