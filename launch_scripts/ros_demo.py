@@ -9,16 +9,21 @@ after a grace period); no process is left behind. Exit status: the planner's, 13
 interrupted (143 after a SIGTERM; each child then exits 130, without a traceback). ``--robot``, ``--base`` and
 ``--torso`` go to both processes: the simulated arm and the planner's model are the same arm.
 ``--faults SPEC`` (and ``--fault-seed``) go to the simulated arm: it injects those faults on the
-wire (docs/ros.md, "Faults on the wire").
+wire (docs/ros.md, "Faults on the wire"). ``--view [--port P]`` goes to the planner: its live
+page (the planner's picture of the episode) on localhost; once the episode's result is written
+the simulated arm is stopped (unless ``--keep-sim``), ``--timeout`` no longer applies and the
+page stays up until Ctrl-C, after which the exit status is the planner's.
 """
 
 from __future__ import annotations
 
 import argparse
 import os
+import shutil
 import signal
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 from types import FrameType
@@ -31,7 +36,7 @@ from launch_scripts.ros_env import (
     forward_robot_arguments,
 )
 from launch_scripts.ros_sim_arm import add_fault_arguments
-from nvp.errors import NvpError
+from nvp.errors import InputError, NvpError
 from robot.ros import require_ros
 from robot.ros.faults import parse_faults
 
@@ -54,6 +59,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--result-json", type=Path, help="write the planner's result to this JSON file")
     p.add_argument("--keep-sim", action="store_true", help="keep the simulated arm running until Ctrl-C")
     p.add_argument("--timeout", type=float, default=600.0, help="stop everything after this many seconds (600)")
+    p.add_argument(
+        "--view",
+        action="store_true",
+        help="the planner's live page in the browser (its URL on stderr); after the episode it stays until Ctrl-C",
+    )
+    p.add_argument("--port", type=int, default=8080, help="the --view page's port (default 8080; 0: any free port)")
     add_robot_args(p, torso=True)
     add_fault_arguments(p)
     add_ros_arguments(p)
@@ -85,6 +96,12 @@ def run(args: argparse.Namespace) -> int:
     require_ros()
     robot = robot_from_args(args)  # a bad --robot/--base/--torso stops here, not in a child
     faults = parse_faults(args.faults)  # so does a bad --faults
+    if args.view:
+        if args.runner != "episode":
+            raise InputError("--view shows the episode runner's episode: drop --runner probe")
+        from planning.episode.viewer import check_port  # deferred: the viewer's stack, for --view only
+
+        check_port(args.port)  # a port in use: one line here, not from the planner's process
     env = dict(os.environ)
     configure_environment(args, env)
     env.setdefault("ROS_DOMAIN_ID", "0")
@@ -105,8 +122,13 @@ def run(args: argparse.Namespace) -> int:
         *(["--quick"] if args.quick else []),
         *ros,
     ]
-    if args.result_json:
-        plan_cmd += ["--result-json", str(args.result_json)]
+    result_json = args.result_json
+    if args.view:
+        plan_cmd += ["--view", "--port", str(args.port)]
+        if result_json is None:  # its appearance tells the demo the episode is over
+            result_json = Path(tempfile.mkdtemp(prefix="nvp-demo-")) / "result.json"
+    if result_json:
+        plan_cmd += ["--result-json", str(result_json)]
     print(
         f"ros2 demo: robot {robot.profile.name}, ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']}, discovery "
         f"{env.get('ROS_AUTOMATIC_DISCOVERY_RANGE', 'from the environment')}; Ctrl-C stops both processes",
@@ -124,6 +146,8 @@ def run(args: argparse.Namespace) -> int:
         procs.append(planner)
         deadline = time.monotonic() + args.timeout
         while planner.poll() is None:
+            if args.view and result_json is not None and result_json.is_file():
+                return _after_episode(planner, sim, args.keep_sim)
             if sim.poll() is not None:
                 print(f"ros2 demo: the simulated arm exited with status {sim.returncode}", file=sys.stderr)
                 return sim.returncode or 1
@@ -147,6 +171,22 @@ def run(args: argparse.Namespace) -> int:
             _stop(proc)
         signal.signal(signal.SIGTERM, previous)
         signal.signal(signal.SIGINT, previous_int)
+        if result_json is not None and result_json != args.result_json:
+            shutil.rmtree(result_json.parent, ignore_errors=True)
+
+
+def _after_episode(planner: subprocess.Popen[bytes], sim: subprocess.Popen[bytes], keep_sim: bool) -> int:
+    """--view: the episode is over (its result written) and the planner's page stays up; the
+    simulated arm is stopped (unless ``keep_sim``); Ctrl-C closes the page. The planner's status."""
+    if not keep_sim:
+        _stop(sim)
+    print("ros2 demo: the episode is over; the planner's page stays until Ctrl-C", file=sys.stderr, flush=True)
+    try:
+        return planner.wait()
+    except KeyboardInterrupt:  # closing the page: the planner exits with the episode's status
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        _stop(planner)
+        return planner.returncode
 
 
 def main(argv: list[str] | None = None) -> int:

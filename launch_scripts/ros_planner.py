@@ -11,6 +11,11 @@ docs/ros.md.
 Runners: ``probe`` (capture, one small wrist motion, capture, one placeholder decision — checks
 the whole interface) and ``episode`` (the episode loop, Algorithm 1, via
 ``planning.episode.run.ros_runner(arm, reporter)``).
+
+``--view [--port P]`` (episode runner): the live page of ``nvp episode --view`` on localhost
+shows the planner's own picture as the episode runs (perceived objects, clouds, the arm's
+reported configuration, beliefs, decisions; no truth); its URL goes to stderr, and once the
+result is written the page stays up until Ctrl-C (then the exit status is the episode's).
 """
 
 from __future__ import annotations
@@ -19,6 +24,7 @@ import argparse
 import functools
 import json
 import sys
+import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -30,11 +36,12 @@ from launch_scripts.ros_env import (
     note_interrupts,
     ros_arguments,
 )
-from nvp.errors import NvpError
+from nvp.errors import InputError, NvpError
 from nvp.io import atomic_write_json, to_jsonable
 from robot.ros import require_ros
 
 if TYPE_CHECKING:
+    from planning.episode.viewer import LiveEpisode
     from robot.arm_interface import ArmInterface
     from robot.description import RobotConfig
 
@@ -54,33 +61,72 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--quick", action="store_true", help="episode runner: small, fast-to-train models")
     p.add_argument("--objects", help="episode runner: directory of object meshes (default: the shipped database)")
     p.add_argument("--interest", help="episode runner: objects of interest (default handlebottle)")
+    p.add_argument(
+        "--view",
+        action="store_true",
+        help="episode runner: watch the planner's picture of the episode live in the browser (the page of nvp "
+        "view on localhost; its URL on stderr); after the episode the page stays up until Ctrl-C",
+    )
+    p.add_argument("--port", type=int, default=8080, help="the --view page's port (default 8080; 0: any free port)")
     add_robot_args(p, torso=True)
     add_ros_arguments(p)
 
 
 def episode_runner(
-    args: argparse.Namespace, robot: RobotConfig | None = None
+    args: argparse.Namespace, robot: RobotConfig | None = None, pages: list[LiveEpisode] | None = None
 ) -> Callable[[ArmInterface, Any], dict[str, Any]]:
     """The episode loop's runner ``(arm, reporter) -> result`` (``planning.episode.run.ros_runner``)
-    for the arm ``robot`` (default: the PR2)."""
+    for the arm ``robot`` (default: the PR2); with ``--view`` its live page is appended to
+    ``pages`` (the caller stops it) and its URL printed on stderr."""
     # heavy: the episode stack (perception, robot, scipy) loads only for the episode runner
     from planning.episode.run import ros_runner
 
+    def on_page(page: LiveEpisode) -> None:
+        if pages is not None:
+            pages.append(page)
+        print(f"ros_planner: watch the episode at {page.url}", file=sys.stderr, flush=True)
+
     return functools.partial(
-        ros_runner, policy=args.policy, quick=args.quick, objects=args.objects, interest=args.interest, robot=robot
+        ros_runner,
+        policy=args.policy,
+        quick=args.quick,
+        objects=args.objects,
+        interest=args.interest,
+        robot=robot,
+        view_port=args.port if getattr(args, "view", False) else None,
+        on_page=on_page if pages is not None else None,
     )
+
+
+def _stay(pages: list[LiveEpisode]) -> None:
+    """Keeps the --view page up until Ctrl-C (or SIGTERM): the episode is over, its result written."""
+    if not pages:
+        return
+    print(f"ros_planner: the page stays at {pages[0].url} until Ctrl-C", file=sys.stderr, flush=True)
+    try:
+        while True:
+            time.sleep(0.5)
+    except KeyboardInterrupt:  # the way to close the page: not an interruption of the episode
+        pass
 
 
 def run(args: argparse.Namespace) -> int:
     interrupts = note_interrupts()
     require_ros()
     robot = robot_from_args(args)  # bad --robot/--base/--torso: one line, before rclpy is up
+    if args.view:
+        if args.runner != "episode":
+            raise InputError("--view shows the episode runner's episode: drop --runner probe")
+        from planning.episode.viewer import check_port  # deferred: the viewer's stack, for --view only
+
+        check_port(args.port)  # a port in use: one line now, not after the models load
     # the ros extra: rclpy and the node load only when the planner runs, after note_interrupts()
     import rclpy
 
     from robot.ros.planner_node import PlannerNode, probe_runner
 
-    runner = probe_runner if args.runner == "probe" else episode_runner(args, robot)
+    pages: list[LiveEpisode] = []
+    runner = probe_runner if args.runner == "probe" else episode_runner(args, robot, pages)
     env = configure_environment(args)
     rclpy.init(args=ros_arguments(args))
     planner = None
@@ -118,10 +164,16 @@ def run(args: argparse.Namespace) -> int:
                 atomic_write_json(args.result_json, data)
             print(json.dumps(data))
             sys.stdout.flush()
-    if interrupted or interrupts.is_set():
-        print("ros_planner: interrupted", file=sys.stderr)
-        return interrupts.exit_status()
-    return 0 if data.get("executed", True) else 1
+    try:
+        if interrupted or interrupts.is_set():
+            print("ros_planner: interrupted", file=sys.stderr)
+            return interrupts.exit_status()
+        code = 0 if data.get("executed", True) else 1
+        _stay(pages)
+        return code
+    finally:
+        for page in pages:
+            page.stop()
 
 
 def main(argv: list[str] | None = None) -> int:

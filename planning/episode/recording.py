@@ -15,7 +15,7 @@ the JSON parts JSON text. The beliefs, observations and costs are read from ``ep
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -31,6 +31,7 @@ VIEW_FORMAT = 1  # bump when the arrays' meaning changes
 VIEW_FILE = "view.npz"
 MAX_CLOUD_POINTS = 2500  # per capture: ~15 kB float16 before compression
 MAX_RUN_POINTS = 1_500_000  # per run (9 MB float16 before compression): a run stays ≤ 20 MB
+MAX_TRACK_POINTS = 400  # per perceived object and capture, kept for a live page (not written to view.npz)
 
 
 def downsample(points: np.ndarray, cap: int = MAX_CLOUD_POINTS) -> np.ndarray:
@@ -52,6 +53,10 @@ class CaptureRecorder:
         clouds: per capture (≤cap, 3) float16 world points.
         capture_poses: per capture (4, 4) the optical frame's pose.
         step_capture: per step record, the index of the latest capture (−1: none yet).
+        tracks: per capture, the objects perceived after it (what the episode told the rig,
+            :meth:`perceive`): per object id its accumulated points, downsampled to
+            :data:`MAX_TRACK_POINTS` (float16, world frame); an empty dict for a capture the
+            episode did not segment (the single-object protocols). A live page draws them.
     """
 
     def __init__(self, rig: Rig | None = None, cap: int = MAX_CLOUD_POINTS) -> None:
@@ -60,6 +65,7 @@ class CaptureRecorder:
         self.clouds: list[np.ndarray] = []
         self.capture_poses: list[np.ndarray] = []
         self.step_capture: list[int] = []
+        self.tracks: list[dict[int, np.ndarray]] = []
 
     def wrap(self, rig: Rig) -> CaptureRecorder:
         """Records the captures of ``rig`` (returns self)."""
@@ -88,6 +94,7 @@ class CaptureRecorder:
         cap = self.rig.capture()
         self.clouds.append(downsample(cap.points_world, self.cap))
         self.capture_poses.append(np.asarray(cap.camera_pose, dtype=float))
+        self.tracks.append({})
         return cap
 
     def move_to_viewpoint(
@@ -99,6 +106,10 @@ class CaptureRecorder:
         return self.rig.look_at(point)
 
     def perceive(self, grid: PerceivedObjects) -> None:
+        if self.tracks:  # the objects as perceived after the latest capture
+            self.tracks[-1] = {
+                int(oid): downsample(grid.object_points(oid), MAX_TRACK_POINTS) for oid in grid.object_ids()
+            }
         self.rig.perceive(grid)
 
 
@@ -169,6 +180,8 @@ class ViewRecord:
         robot: the run's robot record (None: not recorded).
         fov_deg: the camera's (horizontal, vertical) field of view, degrees.
         g0: the cost of one measurement.
+        tracks: per capture, per perceived object id its points (m, 3) float16 (a live page's;
+            empty for a written run).
     """
 
     run_dir: Path
@@ -182,6 +195,7 @@ class ViewRecord:
     robot: dict[str, Any] | None
     fov_deg: tuple[float, float]
     g0: float
+    tracks: list[dict[int, np.ndarray]] = field(default_factory=list)
 
     @property
     def steps(self) -> list[dict[str, Any]]:
@@ -196,8 +210,8 @@ def load_view(run_dir: Path) -> ViewRecord:
     if not (run_dir / "episode.json").is_file():
         if (run_dir / "results.jsonl").is_file():
             raise InputError(
-                f"{run_dir} is a benchmark's folder: pick one of its episodes with --episode SS-RR "
-                "(episodes of nvp benchmark tabletop)"
+                f"{run_dir} is a benchmark's folder: pick one of its episodes with --episode KEY "
+                "(the key of its line in results.jsonl)"
             )
         raise InputError(f"{run_dir} is not a run: it has no episode.json (a run folder of nvp episode is)")
     if not (run_dir / VIEW_FILE).is_file():
@@ -262,4 +276,5 @@ def live_record(
         robot=robot,
         fov_deg=fov_deg,
         g0=g0,
+        tracks=list(recorder.tracks),
     )

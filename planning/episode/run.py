@@ -20,10 +20,11 @@ from planning.episode.episode import EpisodeConfig, EpisodeLog, Reporter
 from planning.episode.recording import VIEW_FILE, CaptureRecorder, write_view
 from planning.episode.report import episode_results, plot_beliefs, plot_paths, render_scene_picture, robot_record
 from planning.episode.table import run_episode
+from planning.episode.viewer import LiveEpisode
 from planning.episode.wire_rig import EpisodeStopped, RecordingReporter, WireArm, WireRig
 from planning.motion.arm_stack import build_arm_stack
 from planning.motion.camera_motion import RadiusConfig
-from planning.motion.rig import ArmRig, FreeCameraRig
+from planning.motion.rig import ArmRig, FreeCameraRig, Rig
 from robot.arm_interface import ArmInterface
 from robot.description import RobotConfig
 from robot.kinematics import ArmKinematics
@@ -192,6 +193,8 @@ def ros_runner(
     rho: float = WORKING_RADIUS,
     robot: RobotConfig | None = None,
     move_tries: int = 2,
+    view_port: int | None = None,
+    on_page: Callable[[LiveEpisode], None] | None = None,
 ) -> dict[str, Any]:
     """Algorithm 1 against an arm on the ROS 2 wire (``robot.ros.ros_arm.RosArm``).
 
@@ -204,21 +207,41 @@ def ros_runner(
     whether it is alive (``RosArm``), the rig tolerates the wire's faults
     (:class:`planning.episode.wire_rig.WireRig`: a missed arrival is re-planned from the reported
     state up to ``move_tries`` times in all, a lost arm is held for); the status is reported too.
+
+    With ``view_port`` (0: any free port), the live page of ``nvp episode --view``
+    (:class:`planning.episode.viewer.LiveEpisode`) shows the planner's own picture as the episode
+    runs: the table, the objects as perceived (their points, coloured by state), the captured
+    clouds, the arm at its reported configuration, beliefs and decisions; there is no truth.
+    ``on_page`` is given the page once it is up (before the episode starts), and the page then
+    outlives the runner (the caller stops it); without ``on_page`` it is stopped when the runner
+    returns.
     """
     db, config = database_and_config(objects, interest, quick)
     stack = load_detection_stack(db, config, progress=False)
     if policy == "nvp":
         stack.ensure_solved()
     table = Table()
-    planner = build_arm_stack(Scene(table), robot=robot or RobotConfig(), radii=RadiusConfig(rho=rho))
+    arm_config = robot or RobotConfig()
+    planner = build_arm_stack(Scene(table), robot=arm_config, radii=RadiusConfig(rho=rho))
     rng = np.random.default_rng(seed)
     recorder = RecordingReporter(reporter)
     faults = getattr(arm, "faults", {})
+    captures = CaptureRecorder() if view_port is not None else None
+    page = None
+    on_step: Callable[[dict[str, Any]], None] | None = None
     try:
+        if captures is not None and view_port is not None:
+            page = live_page(stack, table, arm_config, rho, captures, view_port)
+            if on_page is not None:
+                on_page(page)
+            on_step = _page_steps(captures, page)
         arm_rig = ArmRig(arm, planner, rng)
-        rig = WireRig(arm_rig, arm, recorder, move_tries) if isinstance(arm, WireArm) else arm_rig
-        log = run_episode(rig, stack, table, EpisodeConfig(policy=policy, rho=rho), rng, recorder)
+        rig: Rig = WireRig(arm_rig, arm, recorder, move_tries) if isinstance(arm, WireArm) else arm_rig
+        sensor = rig if captures is None else captures.wrap(rig)
+        log = run_episode(sensor, stack, table, EpisodeConfig(policy=policy, rho=rho), rng, recorder, on_step)
         results = episode_results(log, stack, None)
+        if page is not None:
+            page.finish({k: results[k] for k in ("objects", "totals", "summary")})
     except EpisodeStopped as stop:
         halt = getattr(arm, "stop", None)
         if stop.status != "stop_requested" and callable(halt):
@@ -233,6 +256,8 @@ def ros_runner(
         }
     finally:
         planner.close()
+        if page is not None and on_page is None:
+            page.stop()
     recorder.status({"phase": "finished", "status": "finished", "decisions": len(recorder.decisions)})
     failed = [
         s
@@ -257,3 +282,34 @@ def ros_runner(
             for o in results["objects"]
         ],
     }
+
+
+def live_page(
+    stack: DetectionStack, table: Table, robot: RobotConfig, rho: float, captures: CaptureRecorder, port: int
+) -> LiveEpisode:
+    """The live page of an episode on an arm whose scene is unknown (the ROS runner's): the
+    table, no true objects (``meta["truth"]`` False: the page says so), the captures of
+    ``captures``."""
+    cam = stack.config.perception.camera
+    return LiveEpisode(
+        Scene(table),
+        stack.db,
+        stack.hypotheses.labels,
+        stack.directions,
+        robot_record(robot),
+        {"free_camera": False, "rho": rho, "database": stack.db.source, "truth": False},
+        captures,
+        (cam.fov_x_deg, cam.fov_y_deg),
+        float(stack.problem.g0),
+        port,
+    )
+
+
+def _page_steps(captures: CaptureRecorder, page: LiveEpisode) -> Callable[[dict[str, Any]], None]:
+    """The step callback that feeds the live ``page`` (the captures noted first, as ``nvp episode`` does)."""
+
+    def on_step(rec: dict[str, Any]) -> None:
+        captures.on_step(rec)
+        page.step(rec)
+
+    return on_step

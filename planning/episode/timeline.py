@@ -32,7 +32,8 @@ class StepState:
         focus: the object under evaluation (i), or the object just decided; a step about another
             object (measured after turning to it, a failed turn) keeps i (None: none).
         step_object: the object the step itself concerns (None: none).
-        step_z: the step's observation z, when it is a measurement.
+        step_z: the step's observation z, when it is a measurement (None: no observation, an
+            empty or unmatched cloud).
         step_psi: the step's occlusion state ψ, when it is a measurement.
         states: per track id, its state (:data:`EVALUATING`, :data:`UNDECIDED`, :data:`INTEREST`,
             :data:`NOT_INTEREST`); tracks not seen yet are absent.
@@ -134,7 +135,7 @@ class Timeline:
         belief: dict[int, np.ndarray] = {}
         meas: dict[int, int] = {}
         movement: dict[int, float] = {}
-        obs: dict[int, tuple[int, int]] = {}
+        obs: dict[int, tuple[int | None, int]] = {}
         radius: dict[int, float] = {}
         current: int | None = None
         out = []
@@ -155,7 +156,7 @@ class Timeline:
                 visited.setdefault(oid, []).append(int(s["viewpoint"]))
                 belief[oid] = np.asarray(s["belief"], dtype=float)
                 meas[oid] = int(s.get("measurements", meas.get(oid, 0) + 1))
-                obs[oid] = (int(s["z"]), int(s["psi"]))
+                obs[oid] = (_int_or_none(s.get("z")), int(s["psi"]))
             if kind == "unreachable" and oid is not None:
                 unreachable.setdefault(oid, []).append(int(s["viewpoint"]))
             if kind == "decide" and oid is not None:
@@ -179,7 +180,7 @@ class Timeline:
                     focus=focus,
                     states=states,
                     step_object=oid,
-                    step_z=int(s["z"]) if kind in MEASURE_KINDS else None,
+                    step_z=_int_or_none(s.get("z")) if kind in MEASURE_KINDS else None,
                     step_psi=int(s["psi"]) if kind in MEASURE_KINDS else None,
                     decided_pose=dict(poses),
                     visited=tuple(visited.get(focus, ())) if focus is not None else (),
@@ -211,3 +212,8 @@ class Timeline:
             if j == scene_index and oid in state.states:
                 return state.states[oid]
         return UNSEEN
+
+
+def _int_or_none(value: Any) -> int | None:
+    """A step record's z: an int, or None for "no observation" (a cloud the detector could not match)."""
+    return None if value is None else int(value)

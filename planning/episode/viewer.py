@@ -7,6 +7,9 @@ step's configuration (the visual meshes of the run's profile), the camera frustu
 latest cloud, the viewsphere of the object under evaluation with its viewpoints coloured visited
 (blue) / unreachable (red) / untried (grey) and the path so far, and a panel with the belief over
 the hypotheses as bars, the observation (z, ψ) and the costs so far. Play / pause steps through.
+An object no true object explains (every object of a real arm's episode, which has no truth) is
+drawn as the planner perceives it: its accumulated points (a live page) or a marker at its
+centroid, in its state's colour.
 
 :func:`screenshot` renders the page in a headless chromium (Playwright, the system browser).
 """
@@ -48,6 +51,7 @@ VISITED, UNREACHABLE, UNTRIED = (30, 90, 230), (220, 30, 30), (185, 185, 185)
 TABLE_COLOR = (160, 115, 75)
 CLOUD_COLOR = (0, 150, 200)
 FAINT = 0.35
+TRACK_MARKER_RADIUS = 0.03  # m: an object without truth and without points drawn is a sphere this size
 BAR_WIDTH = 20
 PLAY_PERIOD_S = 0.6
 CHROMIUM_CANDIDATES = ("/usr/bin/chromium", "/usr/bin/chromium-browser")
@@ -136,6 +140,7 @@ class EpisodeView:
         self.show_cloud.on_update(lambda _: self._visibility())
         self.show_sphere.on_update(lambda _: self._visibility())
         self._arm_handles: list[Any] = []
+        self._track_nodes: dict[str, Any] = {}
         if self.arm is not None:
             for m in self.arm.meshes:
                 self._arm_handles.append(
@@ -199,6 +204,36 @@ class EpisodeView:
                 position=pose[:3, 3],
             )
 
+    def _tracks(self, st: StepState, k: int) -> None:
+        """The objects no true object explains, as the planner perceives them at step ``k``: the
+        points accumulated by the latest capture (a live page), else a sphere at the centroid."""
+        scene, rec, tl = self.server.scene, self.record, self.timeline
+        c = int(rec.step_capture[k]) if len(rec.step_capture) > k else -1
+        clouds = rec.tracks[c] if 0 <= c < len(rec.tracks) else {}
+        drawn: set[str] = set()
+        for oid, state in st.states.items():
+            if oid in tl.truth_of:
+                continue
+            color = STATE_COLORS[state]
+            pts = clouds.get(oid)
+            if pts is not None and len(pts):
+                name = f"/tracks/points_{oid}"
+                self._track_nodes[name] = scene.add_point_cloud(
+                    name, np.asarray(pts, dtype=np.float32), color, point_size=0.008, point_shape="circle"
+                )
+            elif oid in tl.centroid:
+                name = f"/tracks/marker_{oid}"
+                self._track_nodes[name] = scene.add_icosphere(
+                    name, radius=TRACK_MARKER_RADIUS, color=color, subdivisions=2, position=tl.centroid[oid]
+                )
+            else:
+                continue
+            drawn.add(name)
+        for name, handle in list(self._track_nodes.items()):
+            if name not in drawn:
+                handle.remove()
+                del self._track_nodes[name]
+
     def _sensor(self, k: int) -> None:
         scene, rec = self.server.scene, self.record
         pose = rec.step_camera[k]
@@ -254,6 +289,8 @@ class EpisodeView:
             if st.step_z is not None and st.step_object != st.focus:
                 head += f" (z {st.step_z}, ψ {st.step_psi})"
         lines = [head]
+        if self.record.episode.get("meta", {}).get("truth") is False:
+            lines.append("no ground truth (a real arm): objects as the planner perceives them, costs without λ·J_D")
         if st.focus is None:
             decided = sum(v in (INTEREST, NOT_INTEREST) for v in st.states.values())
             lines.append(f"no object under evaluation; {decided} of {len(st.states)} objects seen decided")
@@ -288,6 +325,7 @@ class EpisodeView:
         with self._lock:
             st = self.timeline[k]
             self._objects(st)
+            self._tracks(st, k)
             self._sensor(k)
             self._viewsphere(st)
             self.panel.content = self.panel_text(st)
