@@ -69,9 +69,9 @@ def tabletop_tasks(cfg: TabletopConfig) -> list[Task]:
             f"{s:02d}-{r:02d}" if planner == "sequential" else f"{planner}-{s:02d}-{r:02d}",
             {**base, "planner": planner, "setup": s, "rep": r},
         )
-        for planner in planners_of(cfg.planner)
         for s in range(cfg.setups)
         for r in range(cfg.reps)
+        for planner in planners_of(cfg.planner)  # interleaved: an interrupted run still holds pairs
     ]
 
 
