@@ -1,12 +1,12 @@
 """``nvp view``: a recorded episode as a 3D web page (viser) on localhost.
 
     nvp view RUN_DIR [--port P] [--step K] [--screenshot FILE.png]
-    nvp view runs/benchmark-tabletop/ --episode SS-RR [...]
+    nvp view runs/benchmark-<study>/ --episode KEY [...]
 
 RUN_DIR is a run folder written by ``nvp episode`` (``episode.json`` and ``view.npz``); with
-``--episode``, a folder of ``nvp benchmark tabletop`` and one of its episodes, replayed from the
-study's configuration and seed into ``BENCH/episodes/SS-RR/`` (once; its totals are checked
-against the recorded line). The
+``--episode``, a folder of ``nvp benchmark tabletop|simulation|orientation`` and one of its
+episodes (the ``key`` of its line in results.jsonl), replayed from the study's configuration and
+seed into ``BENCH/episodes/KEY/`` (once; its costs are checked against the recorded line). The
 command serves the page, prints its URL and serves until Ctrl-C; ``--screenshot`` instead
 renders one frame in a headless chromium (the system browser, through Playwright), writes the
 PNG and exits. Bad input (not a run, a run of an older format, a port in use) is one line and
@@ -40,13 +40,15 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         "run_dir",
         type=Path,
         metavar="RUN_DIR",
-        help="a run folder of nvp episode (runs/<id>/), or with --episode a folder of nvp benchmark tabletop",
+        help="a run folder of nvp episode (runs/<id>/), or with --episode a folder of nvp benchmark",
     )
     p.add_argument(
         "--episode",
-        metavar="SS-RR",
-        help="an episode of the benchmark in RUN_DIR (set-up SS, repetition RR, the key in its results.jsonl): "
-        "replayed with the study's configuration and seed (same result) into RUN_DIR/episodes/SS-RR/, then shown",
+        metavar="KEY",
+        help="an episode of the benchmark in RUN_DIR, the key of its line in results.jsonl (tabletop: SS-RR, "
+        "set-up and repetition; simulation: SSS-RR-METHOD; orientation: IIII-RR): replayed with the study's "
+        "configuration and seed (same result) into RUN_DIR/episodes/KEY/, then shown; a single-object study "
+        "without --robot has no arm (a free camera)",
     )
     p.add_argument("--port", type=int, default=8080, help="port on localhost (default 8080; 0: any free port)")
     p.add_argument("--step", type=int, help="the step shown first (default the first; negative: from the end)")
@@ -74,8 +76,8 @@ def run(args: argparse.Namespace) -> int:
         replay = replay_episode(args.run_dir, args.episode)
         how = "recorded before" if replay.reused else "replayed"
         print(
-            f"nvp view: episode {args.episode} of {args.run_dir} {how} in {replay.run_dir} "
-            f"(total cost {replay.replayed_total:.3f}; the benchmark recorded {replay.recorded_total:.3f})",
+            f"nvp view: {replay.study} episode {args.episode} of {args.run_dir} {how} in {replay.run_dir} "
+            f"({replay.describe()})",
             flush=True,
         )
         if not replay.matches:

@@ -131,9 +131,13 @@ def test_bad_input_is_one_line_and_exit_2(run_dir, tmp_path, capsys):
     assert "benchmark" in _one_line_error(capsys)
     assert main(["view", str(bench), "--episode", "00-00"]) == 2  # no config.json
     assert "not a benchmark" in _one_line_error(capsys)
-    (bench / "config.json").write_text(json.dumps({"study": "simulation"}))
+    (bench / "config.json").write_text(json.dumps({"study": "tabletop-planners"}))
     assert main(["view", str(bench), "--episode", "00-00"]) == 2
-    assert "single-object" in _one_line_error(capsys)
+    assert "cannot be viewed" in _one_line_error(capsys)
+    (bench / "config.json").write_text(json.dumps({"study": "simulation"}))
+    assert main(["view", str(bench), "--episode", "00-00"]) == 2  # a tabletop key in a simulation folder
+    line = _one_line_error(capsys)
+    assert "no such episode" in line and "SSS-RR-METHOD" in line
     old = tmp_path / "old"
     old.mkdir()
     shutil.copy(run_dir / "episode.json", old / "episode.json")
@@ -396,3 +400,52 @@ def test_a_benchmark_episode_is_replayed_for_the_viewer(small_objects, tmp_path,
     assert main(["view", str(bench), "--episode", "03-01"]) == 2
     line = _one_line_error(capsys)
     assert "no such episode" in line and "00-00" in line
+
+
+@pytest.mark.slow
+def test_a_single_object_study_episode_is_replayed_without_an_arm(small_objects, tmp_path, capsys):
+    """``nvp view BENCH --episode KEY`` for Table I's study (``nvp benchmark simulation``, a free
+    camera): the replay measures, moves and decides as the benchmark recorded, and its page draws
+    the camera, the viewsphere and the path with no arm."""
+    from launch_scripts.cli import main
+    from nvp.io import read_jsonl
+    from planning.episode.recording import load_view
+    from planning.episode.timeline import INTEREST, NOT_INTEREST, Timeline
+    from planning.episode.viewer import start_server, stop_server
+    from planning.studies.replay import replay_episode
+
+    bench = tmp_path / "benchmark-simulation"
+    objects = small_objects(*MODELS)
+    args = ["benchmark", "simulation", "--quick", "--scenes", "1", "--reps", "1", "--methods", "nvp", "--workers", "1"]
+    assert main([*args, "--objects", str(objects), "--interest", "handlebottle", "--out", str(bench)]) == 0
+    capsys.readouterr()
+    lines = read_jsonl(bench / "results.jsonl")
+    line = max(lines, key=lambda r: (r["measurements"], r["key"]))  # the longest episode: the most to compare
+    replay = replay_episode(bench, line["key"])
+    assert not replay.reused and replay.matches, replay.describe()
+    rec = load_view(replay.run_dir)
+    steps = rec.steps
+    measures = [s for s in steps if s["kind"] == "measure"]
+    assert len(measures) == line["measurements"] >= 2
+    assert [s["kind"] for s in steps].count("decide") == 1 and steps[-1]["kind"] == "decide"
+    assert rec.episode["meta"]["free_camera"] and not np.isfinite(rec.step_q).any()  # no arm
+    centre = rec.scene.objects[0].position
+    for s in measures:  # the camera at ρ from the object's known centre, its optical axis on it
+        cam = np.asarray(s["camera_pose"])
+        np.testing.assert_allclose(cam[:3, 3] + s["rho"] * cam[:3, 2], centre, atol=0.02)
+    tl = Timeline(rec)
+    last = tl[len(tl) - 1]
+    assert last.total_cost == pytest.approx(line["total_cost"]) and last.measurements == line["measurements"]
+    assert last.states[0] == (NOT_INTEREST if rec.episode["objects"][0]["decision"] == "null" else INTEREST)
+    assert list(last.visited) == [s["viewpoint"] for s in measures] and tl.truth_of == {0: 0}
+    server, view, _ = start_server(rec, port=0)
+    try:
+        assert view.arm is None and not view.show_arm.visible
+        view.slider.value = len(tl) - 2  # the last measurement: the object under evaluation, its path
+        assert "being evaluated" in view.panel.content and "belief:" in view.panel.content
+    finally:
+        stop_server(server, view)
+    assert replay_episode(bench, line["key"]).reused
+    assert main(["view", str(bench), "--episode", "00-00"]) == 2
+    err = _one_line_error(capsys)
+    assert "no such episode" in err and line["key"] in err

@@ -13,17 +13,20 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
 from nvp.defaults import WORKING_RADIUS
 from nvp.scene import Table
 from nvp.sphere import great_circle_distances
+from perception.detector import Observation
 from perception.segmentation import segment
 from perception.viewing import model_bounding_radius, viewing_radius
 from planning.episode.detection_stack import DetectionStack
 from planning.episode.episode import Episode
 from planning.episode.evaluation import ObjectEvaluation
+from planning.episode.recording import CaptureRecorder
 from planning.model.hypotheses import best_decision
 from planning.motion.rig import Rig
 from planning.policies.base import Policy
@@ -45,6 +48,7 @@ class SingleObjectResult:
         forced: why the decision was not the policy's ("" when it was).
         wall_s: wall time of the run, s.
         points: (N, 3) every measured cloud (with ``keep_points``).
+        steps: the step records (with a ``recorder``: what the viewer replays; else empty).
     """
 
     decided: int
@@ -59,6 +63,7 @@ class SingleObjectResult:
     forced: str = ""
     wall_s: float = 0.0
     points: list[np.ndarray] = field(default_factory=list, repr=False)
+    steps: list[dict[str, Any]] = field(default_factory=list, repr=False)
 
 
 def object_cloud(points_world: np.ndarray, center: np.ndarray, table: Table) -> np.ndarray:
@@ -126,11 +131,39 @@ class KnownObject:
         offset = cap.camera_pose[:3, 3] - self.center
         direction = offset / np.linalg.norm(offset)
         obs = self.stack.detector.observe(pts, cap.camera_pose, self.center)
-        episode.update_belief(ev, ev.target, self.stack.likelihood(direction, obs.z, obs.psi))
+        viewpoint = ev.target
+        informative = episode.update_belief(ev, viewpoint, self.stack.likelihood(direction, obs.z, obs.psi))
+        if episode.log_steps:  # the viewer's replay keeps step records; the studies do not
+            self._record_measure(episode, ev, viewpoint, obs, offset, len(pts), informative)
         self.zs.append(obs.z)
         self.psis.append(int(obs.psi))
         if self.keep_points and len(pts):
             self.points.append(pts)
+
+    @staticmethod
+    def _record_measure(
+        episode: Episode,
+        ev: ObjectEvaluation,
+        viewpoint: int,
+        obs: Observation,
+        offset: np.ndarray,
+        n_points: int,
+        informative: bool,
+    ) -> None:
+        """The step record of a measurement (the fields of the table episode's)."""
+        episode.record(
+            "measure",
+            object=OBJECT,
+            rho=float(np.linalg.norm(offset)),
+            viewpoint=int(viewpoint),
+            z=obs.z,
+            psi=int(obs.psi),
+            points=int(n_points),
+            informative=bool(informative),
+            belief=ev.belief.round(6).tolist(),
+            measurements=ev.measurements,
+            movement=round(ev.movement, 6),
+        )
 
     def explore(self, episode: Episode) -> str | None:
         return "object decided"
@@ -150,8 +183,10 @@ class KnownObject:
             episode.joint_path_length += move.joint_path_length
             if move.success:
                 ev.target = cand
+                episode.record("approach", object=OBJECT, viewpoint=int(cand), rho=move.radius)
                 return True
             ev.mark_unreachable(cand)
+            episode.record("unreachable", object=OBJECT, viewpoint=int(cand), reason=move.reason)
         return False
 
 
@@ -167,6 +202,7 @@ def run_single_object(
     max_measurements: int = 15,
     keep_points: bool = False,
     model: str | None = None,
+    recorder: CaptureRecorder | None = None,
 ) -> SingleObjectResult:
     """Runs one policy on one object from the start viewpoint ``start``.
 
@@ -183,8 +219,14 @@ def run_single_object(
         max_measurements: decide (least expected cost) after this many measurements.
         keep_points: keep every measured cloud (for ICP refinement afterwards).
         model: the object's model name in ``stack.db`` (the protocol knows the object under test).
+        recorder: keeps the captures and the step records for the viewer (``nvp view BENCH
+            --episode KEY``): it wraps ``rig``, and the episode records its steps (the start
+            viewpoint's approach, the measurements, the moves, the decision); nothing drawn
+            from ``rng`` changes.
     """
     t0 = time.perf_counter()
+    if recorder is not None:
+        rig = recorder.wrap(rig)
     source = KnownObject(rig, stack, table, center, keep_points, model)
     episode = Episode(
         source,
@@ -198,13 +240,15 @@ def run_single_object(
         max_iterations=max_measurements + 1,
         max_measurements=max_measurements,
         mask=np.ones(len(stack.directions), dtype=bool),
-        log_steps=False,
+        hypotheses=stack.hypotheses if recorder is not None else None,
+        log_steps=recorder is not None,
+        on_step=recorder.on_step if recorder is not None else None,
     )
     ev = episode.assign(OBJECT)
     if source.approach(episode, ev, start, rho):
         episode.run()
     else:
-        ev.decide(best_decision(ev.belief, stack.problem.decision_cost)[0], "no reachable viewpoint")
+        episode.decide(ev, best_decision(ev.belief, stack.problem.decision_cost)[0], "no reachable viewpoint")
     return SingleObjectResult(
         decided=-1 if ev.decided is None else ev.decided,
         measurements=ev.measurements,
@@ -218,4 +262,5 @@ def run_single_object(
         forced=ev.forced,
         wall_s=time.perf_counter() - t0,
         points=source.points,
+        steps=episode.steps,
     )

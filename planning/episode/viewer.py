@@ -54,6 +54,7 @@ FAINT = 0.35
 TRACK_MARKER_RADIUS = 0.03  # m: an object without truth and without points drawn is a sphere this size
 BAR_WIDTH = 20
 PLAY_PERIOD_S = 0.6
+SCREENSHOT_TIMEOUT_S = 120.0
 CHROMIUM_CANDIDATES = ("/usr/bin/chromium", "/usr/bin/chromium-browser")
 
 
@@ -513,7 +514,9 @@ class Browser:
         """(H, W, 3) uint8 a screenshot of the page now."""
         from PIL import Image  # heavy: only to read a screenshot
 
-        return np.asarray(Image.open(io.BytesIO(self.page.screenshot())).convert("RGB"))
+        # a software-rendered frame can take long on a loaded machine: more than Playwright's 30 s default
+        shot = self.page.screenshot(timeout=SCREENSHOT_TIMEOUT_S * 1000)
+        return np.asarray(Image.open(io.BytesIO(shot)).convert("RGB"))
 
     def wait_drawn(self, min_fraction: float = 0.02, settle_s: float = 0.5) -> np.ndarray:
         """Waits until the canvas shows a scene (more than ``min_fraction`` of the pixels not the

@@ -25,8 +25,9 @@ from nvp.sweep import Task
 from perception.objects import ObjectDatabase
 from perception.refine import ModelSurface, model_surface, refine_pose
 from planning.episode.detection_stack import DetectionStack, database_and_config, load_detection_stack
+from planning.episode.recording import CaptureRecorder
 from planning.episode.scenes import check_fits
-from planning.episode.single_object import run_single_object
+from planning.episode.single_object import SingleObjectResult, run_single_object
 from planning.studies.report import mean_ci
 from planning.studies.simulation import make_single_rig
 from robot.description import robot_config
@@ -83,7 +84,14 @@ def _context(
 
 def orientation_worker(payload: dict) -> dict:
     """One true orientation, one repetition: NVP, then ICP; the error in degrees."""
+    return orientation_episode(payload)[0]
 
+
+def orientation_episode(
+    payload: dict, recorder: CaptureRecorder | None = None
+) -> tuple[dict, SingleObjectResult, Scene, DetectionStack, np.ndarray | None]:
+    """One true orientation, one repetition: (the results line, the run, the scene, the stack,
+    the ICP-refined pose or None); ``recorder`` keeps the captures and steps for the viewer."""
     db, stack, surface = _context(
         payload["objects"],
         payload["interest"],
@@ -113,6 +121,7 @@ def orientation_worker(payload: dict) -> dict:
             payload["rho"],
             keep_points=True,
             model=name,
+            recorder=recorder,
         )
     finally:
         close()
@@ -131,6 +140,7 @@ def orientation_worker(payload: dict) -> dict:
         "hypothesis_error_deg": None,
         "icp_converged": None,
     }
+    refined = None
     if not hyp.is_null and res.points:
         pts = np.concatenate(res.points)
         out["hypothesis_error_deg"] = float(
@@ -142,9 +152,10 @@ def orientation_worker(payload: dict) -> dict:
                 np.degrees(quaternion_distance(matrix_to_quaternion(true_R), matrix_to_quaternion(ref.pose[:3, :3])))
             )
             out["icp_converged"] = bool(ref.converged)
+            refined = np.asarray(ref.pose, dtype=float)
         except Exception as exc:  # a failed refinement is reported, never fatal
             out["icp_error"] = f"{type(exc).__name__}: {exc}"
-    return out
+    return out, res, scene, stack, refined
 
 
 def summarize(records: list[dict], cfg: OrientationConfig) -> dict:

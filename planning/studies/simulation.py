@@ -23,9 +23,10 @@ from nvp.sweep import Task
 from perception.camera import DepthCamera
 from perception.objects import ObjectDatabase
 from planning.episode.detection_stack import DetectionStack, database_and_config, load_detection_stack
+from planning.episode.recording import CaptureRecorder
 from planning.episode.run import check_start
 from planning.episode.scenes import SimulationScene, simulation_scenes
-from planning.episode.single_object import run_single_object
+from planning.episode.single_object import SingleObjectResult, run_single_object
 from planning.motion.arm_stack import build_arm_stack
 from planning.motion.camera_motion import RadiusConfig
 from planning.motion.rig import ArmRig, FreeCameraRig, Rig
@@ -120,7 +121,14 @@ def make_single_rig(
 
 def simulation_worker(payload: dict) -> dict:
     """Runs one (scene, repetition, method) of the simulation study."""
+    return simulation_episode(payload)[0]
 
+
+def simulation_episode(
+    payload: dict, recorder: CaptureRecorder | None = None
+) -> tuple[dict, SingleObjectResult, SimulationScene, DetectionStack]:
+    """One (scene, repetition, method): (the results line, the run, the scene, the stack);
+    ``recorder`` keeps the captures and steps for the viewer (``nvp view BENCH --episode KEY``)."""
     db, stack, scenes = _context(
         payload["objects"],
         payload["interest"],
@@ -145,13 +153,14 @@ def simulation_worker(payload: dict) -> dict:
             rng,
             payload["rho"],
             model=sim.scene.objects[0].name,
+            recorder=recorder,
         )
     finally:
         close()
     t = true_index(stack, sim.true_class, sim.true_yaw_index)
     dc = float(stack.problem.decision_cost[res.decided, t])
     g0 = float(stack.problem.g0)
-    return {
+    line = {
         "scene": payload["scene"],
         "rep": payload["rep"],
         "method": payload["method"],
@@ -168,3 +177,4 @@ def simulation_worker(payload: dict) -> dict:
         "occluders": sim.occluders_placed,
         "occluders_asked": sim.occluders_asked,
     }
+    return line, res, sim, stack
