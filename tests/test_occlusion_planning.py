@@ -172,6 +172,8 @@ def test_the_comparison_pairs_episodes_and_says_what_is_significant():
                 o2 | {"total_cost": cost, "own_total_cost": cost},
             ],
             "plan_s": [0.1, 0.3] if planner == "occlusion" else [],
+            "own_psi": {"0": 2, "15": 1},
+            "own_no_observation": 1,
             "psi_predicted_measured": [[0, 0], [2, 0]] if planner == "occlusion" else [],
         }
 
@@ -187,6 +189,7 @@ def test_the_comparison_pairs_episodes_and_says_what_is_significant():
     assert not cmp["differences"]["occlusion"]["true_positive"]["significant"]
     assert occ["plan_s"] == {"steps": 8, "median": pytest.approx(0.2), "max": pytest.approx(0.3)}
     assert occ["psi_prediction"]["agree"] == 0.5
+    assert seq["own_measurements_psi"] == {"measurements": 12, "psi_none": 8, "psi_full": 4, "no_observation": 4}
     text = comparison_markdown(cmp)
     assert "| | sequential | occlusion |" in text and "significant" in text
 

@@ -178,7 +178,8 @@ class Episode:
         joint_path_length: Σ‖Δq‖ of every rig motion, rad.
         explore_moves: exploration moves tried.
         stop_reason: why the loop ended.
-        plan_s: seconds of every occlusion prediction + policy step (with ``predict_occlusion``).
+        plan_s: wall seconds of every occlusion prediction + policy step (with ``predict_occlusion``;
+            the step records also carry its CPU seconds, ``plan_cpu_s``).
     """
 
     def __init__(
@@ -299,13 +300,16 @@ class Episode:
             assert self.current is not None
             ev = self.tracks[self.current]
             self.report_status(ev)
-            t_plan = time.perf_counter()
+            t_plan, cpu_plan = time.perf_counter(), time.process_time()
             psi = self.predicted_occlusion(ev)
             action, forced = ev.next_action(self.problem.decision_cost, self.max_measurements)
             if psi is not None:
                 self.plan_s.append(time.perf_counter() - t_plan)
-                target = int(psi[action.index]) if action.kind == "move" else None
-                self._plan_info = {"predicted_psi": target, "plan_s": round(self.plan_s[-1], 4)}
+                self._plan_info = {
+                    "predicted_psi": int(psi[action.index]) if action.kind == "move" else None,
+                    "plan_s": round(self.plan_s[-1], 4),
+                    "plan_cpu_s": round(time.process_time() - cpu_plan, 4),
+                }
             if action.kind == "decide":
                 self.decide(ev, action.index, forced)
                 continue

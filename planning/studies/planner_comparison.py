@@ -61,9 +61,18 @@ def planner_summary(records: list[dict], stack: DetectionStack) -> dict[str, Any
     }
     for key, _ in QUANTITIES:
         out[key] = mean_ci([float(o[key]) for o in objs])
-    plan = [s for r in records for s in r.get("plan_s", [])]
-    if plan:
-        out["plan_s"] = {"steps": len(plan), "median": float(np.median(plan)), "max": float(np.max(plan))}
+    for key in ("plan_s", "plan_cpu_s"):
+        plan = [s for r in records for s in r.get(key, [])]
+        if plan:
+            out[key] = {"steps": len(plan), "median": float(np.median(plan)), "max": float(np.max(plan))}
+    own = sum(sum(r.get("own_psi", {}).values()) for r in records)
+    if own:
+        out["own_measurements_psi"] = {
+            "measurements": own,
+            "psi_none": sum(r.get("own_psi", {}).get("0", 0) for r in records),
+            "psi_full": sum(r.get("own_psi", {}).get("15", 0) for r in records),
+            "no_observation": sum(r.get("own_no_observation", 0) for r in records),
+        }
     pairs = [p for r in records for p in r.get("psi_predicted_measured", [])]
     if pairs:
         a = np.asarray(pairs)
@@ -167,11 +176,22 @@ def comparison_markdown(cmp: dict[str, Any]) -> str:
     ]
     rows += [(label, [_pm(cmp["planners"][p][key]) for p in names]) for key, label in QUANTITIES]
     rows.append(("time per episode, s", [_pm(cmp["planners"][p]["episode_wall_s"], 1) for p in names]))
-    plan = [cmp["planners"][p].get("plan_s") for p in names]
+    for key, label in (("plan_s", "wall"), ("plan_cpu_s", "CPU")):
+        plan = [cmp["planners"][p].get(key) for p in names]
+        rows.append(
+            (
+                f"planning step (prediction + policy), {label} s: median / max",
+                [f"{v['median']:.3f} / {v['max']:.3f} ({v['steps']} steps)" if v else "–" for v in plan],
+            )
+        )
+    own = [cmp["planners"][p].get("own_measurements_psi") for p in names]
     rows.append(
         (
-            "planning step (prediction + policy), s: median / max",
-            [f"{v['median']:.3f} / {v['max']:.3f} ({v['steps']} steps)" if v else "–" for v in plan],
+            "own measurements: ψ none / full / no observation",
+            [
+                f"{v['psi_none']} / {v['psi_full']} / {v['no_observation']} of {v['measurements']}" if v else "–"
+                for v in own
+            ],
         )
     )
     lines = ["| | " + " | ".join(names) + " |", "| --- |" + " --- |" * len(names)]

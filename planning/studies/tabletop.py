@@ -132,11 +132,16 @@ def tabletop_worker(payload: dict) -> dict:
         for o in results["objects"]
     ]
     plan_s = [float(s["plan_s"]) for s in steps if "plan_s" in s]
+    plan_cpu_s = [float(s["plan_cpu_s"]) for s in steps if "plan_cpu_s" in s]
+    own_steps = [s for s in steps if s.get("kind") == "measure"]
     return {
         "setup": payload["setup"],
         "rep": payload["rep"],
         "planner": payload.get("planner", "sequential"),
         "plan_s": plan_s,
+        "plan_cpu_s": plan_cpu_s,
+        "own_psi": {str(k): int(v) for k, v in zip(*np.unique([int(s["psi"]) for s in own_steps], return_counts=True))},
+        "own_no_observation": sum(s.get("z") is None for s in own_steps),
         "psi_predicted_measured": predicted_and_measured(steps),
         "objects": objects,
         "missed": results["missed"],
