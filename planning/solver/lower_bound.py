@@ -103,37 +103,43 @@ class LowerBound:
         self._dirty = True
 
     # -- evaluation -----------------------------------------------------------------------
-    def continuation(self, beliefs: FloatArray, exact: bool = True) -> FloatArray:
+    def continuation(self, beliefs: FloatArray, exact: bool = True, cols: IntArray | None = None) -> FloatArray:
         """max_{c ∈ Γ_k} c·b for every belief and key: (N, K) (beliefs may be unnormalised).
 
         ``exact=False`` computes in float32 — for choosing vectors only (values are recomputed
         exactly from the chosen vectors, so a near-tie resolved wrongly only loosens the bound).
+        ``cols``: the beliefs are given on these hidden states only, (N, len(cols)), zero elsewhere.
         """
         self._flatten()
         if not len(self._sets):
             return np.zeros((len(beliefs), 0))
         best: FloatArray
         if exact:
-            best = np.maximum.reduceat(beliefs @ self._flat.T, self._starts, axis=1)
+            flat = self._flat if cols is None else self._flat[:, cols]
+            best = np.maximum.reduceat(beliefs @ flat.T, self._starts, axis=1)
             return best
-        scores = beliefs.astype(np.float32) @ self._flat32.T
+        flat32 = self._flat32 if cols is None else self._flat32[:, cols]
+        scores = beliefs.astype(np.float32) @ flat32.T
         best = np.maximum.reduceat(scores, self._starts, axis=1).astype(np.float64)
         return best
 
-    def best_vector(self, key: int, beliefs: FloatArray) -> FloatArray:
+    def best_vector(self, key: int, beliefs: FloatArray, cols: IntArray | None = None) -> FloatArray:
         """The maximising continuation vector of key k at each belief: (N, Y) (chosen in float32)."""
         self._flatten()
-        best: FloatArray = self._sets[key][np.argmax(beliefs.astype(np.float32) @ self._sets32[key].T, axis=1)]
+        vecs32 = self._sets32[key] if cols is None else self._sets32[key][:, cols]
+        best: FloatArray = self._sets[key][np.argmax(beliefs.astype(np.float32) @ vecs32.T, axis=1)]
         return best
 
-    def action_values(self, xs: npt.ArrayLike, beliefs: FloatArray, cont: FloatArray | None = None) -> FloatArray:
+    def action_values(
+        self, xs: npt.ArrayLike, beliefs: FloatArray, cont: FloatArray | None = None, cols: IntArray | None = None
+    ) -> FloatArray:
         """Q_L(x, b, a) for beliefs at observed states xs: (N, A), −inf where not available."""
         m = self.model
         xs = np.asarray(xs, dtype=np.int64)
-        cont = self.continuation(beliefs) if cont is None else cont
+        cont = self.continuation(beliefs, cols=cols) if cont is None else cont
         q = np.empty((len(beliefs), m.n_a))
         for x, sel in _groups(xs):
-            q[sel] = beliefs[sel] @ m.reward[x].T
+            q[sel] = beliefs[sel] @ (m.reward[x].T if cols is None else m.reward[x][:, cols].T)
         if not cont.shape[1]:
             pass
         elif self._shared_keys is not None:  # every observed state has the same keys and actions
@@ -148,34 +154,46 @@ class LowerBound:
             q[~m.available[xs]] = -np.inf
         return q
 
-    def values(self, xs: npt.ArrayLike, beliefs: FloatArray) -> FloatArray:
-        """V_L at beliefs (N, Y) (unnormalised allowed: the value scales) at observed states xs (N,)."""
-        v: FloatArray = self.action_values(xs, beliefs).max(axis=1)
+    def values(self, xs: npt.ArrayLike, beliefs: FloatArray, cols: IntArray | None = None) -> FloatArray:
+        """V_L at beliefs (N, Y) (unnormalised allowed: the value scales) at observed states xs (N,).
+
+        ``cols``: the beliefs are given on these hidden states only, (N, len(cols)), zero elsewhere.
+        """
+        v: FloatArray = self.action_values(xs, beliefs, cols=cols).max(axis=1)
         return v
 
-    def argmax_alpha(self, xs: IntArray, beliefs: FloatArray) -> tuple[FloatArray, FloatArray]:
-        """The best alpha vector of Γ_x at each belief: (approximate values, (N, Y) exact vectors)."""
+    def argmax_alpha(
+        self, xs: IntArray, beliefs: FloatArray, cols: IntArray | None = None
+    ) -> tuple[FloatArray, FloatArray]:
+        """The best alpha vector of Γ_x at each belief: (approximate values, (N, Y) exact vectors).
+
+        ``cols``: the beliefs are given on these hidden states only (zero elsewhere); the vectors
+        returned are whole, (N, Y).
+        """
         m = self.model
-        cont = self.continuation(beliefs, exact=False)
-        q = self.action_values(xs, beliefs, cont)
+        cont = self.continuation(beliefs, exact=False, cols=cols)
+        q = self.action_values(xs, beliefs, cont, cols=cols)
         best = np.argmax(q, axis=1)
         alphas = m.reward[xs, best].copy()
         keys = m.key_of[xs, best]
         for k in np.unique(keys[keys >= 0]):
             sel = np.flatnonzero(keys == k)
-            alphas[sel] += self.best_vector(int(k), beliefs[sel])
+            alphas[sel] += self.best_vector(int(k), beliefs[sel], cols)
         return q[np.arange(len(best)), best], alphas
 
-    def cheap_alpha(self, xs: IntArray, beliefs: FloatArray) -> FloatArray:
-        """The best of the initial (search-free) vectors of each x at each belief: (N, Y)."""
+    def cheap_alpha(self, xs: IntArray, beliefs: FloatArray, cols: IntArray | None = None) -> FloatArray:
+        """The best of the initial (search-free) vectors of each x at each belief: (N, Y).
+
+        ``cols``: the beliefs are given on these hidden states only (zero elsewhere).
+        """
         if self._init_shared is not None:
             vecs = self._init_shared
-            best: FloatArray = vecs[np.argmax(beliefs @ vecs.T, axis=1)]
+            best: FloatArray = vecs[np.argmax(beliefs @ (vecs.T if cols is None else vecs[:, cols].T), axis=1)]
             return best
         out = np.empty((len(beliefs), self.model.n_y))
         for x, sel in _groups(xs):
             vecs = self.init_vectors[int(x)]
-            out[sel] = vecs[np.argmax(beliefs[sel] @ vecs.T, axis=1)]
+            out[sel] = vecs[np.argmax(beliefs[sel] @ (vecs.T if cols is None else vecs[:, cols].T), axis=1)]
         return out
 
     # -- pruning --------------------------------------------------------------------------

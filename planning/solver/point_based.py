@@ -34,6 +34,7 @@ from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 
 import numpy as np
+from scipy import sparse
 
 from nvp.typing import BoolArray, FloatArray, IntArray
 from planning.model.pomdp import Momdp
@@ -43,6 +44,8 @@ from planning.solver.lower_bound import LowerBound
 from planning.solver.upper_bound import UpperBound
 
 __all__ = ["Solver", "SolverConfig", "SolveResult", "TracePoint", "solve"]
+
+_KEEP_BELIEFS = 20000  # the most recently backed-up distinct beliefs, where pruning looks
 
 
 @dataclass
@@ -55,9 +58,24 @@ class _Expansion:
     prob: FloatArray  # (n, Z) P(z | b, a)
     vl: FloatArray  # (n, Z) P(z)·V_L(successor)
     vu: FloatArray  # (n, Z) P(z)·V_U(successor)
-    succ: FloatArray  # (n, Z, Y) normalised successor beliefs
+    succ: FloatArray  # (n, Z, u) normalised successor beliefs on the hidden states ``cols``
+    cols: IntArray | None  # the successors' hidden states (None: all of them)
     lower: float
     upper: float
+    n_y: int  # Y
+
+    def successor(self, i: int, z: int) -> FloatArray:
+        """The normalised successor belief of action acts[i] and observation z, (Y,)."""
+        whole: FloatArray = self.succ[i, z]
+        if self.cols is None:
+            return whole
+        b = np.zeros(self.n_y)
+        b[self.cols] = whole
+        return b
+
+
+# A backup works on the successors' support only when it is at most this fraction of the hidden states.
+_SPARSE_FRACTION = 1.0 / 3.0
 
 
 class Solver:
@@ -71,7 +89,7 @@ class Solver:
         self.upper = UpperBound(model)
         self.roots = np.flatnonzero(model.initial_x > 0)
         self.b0 = model.initial_belief
-        self._beliefs: list[FloatArray] = []
+        self._beliefs: dict[bytes, FloatArray] = {}
         self._last_prune = self.lower.n_vectors
         self._last_upper_prune = 64
         self.backups = 0
@@ -84,68 +102,133 @@ class Solver:
         ]
         self._best_lower = -np.inf
         self._best_upper = np.inf
+        # Hidden transitions with few non-zeros as CSR (T_a and its transpose): a sparse belief's
+        # prediction and a new vector's expectation then cost the non-zeros, not Y².
+        self._t_sparse: dict[int, tuple[sparse.csr_array, sparse.csr_array]] = {}
+        if model.transition is not None:
+            for a in np.flatnonzero(~model.static_actions).tolist():
+                t = model.transition[a]
+                if np.count_nonzero(t) <= 0.1 * t.size:
+                    self._t_sparse[a] = (sparse.csr_array(t), sparse.csr_array(t.T))
+        self._dead: dict[int, FloatArray] = {}  # key → (Z, Y) search-free vectors at each observation's profile
+
+    # -- model helpers ----------------------------------------------------------------------
+    def _predict(self, a: int, b: FloatArray) -> FloatArray:
+        """Σ_y b(y) T_a(y, ·), (Y,)."""
+        if a in self._t_sparse:
+            pred: FloatArray = self._t_sparse[a][1] @ b
+            return pred
+        return self.model.predict(a, b)
+
+    def _adjoint(self, a: int, v: FloatArray) -> FloatArray:
+        """Σ_{y'} T_a(y, y') v(y'), (Y,)."""
+        if a in self._t_sparse:
+            after: FloatArray = self._t_sparse[a][0] @ v
+            return after
+        return _adjoint(self.model, a, v)
+
+    def _dead_alphas(self, x: int, acts: IntArray) -> FloatArray:
+        """(n·Z, Y): per action and observation, the best search-free vector of the successor state at
+        the observation's own profile O_a(·, z) (for observations the belief cannot produce)."""
+        m = self.model
+        out = []
+        for a in acts.tolist():
+            key = int(m.key_of[x, a])
+            if key not in self._dead:
+                prof = m.observation[a].T  # (Z, Y)
+                prof = prof / np.maximum(prof.sum(axis=1, keepdims=True), 1e-300)
+                xn = np.full(m.n_z, int(m.next_x[x, a]))
+                self._dead[key] = self.lower.cheap_alpha(xn, prof)
+            out.append(self._dead[key])
+        return np.concatenate(out)
 
     # -- node evaluation ------------------------------------------------------------------
     def expand(self, x: int, b: FloatArray) -> _Expansion:
-        """Backs up node (x, b): computes Q bounds of every action and updates both bounds."""
+        """Backs up node (x, b): computes Q bounds of every action and updates both bounds.
+
+        When the successors of b are supported on few hidden states (``_SPARSE_FRACTION``), every
+        belief-side product runs on that support only (SARSOP's sparse beliefs); the new vectors
+        are whole.
+        """
         m, g = self.model, self.gamma
         avail = m.available[x]
         term = np.flatnonzero(avail & (m.next_x[x] < 0))
         acts = np.flatnonzero(avail & (m.next_x[x] >= 0))
-        rb = m.reward[x] @ b  # (A,)
+        supp = np.flatnonzero(b > 0)
+        bcols: IntArray | None = supp if len(supp) <= _SPARSE_FRACTION * m.n_y else None
+        bs = b if bcols is None else b[bcols]
+        rb = (m.reward[x] if bcols is None else m.reward[x][:, bcols]) @ bs  # (A,)
         ql = np.full(m.n_a, -np.inf)
         qu = np.full(m.n_a, -np.inf)
         ql[term] = qu[term] = rb[term]
         n, nz, ny = len(acts), m.n_z, m.n_y
-        prob: FloatArray  # (n, Z), and (n, Z) vl, vu, (n, Z, Y) succ once reshaped
+        prob: FloatArray  # (n, Z), and (n, Z) vl, vu, (n, Z, u) succ once reshaped
         vl: FloatArray
         vu: FloatArray
         succ: FloatArray
+        cols: IntArray | None = None
         if n:
-            pred = np.stack([m.predict(int(a), b) for a in acts])  # (n, Y)
-            joint = pred[:, :, None] * m.observation[acts]  # (n, Y, Z)
+            pred = np.stack([self._predict(int(a), b) for a in acts])  # (n, Y)
+            reach = np.flatnonzero(pred.any(axis=0))
+            cols = reach if len(reach) <= _SPARSE_FRACTION * ny else None
+            if cols is None:
+                obs = m.observation[acts]  # (n, Y, Z)
+            else:
+                pred = pred[:, cols]
+                obs = m.observation[acts[:, None], cols[None, :]]  # (n, u, Z)
+            nu = pred.shape[1]
+            joint = pred[:, :, None] * obs  # (n, u, Z)
             prob = joint.sum(axis=1)  # (n, Z)
-            bu = joint.transpose(0, 2, 1).reshape(n * nz, ny)
+            bu = joint.transpose(0, 2, 1).reshape(n * nz, nu)
             xs = np.repeat(m.next_x[x, acts], nz)
             p = prob.reshape(-1)
             live = p > 1e-300
             full = live & ~self._cheap(prob).reshape(-1)
-            choose = bu.copy()  # zero-probability successors: pick vectors at the observation's own profile
-            if not live.all():
-                prof = m.observation[acts].transpose(0, 2, 1).reshape(n * nz, ny)
-                choose[~live] = prof[~live] / np.maximum(prof[~live].sum(axis=1, keepdims=True), 1e-300)
             succ = np.where(live[:, None], bu / np.where(live, p, 1.0)[:, None], 0.0)
-            alphas = self.lower.cheap_alpha(xs, choose)  # search-free plans (decide now, …)
+            if cols is None:
+                choose = bu.copy()  # zero-probability successors: pick vectors at the observation's own profile
+                if not live.all():
+                    prof = obs.transpose(0, 2, 1).reshape(n * nz, ny)
+                    choose[~live] = prof[~live] / np.maximum(prof[~live].sum(axis=1, keepdims=True), 1e-300)
+                alphas = self.lower.cheap_alpha(xs, choose)  # search-free plans (decide now, …)
+            else:
+                alphas = self._dead_alphas(x, acts)  # (n·Z, Y), a copy
+                if live.any():
+                    alphas[live] = self.lower.cheap_alpha(xs[live], succ[live], cols)
             vu = np.zeros(n * nz)
             if live.any():
-                vu[live] = self.upper.fib(xs[live], succ[live])
+                vu[live] = self.upper.fib(xs[live], succ[live], cols)
             # Where FIB equals a search-free plan's value both bounds are exact: nothing to search.
-            known = np.einsum("sy,sy->s", succ, alphas)
+            known = np.einsum("sy,sy->s", succ, alphas if cols is None else alphas[:, cols])
             full &= vu > known + 1e-12 * (1.0 + np.abs(known))
             if full.any():
-                alphas[full] = self.lower.argmax_alpha(xs[full], choose[full])[1]
-                vu[full] = self.upper.values(xs[full], succ[full])
+                alphas[full] = self.lower.argmax_alpha(xs[full], succ[full], cols)[1]
+                vu[full] = self.upper.values(xs[full], succ[full], cols=cols)
             vu *= p
-            vl = np.einsum("sy,sy->s", bu, alphas)
+            vl = np.einsum("sy,sy->s", bu, alphas if cols is None else alphas[:, cols])
             # New continuation vectors c_a(y) = γ Σ_{y'} T_a(y,y') Σ_z O_a(y',z) α_z(y').
             w = np.einsum("ayz,azy->ay", m.observation[acts], alphas.reshape(n, nz, ny))
-            cvec = np.stack([_adjoint(m, int(a), w[i]) for i, a in enumerate(acts)]) * g
-            ql[acts] = rb[acts] + cvec @ b
+            cvec = np.stack([self._adjoint(int(a), w[i]) for i, a in enumerate(acts)]) * g
+            ql[acts] = rb[acts] + (cvec @ b if bcols is None else cvec[:, bcols] @ bs)
             uc = g * vu.reshape(n, nz).sum(axis=1)  # upper continuation values at b
             qu[acts] = rb[acts] + uc
-            self._update_lower(x, b, acts, cvec, ql)
-            here = self._update_upper(x, b, acts, uc)
+            self._update_lower(x, bs, bcols, acts, cvec, ql)
+            here = self._update_upper(x, b, bs, bcols, acts, uc)
             vl, vu = vl.reshape(n, nz), vu.reshape(n, nz)
-            succ = succ.reshape(n, nz, ny)
+            succ = succ.reshape(n, nz, nu)
         else:
             prob = vl = vu = np.zeros((0, nz))
             succ = np.zeros((0, nz, ny))
-            here = float(self.upper.values(np.array([x]), b[None])[0])
+            here = float(self.upper.values(np.array([x]), bs[None], cols=bcols)[0])
         self.backups += 1
         lower = float(ql.max())
         upper = min(float(qu.max()), here)
-        self._beliefs.append(b)
-        return _Expansion(ql, qu, acts, prob, vl, vu, succ, lower, max(upper, lower))
+        key = b.tobytes()
+        self._beliefs.pop(key, None)  # kept in order of last use
+        self._beliefs[key] = b
+        if len(self._beliefs) > _KEEP_BELIEFS:
+            del self._beliefs[next(iter(self._beliefs))]
+        return _Expansion(ql, qu, acts, prob, vl, vu, succ, cols, lower, max(upper, lower), ny)
 
     def _cheap(self, prob: FloatArray) -> BoolArray:
         """(n, Z) bool: per action, the least likely observations with total mass ≤ cheap_mass."""
@@ -157,11 +240,13 @@ class Solver:
         np.put_along_axis(cheap, order, csum <= self.config.cheap_mass, axis=1)
         return cheap
 
-    def _update_lower(self, x: int, b: FloatArray, acts: IntArray, cvec: FloatArray, ql: FloatArray) -> None:
+    def _update_lower(
+        self, x: int, bs: FloatArray, bcols: IntArray | None, acts: IntArray, cvec: FloatArray, ql: FloatArray
+    ) -> None:
         m = self.model
         keys = m.key_of[x, acts]
-        current = self.lower.continuation(b[None])[0]  # (K,)
-        gain = cvec @ b - current[keys]
+        current = self.lower.continuation(bs[None], cols=bcols)[0]  # (K,)
+        gain = (cvec if bcols is None else cvec[:, bcols]) @ bs - current[keys]
         tol = 1e-9 * (1.0 + np.abs(current[keys]))
         idx: Iterable[int]
         if self.config.broadcast == "best":
@@ -173,24 +258,30 @@ class Solver:
             if gain[i] > tol[i]:
                 self.lower.add(int(keys[i]), cvec[i])
 
-    def _update_upper(self, x: int, b: FloatArray, acts: IntArray, uc: FloatArray) -> float:
-        """Adds the backed-up point at b for every state sharing x's keys; returns V_U(x, b) before."""
+    def _update_upper(
+        self, x: int, b: FloatArray, bs: FloatArray, bcols: IntArray | None, acts: IntArray, uc: FloatArray
+    ) -> float:
+        """Adds the backed-up point at b for every state sharing x's keys; returns V_U(x, b) before.
+
+        ``bs`` is b on the hidden states ``bcols`` (None: b itself)."""
         m = self.model
         uc_key = np.full(m.n_keys, np.nan)
         uc_key[m.key_of[x, acts]] = uc
         group = self._group[x]
         keys = m.key_of[group]  # (G, A)
-        q = m.reward[group] @ b + np.where(keys >= 0, uc_key[np.maximum(keys, 0)], 0.0)
+        rew = m.reward[group] if bcols is None else m.reward[group][:, :, bcols]
+        q = rew @ bs + np.where(keys >= 0, uc_key[np.maximum(keys, 0)], 0.0)
         cand = np.where(m.available[group], q, -np.inf).max(axis=1)  # nan where a key was not computed
-        current = self.upper.values(group, np.broadcast_to(b, (len(group), len(b))))
+        current = self.upper.values(group, np.broadcast_to(bs, (len(group), len(bs))), cols=bcols)
         better = np.isfinite(cand) & (cand < current - 1e-9 * (1.0 + np.abs(cand)))
         if better.any():
             values = np.full(m.n_x, np.nan)
             values[group[better]] = cand[better]
             self.upper.add(b, values)
         mine = np.flatnonzero(group == x)
-        here = float(current[mine[0]]) if mine.size else float(self.upper.values(np.array([x]), b[None])[0])
-        return here
+        if mine.size:
+            return float(current[mine[0]])
+        return float(self.upper.values(np.array([x]), bs[None], cols=bcols)[0])
 
     # -- root values ----------------------------------------------------------------------
     def root_bounds(self) -> tuple[FloatArray, FloatArray]:
@@ -268,7 +359,7 @@ class Solver:
             pz = e.prob[i, z]
             target_l = ((l2 - rb) / g - (e.vl[i].sum() - e.vl[i, z])) / pz
             target_u = ((u2 - rb) / g - (e.vu[i].sum() - e.vu[i, z])) / pz
-            x, b = int(self.model.next_x[x, a]), e.succ[i, z]
+            x, b = int(self.model.next_x[x, a]), e.successor(i, z)
         # A trial that could not leave the root aims lower next time; a deep one relaxes again.
         root = path[0][0] if path else x
         self._fraction[root] = frac * 0.5 if not path else min(cfg.trial_gap_fraction, frac * 1.5)
@@ -296,14 +387,13 @@ class Solver:
             pz = e.prob[i] / e.prob[i].sum()
             z = int(self._rng.choice(len(pz), p=pz))
             path.append((x, b))
-            x, b = int(self.model.next_x[x, a]), e.succ[i, z]
+            x, b = int(self.model.next_x[x, a]), e.successor(i, z)
         for xb in reversed(path):
             self.expand(*xb)
 
     def prune(self) -> None:
         """Drops lower-bound vectors not needed at any sampled belief where their key can be optimal."""
-        beliefs = np.vstack([self.b0[None], np.asarray(self._beliefs[-20000:]).reshape(-1, self.model.n_y)])
-        beliefs = np.unique(np.round(beliefs, 12), axis=0)
+        beliefs = np.vstack([self.b0[None], *(b[None] for b in self._beliefs.values())])
         self.lower.prune(beliefs, self.lower.relevant_keys(beliefs))
         self._last_prune = self.lower.n_vectors
 

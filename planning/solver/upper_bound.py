@@ -51,32 +51,43 @@ class UpperBound:
         self._gains: FloatArray = np.empty((cap, nx))
         self._qrows: FloatArray = np.empty((cap, len(self._rows)))  # rows·b_i
         self._inv32: Float32Array = np.empty((ny, cap), dtype=np.float32)  # 1/b_i(y), +inf where b_i(y) = 0
+        self._nnz: IntArray = np.zeros(cap, dtype=np.int64)  # |supp b_i|
+        # The points' supports and inverses as lists (one entry per point) and, made when needed,
+        # concatenated (CSR): φ over sparse points costs their non-zeros, not Y per point.
+        self._sp_idx: list[IntArray] = []
+        self._sp_inv: list[Float32Array] = []
+        self._cat: tuple[IntArray, Float32Array, IntArray] | None = None
 
     @property
     def n_points(self) -> int:
         """Number of (belief, observed state) pairs in the sawtooth."""
         return int((self._gains[: self._n] < 0).sum())
 
-    def fib(self, xs: npt.ArrayLike, beliefs: FloatArray) -> FloatArray:
-        """FIB_x(b) at normalised beliefs (N, Y): (N,)."""
+    def fib(self, xs: npt.ArrayLike, beliefs: FloatArray, cols: IntArray | None = None) -> FloatArray:
+        """FIB_x(b) at normalised beliefs (N, Y): (N,).
+
+        ``cols``: the beliefs are given on these hidden states only, (N, len(cols)), zero elsewhere.
+        """
         b = np.atleast_2d(beliefs)
         xs = np.broadcast_to(np.asarray(xs, dtype=np.int64), (len(b),))
+        rows, corners = (self._rows, self.corners) if cols is None else (self._rows[:, cols], self.corners[:, cols])
         out = self._const[xs].copy()
-        if len(self._rows):
-            qb = np.where(self._member[xs], b @ self._rows.T, -_BIG)
+        if len(rows):
+            qb = np.where(self._member[xs], b @ rows.T, -_BIG)
             out = np.maximum(out, qb.max(axis=1))
-        fib: FloatArray = np.minimum(out, np.einsum("ny,ny->n", b, self.corners[xs]))
+        fib: FloatArray = np.minimum(out, np.einsum("ny,ny->n", b, corners[xs]))
         return fib
 
-    def _phi(self, b32: Float32Array, lo: int, hi: int) -> FloatArray:
-        """φ_i(b) for beliefs (N, Y) float32 and points lo…hi: (N, c) float64, never above the exact φ.
+    @staticmethod
+    def _phi(b32: Float32Array, inv: Float32Array) -> FloatArray:
+        """φ_i(b) for beliefs (N, u) float32 and points' inverses ``inv`` (u, c) (1/b_i(y), +inf where
+        b_i(y) = 0, on the same u hidden states): (N, c) float64, never above the exact φ.
 
         Computed in float32 one component at a time (fast, little memory), then shrunk by 1e-6
         relative — more than float32 rounding — so every φ used is ≤ the exact ratio, which keeps
         the bound valid (any φ' ∈ [0, φ_i(b)] gives a valid sawtooth value).
         """
-        inv = self._inv32[:, lo:hi]  # (Y, c), +inf where b_i(y) = 0
-        phi = np.full((len(b32), hi - lo), np.inf, dtype=np.float32)
+        phi = np.full((len(b32), inv.shape[1]), np.inf, dtype=np.float32)
         tmp = np.empty_like(phi)
         with np.errstate(invalid="ignore"):
             for y in range(b32.shape[1]):
@@ -87,49 +98,105 @@ class UpperBound:
         clipped: FloatArray = np.clip(out, 0.0, 1.0, out=out)
         return clipped
 
-    def values(self, xs: npt.ArrayLike, beliefs: FloatArray, top_k: int = 1) -> FloatArray:
+    def values(
+        self, xs: npt.ArrayLike, beliefs: FloatArray, top_k: int = 1, cols: IntArray | None = None
+    ) -> FloatArray:
         """V_U(x, b) for normalised beliefs (N, Y) at observed states xs (N,): (N,).
 
         All points are screened with conservative float32 ratios; the ``top_k`` best of each
         belief are then evaluated exactly, with the FIB-residual refinement (a min over fewer
         valid bounds is still a valid bound).
+
+        ``cols`` (sparse beliefs): the beliefs are given on these hidden states only,
+        (N, len(cols)), and are zero elsewhere. Then only the points whose support lies within
+        ``cols`` are screened: every other point has φ_i(b) = 0 for all of them and adds nothing
+        below the corner interpolation (already in the bound).
         """
         b = np.atleast_2d(beliefs)
         xs = np.broadcast_to(np.asarray(xs, dtype=np.int64), (len(b),))
-        base = np.einsum("ny,ny->n", b, self.corners[xs])
+        rows, corners = (self._rows, self.corners) if cols is None else (self._rows[:, cols], self.corners[:, cols])
+        base = np.einsum("ny,ny->n", b, corners[xs])
         const = self._const[xs]
-        nf = len(self._rows)
-        qb = np.where(self._member[xs], b @ self._rows.T, -_BIG) if nf else np.zeros((len(b), 0))
+        nf = len(rows)
+        qb = np.where(self._member[xs], b @ rows.T, -_BIG) if nf else np.zeros((len(b), 0))
         out: FloatArray = np.minimum(base, np.maximum(const, qb.max(axis=1)) if nf else const)
         n_p = self._n
         if not n_p:
             return out
-        small = len(b) * n_p * self.model.n_y <= _SMALL
+        cand: IntArray | None = None
+        where: IntArray | None = None  # hidden state → its column in b (cols given)
+        if cols is not None:
+            idx_all, _, indptr = self._csr()
+            inside = np.zeros(self.model.n_y, dtype=bool)
+            inside[cols] = True
+            cand = np.flatnonzero(np.minimum.reduceat(inside[idx_all], indptr[:-1]))
+            if not cand.size:
+                return out
+            where = np.zeros(self.model.n_y, dtype=np.int64)
+            where[cols] = np.arange(len(cols))
+        n_c = n_p if cand is None else len(cand)
+        small = len(b) * n_c * b.shape[1] <= _SMALL
         b32 = None if small else b.astype(np.float32)
-        step = n_p if small else max(1, _CHUNK // max(1, len(b)))
-        for lo in range(0, n_p, step):
-            hi = min(n_p, lo + step)
+        nnz = float(self._nnz[:n_p].mean()) if cand is None else float(self._nnz[cand].mean())
+        by_points = nnz <= 0.5 * b.shape[1]  # sparse points: φ from their non-zeros
+        step = n_c if small else max(1, _CHUNK // max(1, len(b) * (int(nnz) + 1 if by_points else 1)))
+        for lo in range(0, n_c, step):
+            hi = min(n_c, lo + step)
+            sel: slice | IntArray = slice(lo, hi) if cand is None else cand[lo:hi]
+            gains = self._gains[sel]
             if b32 is None:  # few points (small): evaluate every one exactly
                 idx = np.broadcast_to(np.arange(hi - lo), (len(b), hi - lo))
             else:
-                saw = self._phi(b32, lo, hi) * self._gains[lo:hi][:, xs].T
+                if by_points:
+                    phi = self._phi_points(b32, np.arange(lo, hi) if cand is None else cand[lo:hi], where)
+                else:
+                    phi = self._phi(b32, self._inv32[:, sel] if cols is None else self._inv32[cols[:, None], sel])
+                saw = phi * gains[:, xs].T
                 saw += base[:, None]
                 k = min(top_k, hi - lo)
                 idx = np.argmin(saw, axis=1)[:, None] if k == 1 else np.argpartition(saw, k - 1, axis=1)[:, :k]
             # Exact ratios (float64) for the k best candidates: precise values at and near points.
-            pk = self._points[lo:hi][idx]  # (N, k, Y)
+            pts = np.arange(lo, hi)[idx] if cand is None else cand[lo:hi][idx]  # (N, k) point indices
+            pk = self._points[pts] if cols is None else self._points[pts[:, :, None], cols]  # (N, k, u)
             with np.errstate(divide="ignore", invalid="ignore"):
                 ratio = np.where(pk > 0, b[:, None, :] / pk, np.inf)
             ph = np.clip(ratio.min(axis=2), 0.0, 1.0)  # (N, k)
-            exact = base[:, None] + ph * self._gains[lo:hi][idx, xs[:, None]]
+            exact = base[:, None] + ph * self._gains[pts, xs[:, None]]
             out = np.minimum(out, exact.min(axis=1))
             resid = (1.0 - ph) * const[:, None]
             if nf:
-                qr = self._qrows[lo:hi][idx]  # (N, k, F)
+                qr = self._qrows[pts]  # (N, k, F)
                 resid = np.maximum(resid, (qb[:, None, :] - ph[:, :, None] * qr).max(axis=2))
-            enh = ph * self._vals[lo:hi][idx, xs[:, None]] + resid
+            enh = ph * self._vals[pts, xs[:, None]] + resid
             out = np.minimum(out, enh.min(axis=1))
         return out
+
+    def _csr(self) -> tuple[IntArray, Float32Array, IntArray]:
+        """The points' supports, inverses and row pointers, concatenated (CSR over the points)."""
+        if self._cat is None:
+            n = self._n
+            indptr = np.concatenate([[0], np.cumsum(self._nnz[:n])]).astype(np.int64)
+            if n:
+                self._cat = (np.concatenate(self._sp_idx[:n]), np.concatenate(self._sp_inv[:n]), indptr)
+            else:
+                self._cat = (np.zeros(0, np.int64), np.zeros(0, np.float32), indptr)
+        return self._cat
+
+    def _phi_points(self, b32: Float32Array, pts: IntArray, where: IntArray | None) -> FloatArray:
+        """φ_i(b) for beliefs (N, u) float32 and the points ``pts`` (c,) from the points' non-zeros:
+        (N, c) float64, never above the exact φ (as :meth:`_phi`). ``where`` maps a hidden state to
+        its column of b (None: b is whole); every point's support must lie in b's columns."""
+        idx, inv, indptr = self._csr()
+        lens = self._nnz[pts]
+        starts = np.cumsum(lens) - lens
+        take = np.repeat(indptr[pts] - starts, lens) + np.arange(int(lens.sum()))
+        col = idx[take] if where is None else where[idx[take]]
+        prod = b32[:, col] * inv[take]  # (N, Σ nnz)
+        phi = np.minimum.reduceat(prod, starts, axis=1)
+        out = phi.astype(np.float64)
+        out *= 1.0 - 1e-6
+        clipped: FloatArray = np.clip(out, 0.0, 1.0, out=out)
+        return clipped
 
     def add(self, belief: npt.ArrayLike, values: FloatArray) -> None:
         """Adds belief b with V_U(x, b) ≤ values[x] (nan: no value for x); a corner updates in place."""
@@ -147,6 +214,7 @@ class UpperBound:
                 np.vstack([a, np.empty_like(a)]) for a in (self._points, self._vals, self._gains, self._qrows)
             )
             self._inv32 = np.hstack([self._inv32, np.empty_like(self._inv32)])
+            self._nnz = np.concatenate([self._nnz, np.zeros_like(self._nnz)])
         i = self._n
         pos = b > 0
         self._points[i] = b
@@ -156,6 +224,11 @@ class UpperBound:
         # the stored value is the same as a plain cast.
         inv = np.where(pos, np.minimum(1.0 / np.where(pos, b, 1.0), _F32_MAX), np.inf)
         self._inv32[:, i] = inv.astype(np.float32)
+        self._nnz[i] = int(pos.sum())
+        del self._sp_idx[i:], self._sp_inv[i:]
+        self._sp_idx.append(np.flatnonzero(pos))
+        self._sp_inv.append(self._inv32[pos, i].copy())
+        self._cat = None
         self._vals[i] = v
         self._gains[i] = np.minimum(v - self.corners @ b, 0.0)
         self._qrows[i] = self._rows @ b
@@ -176,10 +249,16 @@ class UpperBound:
         drop = np.zeros(n, dtype=bool)
         pts = self._points[:n]
         pts32 = pts.astype(np.float32)
-        step = max(1, _CHUNK // max(1, n * self.model.n_x))
+        total = int(self._nnz[:n].sum())
+        by_points = total <= 0.5 * n * self.model.n_y  # sparse points: φ from their non-zeros
+        step = max(1, _CHUNK // max(1, n * self.model.n_x, total if by_points else 1))
+        everyone = np.arange(n)
         for lo in range(0, n, step):
             hi = min(n, lo + step)
-            phi = self._phi(pts32[lo:hi], 0, n)  # (c, n)
+            if by_points:
+                phi = self._phi_points(pts32[lo:hi], everyone, None)  # (c, n)
+            else:
+                phi = self._phi(pts32[lo:hi], self._inv32[:, :n])
             phi[np.arange(n)[None, :] <= np.arange(lo, hi)[:, None]] = 0.0  # only newer points count
             base = pts[lo:hi] @ self.corners.T  # (c, X)
             # best value each point's belief gets from newer points, per observed state: (c, X)
@@ -193,6 +272,10 @@ class UpperBound:
             arr = getattr(self, name)
             arr[: len(kept)] = arr[kept]
         self._inv32[:, : len(kept)] = self._inv32[:, kept]
+        self._nnz[: len(kept)] = self._nnz[kept]
+        self._sp_idx = [self._sp_idx[i] for i in kept]
+        self._sp_inv = [self._sp_inv[i] for i in kept]
+        self._cat = None
         self._n = len(kept)
         return int(drop.sum())
 
