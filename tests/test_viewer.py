@@ -389,7 +389,7 @@ def test_a_benchmark_episode_is_replayed_for_the_viewer(small_objects, tmp_path,
     assert main([*args, "--objects", str(objects), "--interest", "handlebottle", "--out", str(bench)]) == 0
     capsys.readouterr()
     replay = replay_episode(bench, "00-00")
-    assert not replay.reused and replay.matches
+    assert not replay.reused and replay.matches, replay.describe()
     rec = load_view(replay.run_dir)
     assert rec.steps and rec.episode["meta"]["episode"] == "00-00"
     recorded = read_jsonl(bench / "results.jsonl")[0]

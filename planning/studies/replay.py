@@ -7,7 +7,8 @@ folder's ``config.json`` and its key (the line's ``key``) with a
 ``BENCH/episodes/KEY/`` (kept: a second look starts at once). What the line recorded is
 compared with the replay's (:attr:`Replay.matches`).
 
-* ``tabletop`` (``SS-RR``: set-up, repetition): the whole Algorithm 1 on a cluttered table; the
+* ``tabletop`` (``SS-RR``: set-up, repetition; ``PLANNER-SS-RR`` for a planner other than the
+  sequential one): the whole Algorithm 1 on a cluttered table, with the line's planner; the
   total cost is compared.
 * ``simulation`` (Table I; ``SSS-RR-METHOD``: scene, repetition, method) and ``orientation``
   (``IIII-RR``: orientation, repetition): the single-object protocol; the decision, the
@@ -41,7 +42,7 @@ from robot.description import RobotConfig, robot_config
 
 TOTAL_TOLERANCE = 1e-6  # the replay's costs match the recorded ones within this
 STUDIES = ("tabletop", "simulation", "orientation")
-KEY_FORMS = {"tabletop": "SS-RR", "simulation": "SSS-RR-METHOD", "orientation": "IIII-RR"}
+KEY_FORMS = {"tabletop": "SS-RR or PLANNER-SS-RR", "simulation": "SSS-RR-METHOD", "orientation": "IIII-RR"}
 COMPARED = {  # what the replay is checked against in the study's line
     "tabletop": ("total_cost",),
     "simulation": ("total_cost", "decided", "measurements", "movement"),
@@ -132,7 +133,8 @@ def replay_episode(bench: Path, key: str) -> Replay:
     payload = {k: v for k, v in config.items() if k != "study"}
     recorder = CaptureRecorder()
     if study == "tabletop":
-        payload |= {"setup": line["setup"], "rep": line["rep"]}
+        planner = line.get("planner", config.get("planner", "sequential"))  # a --planner both folder: the line's
+        payload |= {"setup": line["setup"], "rep": line["rep"], "planner": planner}
         results, layout, stack = tabletop_episode(payload, recorder)
         scene, replayed = layout.scene, {"total_cost": float(results["totals"]["total_cost"])}
         policy, free_camera = config["method"], config["free_camera"]
