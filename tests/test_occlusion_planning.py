@@ -200,3 +200,61 @@ def test_the_planner_option_needs_nvp(capsys):
     assert main(["benchmark", "tabletop", "--planner", "occlusion", "--policy", "gmi"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "--planner occlusion" in err[0]
+
+
+class OnceSeen:
+    """An observation source that measures object 0 at the first capture only (then it is hidden)."""
+
+    def __init__(self, problem) -> None:
+        self.problem, self.captures = problem, 0
+
+    def sense(self, episode) -> None:
+        self.captures += 1
+        if self.captures == 1:
+            episode.update_belief(episode.evaluation(0), 0, np.ones(self.problem.n_hypotheses))
+
+    def centroid(self, oid: int) -> np.ndarray:
+        return np.zeros(3)
+
+    def view_radius(self, oid: int, rho: float) -> float:
+        return rho
+
+    def explore(self, episode) -> str | None:
+        return "table explored"
+
+    def conclude(self, episode, evaluation) -> None:
+        pass
+
+
+def test_a_viewpoint_whose_capture_missed_the_object_is_full_for_it_and_never_revisited(solved):
+    from planning.episode.episode import Episode
+
+    problem, alpha = solved
+    models = {NONE: problem.h, FULL: uniform_for(problem)}
+    calls: list[int] = []
+
+    def predict(oid: int) -> np.ndarray:
+        calls.append(oid)
+        return np.zeros(problem.n_viewpoints, dtype=np.int64)
+
+    def episode(predict_occlusion):
+        ep = Episode(
+            OnceSeen(problem),
+            problem,
+            lambda: OcclusionAwareNvpPolicy(problem, alpha, lambda psi: models[psi]),
+            np.random.default_rng(0),
+            problem.movement,
+            max_iterations=40,
+            predict_occlusion=predict_occlusion,
+        )
+        ep.run()
+        return ep
+
+    ep = episode(predict)
+    ev = ep.tracks[0]
+    assert ev.decided is not None and calls and ev.measurements == 1
+    assert len(ep.unseen[0]) >= 1 and ep.t < 40  # every miss masks its viewpoint: no loop to the iteration limit
+    assert ev.target in ep.unseen[0]
+    # without the prediction (the paper's planning) the policy sends the sensor to the same hidden view again
+    blind = episode(None)
+    assert blind.t == 39 and blind.stop_reason == "iteration limit" and not blind.unseen

@@ -38,6 +38,7 @@ from typing import Any, Protocol, runtime_checkable
 import numpy as np
 
 from nvp.defaults import WORKING_RADIUS
+from perception.occlusion import FULL
 from perception.segmentation import TableOccupancyGrid
 from planning.episode.evaluation import ObjectEvaluation
 from planning.model.hypotheses import HypothesisSet, best_decision
@@ -165,8 +166,9 @@ class Episode:
         log_steps: keep a record of every step (needs a rig: its pose goes into each record).
         on_step: called with every step record as it is made (progress bars).
         predict_occlusion: object id ↦ (X,) predicted occlusion state ψ̂ of every viewpoint, given
-            before each step to a policy that plans with it (:class:`OcclusionPlanner`); None: no
-            prediction (the paper's ψ = ψ∅).
+            before each step to a policy that plans with it (:class:`OcclusionPlanner`), with ψ = full
+            where a capture from there did not measure the object (``unseen``); None: no prediction
+            (the paper's ψ = ψ∅).
 
     Attributes:
         tracks: every object seen, by id.
@@ -180,6 +182,8 @@ class Episode:
         stop_reason: why the loop ended.
         plan_s: wall seconds of every occlusion prediction + policy step (with ``predict_occlusion``;
             the step records also carry its CPU seconds, ``plan_cpu_s``).
+        unseen: per object, the viewpoints the sensor reached for it whose capture did not measure
+            it (with ``predict_occlusion``: their ψ is taken as full, whatever the prediction says).
     """
 
     def __init__(
@@ -219,6 +223,8 @@ class Episode:
         self.predict_occlusion = predict_occlusion
         self.plan_s: list[float] = []
         self._plan_info: dict[str, Any] = {}
+        self.unseen: dict[int, set[int]] = {}
+        self._sent: tuple[int, int, int] | None = None
 
     # ------------------------------------------------------------------------------ the loop
 
@@ -327,7 +333,12 @@ class Episode:
             or ev.measurements >= self.max_measurements
         ):
             return None
-        psi = np.asarray(self.predict_occlusion(ev.oid), dtype=np.int64)
+        if self._sent is not None and self._sent[0] == ev.oid and self._sent[2] == ev.measurements:
+            # the sensor went to this viewpoint for i and the capture did not measure i: ψ there is full
+            self.unseen.setdefault(ev.oid, set()).add(self._sent[1])
+        self._sent = None
+        psi = np.array(self.predict_occlusion(ev.oid), dtype=np.int64)
+        psi[sorted(self.unseen.get(ev.oid, ()))] = FULL
         ev.policy.set_occlusion(psi)
         return psi
 
@@ -361,6 +372,7 @@ class Episode:
         distance = float(self.movement[ev.viewpoint, target])
         if self.rig is None or self.directions is None:  # model-sampled: the sensor is where the policy says
             ev.moved(target, distance)
+            self._sent = (ev.oid, int(target), ev.measurements)
             return True
         t_move = time.perf_counter()
         # An object larger than the view at ρ is viewed from its own radius, and the arm adapts
@@ -386,6 +398,7 @@ class Episode:
             )
             return False
         ev.moved(target, distance)
+        self._sent = (ev.oid, int(target), ev.measurements)
         self.record(
             "move",
             object=ev.oid,
