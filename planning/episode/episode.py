@@ -236,6 +236,7 @@ class Episode:
             self.sense()
             if not self.act():
                 break
+        self._plan_info = {}  # the decisions forced at the end were planned by no policy step
         for ev in self.tracks.values():
             if ev.decided is None and ev.measurements > 0:
                 self.decide(ev, best_decision(ev.belief, self.problem.decision_cost)[0], "episode end")
