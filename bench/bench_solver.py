@@ -12,6 +12,7 @@ The C++ SARSOP figures below are **reference figures measured elsewhere** (this 
 
 from __future__ import annotations
 
+import os
 import shutil
 import tempfile
 import time
@@ -98,6 +99,26 @@ def _solve(problem: ActiveDetectionPomdp, seconds: float) -> SolveResult:
     from planning.solver.point_based import SolverConfig, solve
 
     return solve(problem.to_momdp(), SolverConfig(time_limit_s=seconds, target_gap=1e-3, trace_every_s=0.25))
+
+
+@dataclass(frozen=True)
+class Effort:
+    """What a timed solve got from the machine: CPU seconds of this process and the 1-minute load
+    average before and after (the machine is shared, so a wall-clock limit buys varying CPU)."""
+
+    cpu_s: float
+    load_before: float
+    load_after: float
+
+    def text(self) -> str:
+        return f"{self.cpu_s:.1f} s CPU, load {self.load_before:.1f}–{self.load_after:.1f}"
+
+
+def _timed(run: Callable[[], SolveResult]) -> tuple[SolveResult, Effort]:
+    """Runs a solve and records its CPU time and the load around it."""
+    load0, cpu0 = os.getloadavg()[0], time.process_time()
+    res = run()
+    return res, Effort(time.process_time() - cpu0, load0, os.getloadavg()[0])
 
 
 def _gap_pct(lo: float, up: float) -> float:
@@ -259,7 +280,7 @@ def default_text(
 
 def default_section() -> tuple[str, ActiveDetectionPomdp, SolveResult]:
     problem = _problem()
-    res = _solve(problem, GAP_SECONDS)
+    res, effort = _timed(partial(_solve, problem, GAP_SECONDS))
     marks = [(t, *_at(res.trace, t)) for t in (*(t for t in (1.0, EARLY_SECONDS) if t < GAP_SECONDS), GAP_SECONDS)]
     g = problem.move_cost
     description = (
@@ -267,7 +288,7 @@ def default_section() -> tuple[str, ActiveDetectionPomdp, SolveResult]:
         f"Observation model: {problem.source}; {_start(problem)}; "
         f"costs g = gcd + {problem.g0:g} (staying {g[0, 0]:g}), wrong decision {problem.decision_cost.max():g}; "
         f"values as reward = −cost. {res.backups} backups, {res.alpha_vectors} alpha vectors, "
-        f"{res.upper_points} upper-bound points."
+        f"{res.upper_points} upper-bound points; the solve got {effort.text()}."
     )
     return default_text(description, marks, shutil.which("pomdpsol")), problem, res
 
@@ -353,30 +374,40 @@ BOUNDS_AT_S = (1.0, 10.0, 60.0)
 SARSOP_TAGAVOID_LOWER_60S = -6.20
 
 
-def bounds_text(rows: Sequence[tuple[str, str, Sequence[tuple[float, float]]]], times: Sequence[float]) -> str:
-    """A table of the bounds at ``times`` (s) for each (problem, sizes, bounds) row."""
+def bounds_text(
+    rows: Sequence[tuple[str, str, Sequence[tuple[float, float]], int, Effort]], times: Sequence[float]
+) -> str:
+    """A table of the bounds at ``times`` (s) for each (problem, sizes, bounds, backups, effort) row."""
     head = " | ".join(f"lower / upper at {t:g} s" for t in times)
     lines = [
         "### Bounds over time on four problems (issue 12's benchmark)",
         "",
         f"Bounds after {', '.join(f'{t:g}' for t in times)} s of one solve each (reward convention:",
-        "higher is better; the default problem's rewards are −costs).",
+        "higher is better; the default problem's rewards are −costs). The machine is shared: the last",
+        "column says how much CPU the solve got and the 1-minute load average before and after it.",
         "",
-        f"| problem | states (observed × hidden) / actions / observations | {head} |",
-        "| --- | --- | " + " | ".join("---" for _ in times) + " |",
+        f"| problem | states (observed × hidden) / actions / observations | {head} | backups | CPU, load |",
+        "| --- | --- | " + " | ".join("---" for _ in times) + " | --- | --- |",
     ]
-    for name, sizes, bounds in rows:
+    for name, sizes, bounds, backups, effort in rows:
         cells = " | ".join(f"{lo:.3f} / {up:.3f}" for lo, up in bounds)
-        lines.append(f"| {name} | {sizes} | {cells} |")
-    tag = next((b for n, _, b in rows if n.startswith("Tag")), None)
+        lines.append(f"| {name} | {sizes} | {cells} | {backups} | {effort.text()} |")
+    tag = next((b for n, _, b, *_ in rows if n.startswith("Tag")), None)
     if tag is not None and times[-1] == 60.0:
-        lo60 = tag[-1][0]
+        lo60, up60 = tag[-1]
+        reach = (
+            f"Our instance's own upper bound at {times[-1]:g} s, {up60:.2f}, is below that figure: no policy "
+            "on this instance reaches it, so the two problems differ (ours is generated from the published "
+            "description, `planning/formats/tag.py`) and the figure is no target for this file."
+            if up60 < SARSOP_TAGAVOID_LOWER_60S
+            else ""
+        )
         lines += [
             "",
             f"Tag-like lower bound at {times[-1]:g} s: {lo60:.2f}; reference figure measured elsewhere: "
             f"C++ SARSOP {SARSOP_TAGAVOID_LOWER_60S:.2f} on APPL's TagAvoid.pomdp at 60 s "
             "(issue 12; another file of the same domain, so indicative only)"
-            f": {'at or above' if lo60 >= SARSOP_TAGAVOID_LOWER_60S else 'below'} it.",
+            f": {'at or above' if lo60 >= SARSOP_TAGAVOID_LOWER_60S else 'below'} it. {reach}".rstrip(),
         ]
     return "\n".join(lines) + "\n"
 
@@ -401,9 +432,10 @@ def bounds_section(seconds: float = BOUNDS_AT_S[-1]) -> str:
     times = [t for t in BOUNDS_AT_S if t <= seconds] or [seconds]
     rows = []
     for name, model in cases:
-        res = solve(model, SolverConfig(time_limit_s=seconds, target_gap=1e-6, trace_every_s=0.25))
+        config = SolverConfig(time_limit_s=seconds, target_gap=1e-6, trace_every_s=0.25)
+        res, effort = _timed(partial(solve, model, config))
         sizes = f"{model.n_x} × {model.n_y} / {model.n_a} / {model.n_z}"
-        rows.append((name, sizes, [_at(res.trace, t) for t in times]))
+        rows.append((name, sizes, [_at(res.trace, t) for t in times], res.backups, effort))
     return bounds_text(rows, times)
 
 

@@ -20,6 +20,8 @@ FIX = Path(__file__).parent / "fixtures" / "pomdp"
 
 
 def _inside(model: Momdp, seconds: float, episodes: int, seed: int = 0) -> tuple[float, float, float, float]:
+    # Both tigers reach the target gap in under a second of CPU (54 and 16 trials); the wall-clock limit
+    # is only a cap, generous because the test machine's cores are shared.
     res = solve(model, SolverConfig(time_limit_s=seconds, target_gap=1e-3))
     sim = simulate(model, res.policy, episodes, seed=seed)
     assert res.lower_bound <= sim.mean + sim.half_width and res.upper_bound >= sim.mean - sim.half_width
@@ -27,12 +29,12 @@ def _inside(model: Momdp, seconds: float, episodes: int, seed: int = 0) -> tuple
 
 
 def test_tiger_episodes_land_between_the_bounds():
-    lo, up, mean, ci = _inside(read_pomdp(FIX / "tiger.pomdp").to_momdp(), 2.0, 2000)
+    lo, up, mean, ci = _inside(read_pomdp(FIX / "tiger.pomdp").to_momdp(), 30.0, 2000)
     assert up - lo < 0.01 and 0 < ci < 2.0  # a tight solve: the interval is the test's slack
 
 
 def test_a_tiger_that_ends_at_the_decision_lands_between_the_bounds():
-    _inside(tiger(), 2.0, 3000)
+    _inside(tiger(), 30.0, 3000)
 
 
 def test_a_small_active_detection_momdp_lands_between_the_bounds():
