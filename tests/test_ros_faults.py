@@ -58,6 +58,7 @@ def test_the_injector_strikes_at_the_rate_given_with_its_seed_and_counts():
     assert a.clock_offset_ns() == 0 and FaultInjector(parse_faults("clock_drift:0.25")).clock_offset_ns() == 250_000_000
     drifting = FaultInjector(parse_faults("clock_drift:0.25,clock_rate:-0.01"))
     assert drifting.clock_offset_ns(0.0) == 250_000_000 and drifting.clock_offset_ns(10.0) == 150_000_000
+    assert drifting.counts["clock_drift"] == drifting.counts["clock_rate"] == 2  # per capture stamped off
     r = FaultInjector(parse_faults("delay_cloud:0.1-0.3"))
     delays = [r.delay(r.spec.faults[0]) for _ in range(200)]
     assert 0.1 <= min(delays) < 0.15 and 0.25 < max(delays) <= 0.3

@@ -195,8 +195,12 @@ class FaultInjector:
 
     def clock_offset_ns(self, elapsed: float = 0.0) -> int:
         """The camera's stamp offset ``elapsed`` s after the arm's first motion began, ns: ``clock_drift``'s
-        constant plus ``clock_rate`` × ``elapsed``; 0 without either."""
+        constant plus ``clock_rate`` × ``elapsed``; 0 without either. Each call is a capture
+        stamped off, counted under each clock fault present."""
         drift, rate = self.spec.get("clock_drift"), self.spec.get("clock_rate")
+        for f in (drift, rate):
+            if f is not None:
+                self.counts[f.name] += 1
         offset = (0.0 if drift is None else drift.value) + (0.0 if rate is None else rate.value * elapsed)
         return int(round(offset * 1e9))
 
