@@ -33,6 +33,23 @@ def test_moves_tags_and_the_opponent_on_a_corridor():
     assert m.observation[0, here, 4] == 1.0 and m.observation[0, s, 1] == 1.0  # seen / own cell
 
 
+def test_the_axes_opponent_of_the_original_tag_code():
+    m = tag_problem(rectangle(1, 4), opponent="axes")  # state r·5 + o, as above
+    east = 2
+    s = 1 * 5 + 2  # robot in 1, opponent in 2: east points away (0.4); north and south too, into walls
+    assert m.transition[east, s, 2 * 5 + 3] == pytest.approx(0.4)
+    assert m.transition[east, s, 2 * 5 + 2] == pytest.approx(0.6)  # walls and the rest: it stays
+    g = tag_problem(rectangle(3, 3), opponent="axes")  # cells k = 3·row + column, state r·10 + o
+    tag = 4
+    s = 4 * 10 + 1  # robot in the centre, opponent above it: north (a wall) 0.4, east and west 0.2 each
+    assert g.transition[tag, s, 4 * 10 + 1] == pytest.approx(0.6)
+    assert g.transition[tag, s, 4 * 10 + 0] == pytest.approx(0.2) == g.transition[tag, s, 4 * 10 + 2]
+    assert g.transition[tag, 4 * 10 + 0, 4 * 10 + 0] == 1.0  # cornered by walls on both axes
+    default = tag_problem(rectangle(3, 3))
+    assert default.transition[tag, s, 4 * 10 + 1] == pytest.approx(0.2)  # the default rule moves it
+    np.testing.assert_allclose(tag_problem(opponent="axes").transition.sum(axis=2), 1.0)
+
+
 def test_the_written_file_reads_back_to_the_same_problem():
     m = tag_problem(rectangle(2, 3))
     back = parse_pomdp(pomdp_text(m))
@@ -48,6 +65,8 @@ def test_bad_grids_are_refused():
         tag_problem(("#..",))
     with pytest.raises(ConfigError, match="probability"):
         tag_problem(away=1.5)
+    with pytest.raises(ConfigError, match="opponent"):
+        tag_problem(opponent="towards")
 
 
 def test_the_full_tag_file_reads_back_to_the_same_arrays():

@@ -1,10 +1,21 @@
 """A Tag-like problem (Pineau, Gordon & Thrun 2003), generated, and its Cassandra ``.pomdp`` text.
 
 Tag: a robot and an opponent on a grid of free cells. The robot moves N/S/E/W (a move into a
-wall or off the map leaves it in place) or *tags*. The opponent moves away from the robot:
-with probability ``away`` (0.8) it takes one of the moves N/S/E/W that strictly increase its
-Manhattan distance to the robot (the robot's cell before its move), uniformly among them; it
-stays otherwise (and always when no move takes it away). Rewards: −1 per move, +10 for a tag
+wall or off the map leaves it in place) or *tags*. The opponent moves away from the robot (the
+robot's cell before its move), by one of two rules:
+
+* ``opponent="away"`` (the default): with probability ``away`` (0.8) it takes one of the moves
+  N/S/E/W that strictly increase its Manhattan distance to the robot, uniformly among them; it
+  stays otherwise (and always when no move takes it away);
+* ``opponent="axes"``, the rule of the original Tag code as TagPOMDPProblem.jl's
+  ``orig_transition`` describes it: ``away``/2 of the probability goes to the north–south axis
+  and ``away``/2 to the east–west axis, each split over that axis's directions that point away
+  from the robot by coordinates (both when they share the row or column), walls ignored — a move
+  into a wall leaves the opponent in place; it stays with the rest.
+
+The second rule leaves the opponent in place far more often (on the Tag map, mean P(stay) over
+the robot-apart states 0.52 against 0.28), and the problem is much easier (docs/planning.md,
+Known limitations). Rewards: −1 per move, +10 for a tag
 in the opponent's cell (the opponent is then *tagged*: an absorbing, zero-reward state), −10 for
 a tag elsewhere (the opponent then moves as after a move). The robot observes its own cell, or
 ``seen`` when it shares the opponent's cell.
@@ -54,13 +65,16 @@ def _cells(grid: Sequence[str]) -> list[tuple[int, int]]:
     return cells
 
 
-def tag_problem(grid: Sequence[str] = TAG_MAP, away: float = 0.8, discount: float = 0.95) -> FlatPomdp:
+def tag_problem(
+    grid: Sequence[str] = TAG_MAP, away: float = 0.8, discount: float = 0.95, opponent: str = "away"
+) -> FlatPomdp:
     """The Tag problem on ``grid`` (see the module doc).
 
     Args:
         grid: Rows of the map, ``'#'`` free and anything else a wall (default: the Tag map).
         away: Probability that the opponent moves away from the robot.
         discount: γ.
+        opponent: ``"away"`` or ``"axes"``: the opponent's rule (module doc).
 
     Returns:
         A FlatPomdp with S = C·(C + 1) states for C free cells (state ``r·(C+1) + o``,
@@ -68,6 +82,8 @@ def tag_problem(grid: Sequence[str] = TAG_MAP, away: float = 0.8, discount: floa
     """
     if not 0.0 <= away <= 1.0:
         raise ConfigError(f"away must be a probability, got {away}")
+    if opponent not in ("away", "axes"):
+        raise ConfigError(f"opponent must be 'away' or 'axes', got {opponent!r}")
     cells = _cells(grid)
     index = {c: k for k, c in enumerate(cells)}
     nc = len(cells)
@@ -82,6 +98,15 @@ def tag_problem(grid: Sequence[str] = TAG_MAP, away: float = 0.8, discount: floa
     opp = np.zeros((nc, nc, nc))
     for r in range(nc):
         for o in range(nc):
+            if opponent == "axes":
+                (ri, rj), (oi, oj) = cells[r], cells[o]
+                ways = (ri >= oi, ri <= oi, rj <= oj, rj >= oj)  # north, south, east, west point away
+                per_axis = (ways[0] + ways[1], ways[2] + ways[3])
+                for d, w in enumerate(ways):
+                    if w:
+                        opp[r, o, step[o, d]] += away / 2 / per_axis[d // 2]  # a wall: step[o, d] = o
+                opp[r, o, o] += 1.0 - opp[r, o].sum()
+                continue
             away_cells = [int(n) for n in step[o] if dist(int(n), r) > dist(o, r)]
             opp[r, o, o] += 1.0 - (away if away_cells else 0.0)
             for n in away_cells:
