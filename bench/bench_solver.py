@@ -380,7 +380,7 @@ def bounds_text(
     """A table of the bounds at ``times`` (s) for each (problem, sizes, bounds, backups, effort) row."""
     head = " | ".join(f"lower / upper at {t:g} s" for t in times)
     lines = [
-        "### Bounds over time on four problems (issue 12's benchmark)",
+        "### Bounds over time on five problems (issue 12's benchmark)",
         "",
         f"Bounds after {', '.join(f'{t:g}' for t in times)} s of one solve each (reward convention:",
         "higher is better; the default problem's rewards are −costs). The machine is shared: the last",
@@ -392,19 +392,21 @@ def bounds_text(
     for name, sizes, bounds, backups, effort in rows:
         cells = " | ".join(f"{lo:.3f} / {up:.3f}" for lo, up in bounds)
         lines.append(f"| {name} | {sizes} | {cells} | {backups} | {effort.text()} |")
-    tag = next((b for n, _, b, *_ in rows if n.startswith("Tag")), None)
-    if tag is not None and times[-1] == 60.0:
+    for tag_name, tag in ((n, b) for n, _, b, *_ in rows if n.startswith("Tag")):
+        if times[-1] != 60.0:
+            break
         lo60, up60 = tag[-1]
         reach = (
             f"Our instance's own upper bound at {times[-1]:g} s, {up60:.2f}, is below that figure: no policy "
-            "on this instance reaches it, so the two problems differ (ours is generated from the published "
-            "description, `planning/formats/tag.py`) and the figure is no target for this file."
+            "on this instance reaches it, so the two problems differ (the default generator moves the "
+            "opponent away more often than the original Tag code does; docs/planning.md) and the figure is no "
+            "target for this file."
             if up60 < SARSOP_TAGAVOID_LOWER_60S
             else ""
         )
         lines += [
             "",
-            f"Tag-like lower bound at {times[-1]:g} s: {lo60:.2f}; reference figure measured elsewhere: "
+            f"{tag_name}: lower bound at {times[-1]:g} s {lo60:.2f}; reference figure measured elsewhere: "
             f"C++ SARSOP {SARSOP_TAGAVOID_LOWER_60S:.2f} on APPL's TagAvoid.pomdp at 60 s "
             "(issue 12; another file of the same domain, so indicative only)"
             f": {'at or above' if lo60 >= SARSOP_TAGAVOID_LOWER_60S else 'below'} it. {reach}".rstrip(),
@@ -413,7 +415,7 @@ def bounds_text(
 
 
 def bounds_section(seconds: float = BOUNDS_AT_S[-1]) -> str:
-    """Solves Tiger, the default problem, the Tag-like problem and RockSample(5, 5) for ``seconds`` each."""
+    """Solves Tiger, the default problem, the two Tag problems and RockSample(5, 5) for ``seconds`` each."""
     from planning.formats.cassandra import read_pomdp
     from planning.formats.pomdpx import read_pomdpx
     from planning.formats.rocksample import rocksample_pomdpx
@@ -427,6 +429,10 @@ def bounds_section(seconds: float = BOUNDS_AT_S[-1]) -> str:
             ("Tiger", read_pomdp(TIGER).to_momdp()),
             ("default active-detection problem (synthetic model)", _problem().to_momdp()),
             ("Tag-like (29-cell Tag map)", tag_problem().to_momdp()),
+            (
+                'Tag with the original code\'s opponent rule (29-cell map, `tag_problem(opponent="axes")`)',
+                tag_problem(opponent="axes").to_momdp(),
+            ),
             ("RockSample(5, 5), factored POMDPX", read_pomdpx(rock)),
         ]
     times = [t for t in BOUNDS_AT_S if t <= seconds] or [seconds]
