@@ -37,6 +37,7 @@ from scipy import ndimage
 from nvp.errors import InputError
 from nvp.geometry import look_at_rotation
 from perception.camera import CameraConfig
+from perception.features import cell_keys
 from perception.occlusion import FULL, OcclusionConfig, occlusion_state
 from perception.segmentation import TableOccupancyGrid
 
@@ -78,8 +79,7 @@ def thin(points: np.ndarray, voxel: float) -> np.ndarray:
     p = p[np.all(np.isfinite(p), axis=1)]
     if len(p) == 0:
         return p
-    keys = np.floor(p / voxel).astype(np.int64)
-    _, first = np.unique(keys, axis=0, return_index=True)
+    _, first = np.unique(cell_keys(np.floor(p / voxel).astype(np.int64)), return_index=True)
     return p[np.sort(first)]
 
 
@@ -140,6 +140,15 @@ def _nearest_depth(u: np.ndarray, v: np.ndarray, z: np.ndarray, r: int, box: tup
     return buf[r : buf.shape[0] - r, r : buf.shape[1] - r]
 
 
+def _pixels(p: np.ndarray, front: np.ndarray, camera: CameraConfig) -> tuple[np.ndarray, np.ndarray]:
+    """(u, v) int pixel columns and rows of (N, 3) camera-frame points (the ``front`` ones; the
+    others get the pixel of depth 1, to be masked by the caller)."""
+    z = np.where(front, p[:, 2], 1.0)
+    u = np.floor(camera.fx * p[:, 0] / z + camera.width / 2.0).astype(np.int64)
+    v = np.floor(camera.fy * p[:, 1] / z + camera.height / 2.0).astype(np.int64)
+    return u, v
+
+
 def predict_states(
     object_points: np.ndarray,
     occluders: np.ndarray,
@@ -173,17 +182,14 @@ def predict_states(
     out = np.full(len(eyes), FULL, dtype=np.int64)
     if len(samples) == 0:
         return out
-    w, h = camera.width, camera.height
-    fx = (w / 2.0) / np.tan(np.radians(camera.fov_x_deg) / 2.0)
-    fy = (h / 2.0) / np.tan(np.radians(camera.fov_y_deg) / 2.0)
+    w, h, fx = camera.width, camera.height, camera.fx
     for i, eye in enumerate(eyes):
         if np.linalg.norm(c - eye) < 1e-6:
             continue
         R = look_at_rotation(eye, c)
         s = (samples - eye) @ R
         front = s[:, 2] > camera.near
-        su = np.floor(fx * s[:, 0] / np.where(front, s[:, 2], 1.0) + w / 2.0).astype(np.int64)
-        sv = np.floor(fy * s[:, 1] / np.where(front, s[:, 2], 1.0) + h / 2.0).astype(np.int64)
+        su, sv = _pixels(s, front, camera)
         inside = front & (su >= 0) & (su < w) & (sv >= 0) & (sv < h)
         if not inside.any():
             continue
@@ -200,8 +206,7 @@ def predict_states(
             o = (occ - eye) @ R
             near = (o[:, 2] > camera.near) & (o[:, 2] < iz.max())
             o = o[near]
-            ou = np.floor(fx * o[:, 0] / o[:, 2] + w / 2.0).astype(np.int64)
-            ov = np.floor(fy * o[:, 1] / o[:, 2] + h / 2.0).astype(np.int64)
+            ou, ov = _pixels(o, np.ones(len(o), dtype=bool), camera)
             hit = (ou + r >= u0) & (ou - r < u1) & (ov + r >= v0) & (ov - r < v1)
             if hit.any():
                 blocker = _nearest_depth(ou[hit], ov[hit], o[hit, 2], r, box)
