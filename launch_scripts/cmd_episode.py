@@ -12,6 +12,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from tqdm import tqdm
 
+from launch_scripts.cmd_view import add_view_args
 from launch_scripts.robot_args import add_robot_args, robot_from_args
 from nvp.defaults import WORKING_RADIUS
 from nvp.errors import InputError
@@ -73,13 +74,11 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         help="small models that train in seconds (smoke tests; a less accurate detector, 10-s solve)",
     )
     p.add_argument("--out", type=Path, help="output directory (default runs/episode-<time>)")
-    p.add_argument(
-        "--view",
-        action="store_true",
-        help="watch the episode live in the browser (the page of nvp view, on localhost; its URL is printed on "
+    add_view_args(
+        p,
+        "watch the episode live in the browser (the page of nvp view, on localhost; its URL is printed on "
         "stderr); once the episode is done the page stays up until Ctrl-C",
     )
-    p.add_argument("--port", type=int, default=8080, help="the --view page's port (default 8080; 0: any free port)")
     p.add_argument("--json", action="store_true", help="print the results summary as JSON on stdout")
     p.set_defaults(func=run)
 

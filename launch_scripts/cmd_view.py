@@ -23,6 +23,13 @@ from pathlib import Path
 from nvp.errors import InputError
 
 
+def add_view_args(p: argparse.ArgumentParser, view_help: str) -> None:
+    """``--view`` (its help: ``view_help``) and ``--port``: a command's live page, shared by
+    ``nvp episode``, ``nvp ros2 planner`` and ``nvp ros2 demo``."""
+    p.add_argument("--view", action="store_true", help=view_help)
+    p.add_argument("--port", type=int, default=8080, help="the --view page's port (default 8080; 0: any free port)")
+
+
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p = sub.add_parser(
         "view",

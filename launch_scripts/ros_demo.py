@@ -28,6 +28,7 @@ import time
 from pathlib import Path
 from types import FrameType
 
+from launch_scripts.cmd_view import add_view_args
 from launch_scripts.robot_args import add_robot_args, robot_from_args
 from launch_scripts.ros_env import (
     add_ros_arguments,
@@ -59,12 +60,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--result-json", type=Path, help="write the planner's result to this JSON file")
     p.add_argument("--keep-sim", action="store_true", help="keep the simulated arm running until Ctrl-C")
     p.add_argument("--timeout", type=float, default=600.0, help="stop everything after this many seconds (600)")
-    p.add_argument(
-        "--view",
-        action="store_true",
-        help="the planner's live page in the browser (its URL on stderr); after the episode it stays until Ctrl-C",
+    add_view_args(
+        p,
+        "the planner's live page in the browser (its URL on stderr); after the episode it stays until Ctrl-C",
     )
-    p.add_argument("--port", type=int, default=8080, help="the --view page's port (default 8080; 0: any free port)")
     add_robot_args(p, torso=True)
     add_fault_arguments(p)
     add_ros_arguments(p)

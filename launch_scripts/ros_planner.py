@@ -29,6 +29,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from launch_scripts.cmd_view import add_view_args
 from launch_scripts.robot_args import add_robot_args, robot_from_args
 from launch_scripts.ros_env import (
     add_ros_arguments,
@@ -61,13 +62,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--quick", action="store_true", help="episode runner: small, fast-to-train models")
     p.add_argument("--objects", help="episode runner: directory of object meshes (default: the shipped database)")
     p.add_argument("--interest", help="episode runner: objects of interest (default handlebottle)")
-    p.add_argument(
-        "--view",
-        action="store_true",
-        help="episode runner: watch the planner's picture of the episode live in the browser (the page of nvp "
+    add_view_args(
+        p,
+        "episode runner: watch the planner's picture of the episode live in the browser (the page of nvp "
         "view on localhost; its URL on stderr); after the episode the page stays up until Ctrl-C",
     )
-    p.add_argument("--port", type=int, default=8080, help="the --view page's port (default 8080; 0: any free port)")
     add_robot_args(p, torso=True)
     add_ros_arguments(p)
 
