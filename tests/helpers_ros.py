@@ -40,6 +40,22 @@ def start(args: list[str], env: dict[str, str], log_path) -> subprocess.Popen:
     )
 
 
+def probe_planner_args(result: Path, linger_s: float, *extra: str) -> list[str]:
+    """The arguments of a planner process running the probe episode, writing its result to
+    ``result`` and lingering ``linger_s`` s after it (flushing its reports)."""
+    return [
+        "-m",
+        "launch_scripts.ros_planner",
+        "--runner",
+        "probe",
+        "--result-json",
+        str(result),
+        "-p",
+        f"shutdown_linger_s:={linger_s}",
+        *extra,
+    ]
+
+
 def stop(proc: subprocess.Popen, grace: float = 5.0) -> None:
     """SIGINT to the process group, then SIGKILL after ``grace`` seconds."""
     if proc.poll() is None:

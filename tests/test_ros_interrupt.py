@@ -14,7 +14,7 @@ import pytest
 
 pytest.importorskip("rclpy")
 
-from helpers_ros import fresh_domain_id, ros_env, start, stop, wait_until  # noqa: E402
+from helpers_ros import fresh_domain_id, probe_planner_args, ros_env, start, stop, wait_until  # noqa: E402
 
 pytestmark = pytest.mark.ros
 
@@ -145,20 +145,7 @@ def test_a_signal_during_the_report_flush_keeps_the_finished_result(tmp_path, si
     sim = start(["-m", "launch_scripts.ros_sim_arm"], env, tmp_path / "sim.log")
     try:
         log, result = tmp_path / "planner.log", tmp_path / "result.json"
-        planner = start(
-            [
-                "-m",
-                "launch_scripts.ros_planner",
-                "--runner",
-                "probe",
-                "--result-json",
-                str(result),
-                "-p",
-                "shutdown_linger_s:=30.0",
-            ],
-            env,
-            log,
-        )
+        planner = start(probe_planner_args(result, 30.0), env, log)
         try:
             assert wait_until(lambda: "flushing the reports" in log.read_text(), 90.0), log.read_text()
             assert planner.poll() is None, log.read_text()

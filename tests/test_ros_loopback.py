@@ -12,7 +12,15 @@ import pytest
 
 pytest.importorskip("rclpy")
 
-from helpers_ros import RosContext, fresh_domain_id, read_json, ros_env, start, wait_until  # noqa: E402
+from helpers_ros import (  # noqa: E402
+    RosContext,
+    fresh_domain_id,
+    probe_planner_args,
+    read_json,
+    ros_env,
+    start,
+    wait_until,
+)
 
 from robot.profile import load_profile  # noqa: E402
 from robot.ros import topics  # noqa: E402
@@ -67,21 +75,7 @@ def test_planner_process_commands_the_sim_process_and_gets_a_decision(tmp_path, 
     status = tmp_path / "sim.json"
     procs.append(start([*sim, "--status-file", str(status)], env, tmp_path / "sim.log"))
     result = tmp_path / "result.json"
-    planner = start(
-        [
-            "-m",
-            "launch_scripts.ros_planner",
-            "--runner",
-            "probe",
-            "--result-json",
-            str(result),
-            "-p",
-            "shutdown_linger_s:=5.0",
-            *robot_args,
-        ],
-        env,
-        tmp_path / "planner.log",
-    )
+    planner = start(probe_planner_args(result, 5.0, *robot_args), env, tmp_path / "planner.log")
     procs.append(planner)
     planner.wait(timeout=90)
     logs = (tmp_path / "planner.log").read_text() + (tmp_path / "sim.log").read_text()
