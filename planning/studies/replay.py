@@ -73,14 +73,6 @@ class Replay:
         """Every compared value equal (numbers within :data:`TOTAL_TOLERANCE`)."""
         return all(_same(self.recorded.get(k), self.replayed.get(k)) for k in COMPARED[self.study])
 
-    @property
-    def recorded_total(self) -> float | None:
-        return self.recorded.get("total_cost")
-
-    @property
-    def replayed_total(self) -> float | None:
-        return self.replayed.get("total_cost")
-
     def describe(self) -> str:
         """The compared values, the replay's with the benchmark's in brackets where they differ."""
         parts = []
