@@ -16,6 +16,7 @@ was the object being evaluated, i.e. chosen for it: ``own_measurements``, ``own_
 
 from __future__ import annotations
 
+from collections import Counter
 from dataclasses import asdict, dataclass
 from functools import lru_cache
 
@@ -29,6 +30,7 @@ from planning.episode.episode import EpisodeConfig
 from planning.episode.recording import CaptureRecorder
 from planning.episode.run import SimulationSetup, simulate_episode
 from planning.episode.scenes import TabletopScene, tabletop_layouts
+from planning.episode.table import PLANNERS
 from planning.motion.camera_motion import RadiusConfig
 from planning.studies.report import aggregate, scene_counts
 from robot.description import robot_config
@@ -49,9 +51,6 @@ class TabletopConfig:
     robot_profile: str = "pr2"  # a shipped profile's name or a profile file (unless free_camera)
     base: tuple[float, float, float] | None = None  # the arm's base (x, y, yaw); None: the profile's
     planner: str = "sequential"  # sequential, occlusion or both (issue 16)
-
-
-PLANNERS = ("sequential", "occlusion")
 
 
 def planners_of(planner: str) -> tuple[str, ...]:
@@ -156,11 +155,7 @@ def own_measurements(steps: list[dict]) -> dict[int, int]:
     """Per object id, the measurements taken while it was the object being evaluated (the camera
     sent there by its own policy: ``measure`` steps; ``measure_turned`` ones were taken for another
     object, or after exploration, and only turned to it)."""
-    out: dict[int, int] = {}
-    for s in steps:
-        if s.get("kind") == "measure":
-            out[int(s["object"])] = out.get(int(s["object"]), 0) + 1
-    return out
+    return dict(Counter(int(s["object"]) for s in steps if s.get("kind") == "measure"))
 
 
 def predicted_and_measured(steps: list[dict]) -> list[list[int]]:
