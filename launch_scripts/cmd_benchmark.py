@@ -112,12 +112,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     t.add_argument("--policy", default="nvp", help="view selection policy (default nvp)")
     t.add_argument(
         "--planner",
-        choices=("sequential", "occlusion", "both"),
+        choices=("sequential", "occlusion", "joint", "both"),
         default="sequential",
         help=(
             "sequential: the paper's Algorithm 1 (default); occlusion: each object's views planned with the "
-            "occlusion states predicted from the perceived scene (nvp only); both: the two on the same set-ups, "
-            "repetitions and seeds, compared in comparison.md"
+            "occlusion states predicted from the perceived scene (nvp only); joint: the occlusion planner's moves "
+            "also scored by the expected risk reduction of the other undecided objects each view shows (nvp only); "
+            "both: all three on the same set-ups, repetitions and seeds, compared in comparison.md"
         ),
     )
     t.add_argument("--free-camera", action="store_true", help="a free camera instead of the arm")

@@ -22,6 +22,7 @@ Interface::
 
     occ = occluder_points(grid, oid)                          # (K, 3) world
     psi = predict_states(grid.object_points(oid), occ, centroid, eyes, camera_cfg, occlusion_cfg)
+    seen = in_view(centroids, eyes, target, camera_cfg, far)  # (X, N) which points each view frames
 
 Cost: one z-buffer over the object's image box per sensor position (≈ 1 ms each; 42
 positions ≈ 40 ms on this machine, see docs/planning.md).
@@ -83,44 +84,84 @@ def thin(points: np.ndarray, voxel: float) -> np.ndarray:
     return p[np.sort(first)]
 
 
+def object_occluders(grid: TableOccupancyGrid, step: float = 0.01) -> dict[int, np.ndarray]:
+    """Per perceived object, (K, 3) world samples of what it occludes with: its accumulated points
+    and, for each of its occupied grid cells, a column of samples at the cell's centre from the
+    table top up to the highest point seen in that cell (objects with no finite point are left out).
+
+    Args:
+        grid: the table occupancy grid (the perceived scene).
+        step: vertical spacing of the column samples, m.
+    """
+    out: dict[int, np.ndarray] = {}
+    c, h = grid.config.cell_size, float(grid.table.height)
+    for j in grid.object_ids():
+        pts = grid.object_points(j)
+        pts = pts[np.all(np.isfinite(pts), axis=1)]
+        if len(pts) == 0:
+            continue
+        parts = [pts]
+        ij = np.floor((pts[:, :2] - grid.origin) / c).astype(np.int64)
+        ok = (ij[:, 0] >= 0) & (ij[:, 0] < grid.shape[0]) & (ij[:, 1] >= 0) & (ij[:, 1] < grid.shape[1])
+        if ok.any():
+            flat = np.ravel_multi_index((ij[ok, 0], ij[ok, 1]), grid.shape)
+            cells, inv = np.unique(flat, return_inverse=True)
+            top = np.full(len(cells), -np.inf)
+            np.maximum.at(top, inv, pts[ok, 2])
+            n = np.maximum(np.ceil((top - h) / step).astype(np.int64), 0)
+            if n.sum() > 0:
+                ci, cj = np.unravel_index(np.repeat(cells, n), grid.shape)
+                k = np.arange(int(n.sum())) - np.repeat(np.cumsum(n) - n, n)  # 0 … n−1 within each column
+                z = h + (k + 0.5) * step
+                xy = grid.origin + (np.column_stack([ci, cj]) + 0.5) * c
+                parts.append(np.column_stack([xy, np.minimum(z, np.repeat(top, n))]))
+        out[j] = np.concatenate(parts)
+    return out
+
+
+def occluders_except(per_object: dict[int, np.ndarray], oid: int) -> np.ndarray:
+    """(K, 3) the samples of every object of :func:`object_occluders` but ``oid``, in id order."""
+    return np.concatenate([np.zeros((0, 3))] + [p for j, p in per_object.items() if j != oid])
+
+
 def occluder_points(grid: TableOccupancyGrid, oid: int, step: float = 0.01) -> np.ndarray:
     """(K, 3) world samples of everything perceived on the table except object ``oid``.
 
     The other objects' accumulated points, and for each of their occupied grid cells a column of
-    samples at the cell's centre from the table top up to the highest point seen in that cell.
+    samples at the cell's centre from the table top up to the highest point seen in that cell
+    (:func:`object_occluders`).
 
     Args:
         grid: the table occupancy grid (the perceived scene).
         oid: the object under evaluation (left out).
         step: vertical spacing of the column samples, m.
     """
-    parts = [np.zeros((0, 3))]
-    c, h = grid.config.cell_size, float(grid.table.height)
-    for j in grid.object_ids():
-        if j == oid:
+    return occluders_except(object_occluders(grid, step), oid)
+
+
+def in_view(points: np.ndarray, eyes: np.ndarray, target: np.ndarray, camera: CameraConfig, far: float) -> np.ndarray:
+    """(X, N) bool: point n projects into the image of a camera at ``eyes[x]`` facing ``target``,
+    between the near plane and ``far``.
+
+    Args:
+        points: (N, 3) world points (e.g. the other objects' centroid estimates).
+        eyes: (X, 3) camera positions, world frame.
+        target: (3,) the point every camera faces (the look-at frame the episode captures in).
+        camera: the depth camera's intrinsics and near plane.
+        far: the farthest depth that counts as seen, m.
+    """
+    pts = np.asarray(points, dtype=float).reshape(-1, 3)
+    eyes = np.asarray(eyes, dtype=float).reshape(-1, 3)
+    out = np.zeros((len(eyes), len(pts)), dtype=bool)
+    t = np.asarray(target, dtype=float)
+    for i, eye in enumerate(eyes):
+        if np.linalg.norm(t - eye) < 1e-6:
             continue
-        pts = grid.object_points(j)
-        pts = pts[np.all(np.isfinite(pts), axis=1)]
-        if len(pts) == 0:
-            continue
-        parts.append(pts)
-        ij = np.floor((pts[:, :2] - grid.origin) / c).astype(np.int64)
-        ok = (ij[:, 0] >= 0) & (ij[:, 0] < grid.shape[0]) & (ij[:, 1] >= 0) & (ij[:, 1] < grid.shape[1])
-        if not ok.any():
-            continue
-        flat = np.ravel_multi_index((ij[ok, 0], ij[ok, 1]), grid.shape)
-        cells, inv = np.unique(flat, return_inverse=True)
-        top = np.full(len(cells), -np.inf)
-        np.maximum.at(top, inv, pts[ok, 2])
-        n = np.maximum(np.ceil((top - h) / step).astype(np.int64), 0)
-        if n.sum() == 0:
-            continue
-        ci, cj = np.unravel_index(np.repeat(cells, n), grid.shape)
-        k = np.arange(int(n.sum())) - np.repeat(np.cumsum(n) - n, n)  # 0 … n−1 within each column
-        z = h + (k + 0.5) * step
-        xy = grid.origin + (np.column_stack([ci, cj]) + 0.5) * c
-        parts.append(np.column_stack([xy, np.minimum(z, np.repeat(top, n))]))
-    return np.concatenate(parts)
+        s = (pts - eye) @ look_at_rotation(eye, t)
+        front = (s[:, 2] > camera.near) & (s[:, 2] < far)
+        u, v = _pixels(s, front, camera)
+        out[i] = front & (u >= 0) & (u < camera.width) & (v >= 0) & (v < camera.height)
+    return out
 
 
 def _nearest_depth(u: np.ndarray, v: np.ndarray, z: np.ndarray, r: int, box: tuple[int, int, int, int]) -> np.ndarray:

@@ -136,9 +136,16 @@ def test_planner_tasks_share_seeds_and_keep_the_sequential_keys():
     seq = tabletop_tasks(TabletopConfig(setups=2, reps=1))
     both = tabletop_tasks(TabletopConfig(setups=2, reps=1, planner="both"))
     assert [t.key for t in seq] == ["00-00", "01-00"]
-    assert [t.key for t in both] == ["00-00", "occlusion-00-00", "01-00", "occlusion-01-00"]
-    assert [t.payload["planner"] for t in both] == ["sequential", "occlusion"] * 2
-    assert both[0].payload["seed"] == both[1].payload["seed"] and both[0].payload["setup"] == both[1].payload["setup"]
+    assert [t.key for t in both] == [
+        "00-00",
+        "occlusion-00-00",
+        "joint-00-00",
+        "01-00",
+        "occlusion-01-00",
+        "joint-01-00",
+    ]
+    assert [t.payload["planner"] for t in both] == ["sequential", "occlusion", "joint"] * 2
+    assert both[0].payload["seed"] == both[2].payload["seed"] and both[0].payload["setup"] == both[2].payload["setup"]
 
 
 def test_own_measurements_and_the_predicted_measured_pairs():

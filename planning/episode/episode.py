@@ -44,7 +44,7 @@ from planning.episode.evaluation import ObjectEvaluation
 from planning.model.hypotheses import HypothesisSet, best_decision
 from planning.model.pomdp import ActiveDetectionPomdp
 from planning.motion.rig import Rig
-from planning.policies.base import Policy
+from planning.policies.base import Action, Policy
 
 NULL = -1  # H(c∅) is the last hypothesis of every hypothesis set
 
@@ -66,10 +66,12 @@ class EpisodeConfig:
         refine: ICP-refine the pose of objects decided to be of interest.
         min_cluster_points: clusters with fewer points are not measured.
         camera_far: depth used to mark table cells as seen, m.
-        planner: ``sequential`` (the paper's: each object's policy plans with ψ = ψ∅) or
+        planner: ``sequential`` (the paper's: each object's policy plans with ψ = ψ∅),
             ``occlusion`` (the occlusion state of every viewpoint predicted from the perceived
             scene before each step, and planned with: ``planning.policies.occlusion_aware``;
-            needs the nvp policy).
+            needs the nvp policy) or ``joint`` (the occlusion planner's moves scored with the
+            expected risk reduction of the other undecided objects each view would show:
+            ``planning.policies.joint``; needs the nvp policy).
     """
 
     policy: str = "nvp"
@@ -91,6 +93,16 @@ class OcclusionPlanner(Protocol):
     """A policy that plans with the predicted occlusion state of every viewpoint (issue 16)."""
 
     def set_occlusion(self, psi: np.ndarray | None) -> None: ...
+
+
+@runtime_checkable
+class JointPlanner(Protocol):
+    """A policy whose moves also count the other undecided objects each viewpoint would show (issue 16)."""
+
+    others: np.ndarray | None
+    last_own: Action | None
+
+    def set_others(self, value_at: Callable[[np.ndarray], np.ndarray] | None) -> None: ...
 
 
 class Reporter(Protocol):
@@ -169,6 +181,9 @@ class Episode:
             before each step to a policy that plans with it (:class:`OcclusionPlanner`), with ψ = full
             where a capture from there did not measure the object (``unseen``); None: no prediction
             (the paper's ψ = ψ∅).
+        value_of_others: (episode, object id i, (K,) viewpoints) ↦ (K,) the value of each of those
+            viewpoints of i for the other undecided objects it would show, handed with ψ̂ to a
+            policy that counts it (:class:`JointPlanner`); None: nothing counted.
 
     Attributes:
         tracks: every object seen, by id.
@@ -180,8 +195,8 @@ class Episode:
         joint_path_length: Σ‖Δq‖ of every rig motion, rad.
         explore_moves: exploration moves tried.
         stop_reason: why the loop ended.
-        plan_s: wall seconds of every occlusion prediction + policy step (with ``predict_occlusion``;
-            the step records also carry its CPU seconds, ``plan_cpu_s``).
+        plan_s, plan_cpu_s: wall and CPU seconds of every occlusion prediction + policy step (with
+            ``predict_occlusion``; the step records carry them too).
         unseen: per object, the viewpoints the sensor reached for it whose capture did not measure
             it (with ``predict_occlusion``: their ψ is taken as full, whatever the prediction says).
     """
@@ -204,6 +219,7 @@ class Episode:
         log_steps: bool = True,
         on_step: Callable[[dict[str, Any]], None] | None = None,
         predict_occlusion: Callable[[int], np.ndarray] | None = None,
+        value_of_others: Callable[[Episode, int, np.ndarray], np.ndarray] | None = None,
     ) -> None:
         self.source, self.problem, self.make_policy, self.rng = source, problem, make_policy, rng
         self.movement, self.rig, self.directions, self.rho = movement, rig, directions, rho
@@ -221,7 +237,9 @@ class Episode:
         self.explore_moves = 0
         self.stop_reason = "iteration limit"
         self.predict_occlusion = predict_occlusion
+        self.value_of_others = value_of_others
         self.plan_s: list[float] = []
+        self.plan_cpu_s: list[float] = []
         self._plan_info: dict[str, Any] = {}
         self.unseen: dict[int, set[int]] = {}
         self._sent: tuple[int, int, int] | None = None
@@ -312,11 +330,17 @@ class Episode:
             action, forced = ev.next_action(self.problem.decision_cost, self.max_measurements)
             if psi is not None:
                 self.plan_s.append(time.perf_counter() - t_plan)
+                self.plan_cpu_s.append(time.process_time() - cpu_plan)
                 self._plan_info = {
                     "predicted_psi": int(psi[action.index]) if action.kind == "move" else None,
                     "plan_s": round(self.plan_s[-1], 4),
-                    "plan_cpu_s": round(time.process_time() - cpu_plan, 4),
+                    "plan_cpu_s": round(self.plan_cpu_s[-1], 4),
                 }
+                serving = ev.policy if isinstance(ev.policy, JointPlanner) else None
+                if serving is not None and serving.others is not None and serving.last_own is not None:
+                    if action.kind == "move":  # the move i's own policy chose, and the view's worth to the others
+                        self._plan_info["own_move"] = serving.last_own.index
+                        self._plan_info["others_value"] = round(float(serving.others[action.index]), 4)
             if action.kind == "decide":
                 self.decide(ev, action.index, forced)
                 continue
@@ -341,6 +365,9 @@ class Episode:
         psi = np.array(self.predict_occlusion(ev.oid), dtype=np.int64)
         psi[sorted(self.unseen.get(ev.oid, ()))] = FULL
         ev.policy.set_occlusion(psi)
+        if self.value_of_others is not None and isinstance(ev.policy, JointPlanner):
+            value_of_others, oid = self.value_of_others, ev.oid
+            ev.policy.set_others(lambda viewpoints: value_of_others(self, oid, viewpoints))
         return psi
 
     def decide(self, ev: ObjectEvaluation, hypothesis: int, forced: str = "") -> None:

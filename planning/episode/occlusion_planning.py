@@ -1,5 +1,6 @@
 """The observation models h_z(x, c, r, ψ) of every occlusion state, on the planning viewpoints and
-hypotheses, for the occlusion-aware planner (``planning.policies.occlusion_aware``).
+hypotheses, for the occlusion-aware and joint planners (``planning.policies.occlusion_aware``,
+``planning.policies.joint``).
 
 ψ∅ is the stack's own problem's h; ψ = full is uniform (no information, as the nominal model
 stores it); a partial state is mapped by the paper's four steps
@@ -16,6 +17,7 @@ import numpy as np
 
 from perception.occlusion import FULL, NONE
 from planning.episode.detection_stack import DetectionStack
+from planning.policies.joint import JointNvpPolicy
 from planning.policies.occlusion_aware import OcclusionAwareNvpPolicy
 
 
@@ -61,3 +63,8 @@ def occlusion_models(stack: DetectionStack) -> OcclusionModels:
 def occlusion_policy(stack: DetectionStack) -> OcclusionAwareNvpPolicy:
     """A fresh occlusion-aware NVP policy on the stack's solved policy and its occlusion models."""
     return OcclusionAwareNvpPolicy(stack.problem, stack.ensure_solved(), occlusion_models(stack))
+
+
+def joint_policy(stack: DetectionStack) -> JointNvpPolicy:
+    """A fresh joint policy (the occlusion-aware one, its moves scored for the other objects in view too)."""
+    return JointNvpPolicy(stack.problem, stack.ensure_solved(), occlusion_models(stack))

@@ -7,6 +7,12 @@ object positions). The sensor is brought to a start viewpoint x₁; then the
 at c through the VP-Tree (z and ψ), the belief updated, the policy asked to move or decide.
 Observations always come from rendered clouds through the real detector, never from the
 observation model.
+
+With ``occlusion=True`` (the occlusion-aware planner, issue 16) the source also keeps an occupancy
+grid of every cluster its captures segment — the object under test and the occluders around it, as
+perceived — and predicts from it the occlusion state ψ̂ of every planning viewpoint before each
+step of the policy (``perception.occlusion_prediction``, as the table episode does). Without it
+nothing of that is built and the protocol is the paper's.
 """
 
 from __future__ import annotations
@@ -18,13 +24,16 @@ from typing import Any
 import numpy as np
 
 from nvp.defaults import WORKING_RADIUS
+from nvp.errors import InputError
 from nvp.scene import Table
 from nvp.sphere import great_circle_distances
 from perception.detector import Observation
-from perception.segmentation import segment
+from perception.occlusion import NONE
+from perception.occlusion_prediction import OcclusionPredictionConfig, occluder_points, predict_states
+from perception.segmentation import Cluster, TableOccupancyGrid, segment
 from perception.viewing import model_bounding_radius, viewing_radius
 from planning.episode.detection_stack import DetectionStack
-from planning.episode.episode import Episode
+from planning.episode.episode import Episode, OcclusionPlanner
 from planning.episode.evaluation import ObjectEvaluation
 from planning.episode.recording import CaptureRecorder
 from planning.model.hypotheses import best_decision
@@ -49,6 +58,8 @@ class SingleObjectResult:
         wall_s: wall time of the run, s.
         points: (N, 3) every measured cloud (with ``keep_points``).
         steps: the step records (with a ``recorder``: what the viewer replays; else empty).
+        plan_s, plan_cpu_s: wall and CPU seconds of every planning step (prediction + policy) of
+            the occlusion-aware planner (empty without it).
     """
 
     decided: int
@@ -64,16 +75,25 @@ class SingleObjectResult:
     wall_s: float = 0.0
     points: list[np.ndarray] = field(default_factory=list, repr=False)
     steps: list[dict[str, Any]] = field(default_factory=list, repr=False)
+    plan_s: list[float] = field(default_factory=list)
+    plan_cpu_s: list[float] = field(default_factory=list)
+
+
+def nearest_cluster(clusters: list[Cluster], center: np.ndarray) -> int | None:
+    """Index of the cluster whose centroid is nearest ``center`` in (x, y), within the association radius."""
+    best, best_d = None, ASSOCIATION_RADIUS
+    for i, c in enumerate(clusters):
+        d = float(np.linalg.norm(c.centroid[:2] - center[:2]))
+        if d < best_d:
+            best, best_d = i, d
+    return best
 
 
 def object_cloud(points_world: np.ndarray, center: np.ndarray, table: Table) -> np.ndarray:
     """(N, 3) the segmented cluster whose centroid is nearest ``center`` in (x, y) (empty if none)."""
-    best, best_d = None, ASSOCIATION_RADIUS
-    for c in segment(points_world, table):
-        d = float(np.linalg.norm(c.centroid[:2] - center[:2]))
-        if d < best_d:
-            best, best_d = c, d
-    return np.zeros((0, 3)) if best is None else best.points_world
+    clusters = segment(points_world, table)
+    best = nearest_cluster(clusters, center)
+    return np.zeros((0, 3)) if best is None else clusters[best].points_world
 
 
 class KnownObject:
@@ -90,10 +110,15 @@ class KnownObject:
         center: (3,) the object's centroid c.
         keep_points: keep every measured cloud (for ICP refinement afterwards).
         model: the name of the object's model in ``stack.db`` (None: unknown, viewed from ρ).
+        perceive: keep an occupancy grid of every cluster the captures segment (needed by
+            :meth:`predicted_occlusion`).
+        rho: the preferred viewsphere radius, m (the prediction's viewpoints are at the viewing radius).
 
     Attributes:
         zs, psis: every observation (z, ψ), in order.
         points: the measured clouds (with ``keep_points``; empty ones are left out).
+        grid: the perceived scene (with ``perceive``; else None).
+        grid_id: the grid's id of the object under test (None until a capture segments it).
     """
 
     def __init__(
@@ -104,6 +129,8 @@ class KnownObject:
         center: np.ndarray,
         keep_points: bool = False,
         model: str | None = None,
+        perceive: bool = False,
+        rho: float = WORKING_RADIUS,
     ) -> None:
         self.rig, self.stack, self.table = rig, stack, table
         self.center = np.asarray(center, dtype=float)
@@ -112,6 +139,10 @@ class KnownObject:
         self.zs: list[int | None] = []
         self.psis: list[int] = []
         self.points: list[np.ndarray] = []
+        self.grid = TableOccupancyGrid(table) if perceive else None
+        self.grid_id: int | None = None
+        self.rho = rho
+        self.prediction = OcclusionPredictionConfig()
 
     def centroid(self, oid: int) -> np.ndarray:
         return self.center
@@ -127,7 +158,10 @@ class KnownObject:
         if ev.decided is not None or ev.target is None:
             return
         cap = self.rig.capture()
-        pts = object_cloud(cap.points_world, self.center, self.table)
+        if self.grid is None:
+            pts = object_cloud(cap.points_world, self.center, self.table)
+        else:
+            pts = self.perceive(cap.points_world)
         offset = cap.camera_pose[:3, 3] - self.center
         direction = offset / np.linalg.norm(offset)
         obs = self.stack.detector.observe(pts, cap.camera_pose, self.center)
@@ -139,6 +173,32 @@ class KnownObject:
         self.psis.append(int(obs.psi))
         if self.keep_points and len(pts):
             self.points.append(pts)
+
+    def perceive(self, points_world: np.ndarray) -> np.ndarray:
+        """Segments a capture, adds every cluster to the grid (data association) and returns the
+        object's cluster, (N, 3) (empty if none), as :func:`object_cloud` does."""
+        assert self.grid is not None
+        clusters = segment(points_world, self.table)
+        ids = self.grid.associate(clusters)
+        best = nearest_cluster(clusters, self.center)
+        if best is None:
+            return np.zeros((0, 3))
+        if ids[best] >= 0:
+            self.grid_id = ids[best]
+        return clusters[best].points_world
+
+    def predicted_occlusion(self, oid: int) -> np.ndarray:
+        """(X,) ψ̂ of the object from each planning viewpoint at its viewing radius, predicted from the
+        perceived scene (its accumulated cloud, the occluders' clouds and grid cells; the centre c is
+        known); ψ∅ everywhere while no capture has segmented the object."""
+        n = len(self.stack.directions)
+        if self.grid is None or self.grid_id is None:
+            return np.full(n, NONE, dtype=np.int64)
+        eyes = self.center + self.view_radius(oid, self.rho) * self.stack.directions
+        cfg, gid = self.prediction, self.grid_id
+        points, occluders = self.grid.object_points(gid), occluder_points(self.grid, gid, cfg.column_step)
+        camera, occlusion = self.stack.config.perception.camera, self.stack.detector.occlusion
+        return predict_states(points, occluders, self.center, eyes, camera, occlusion, cfg)
 
     @staticmethod
     def _record_measure(
@@ -203,6 +263,7 @@ def run_single_object(
     keep_points: bool = False,
     model: str | None = None,
     recorder: CaptureRecorder | None = None,
+    occlusion: bool = False,
 ) -> SingleObjectResult:
     """Runs one policy on one object from the start viewpoint ``start``.
 
@@ -223,11 +284,19 @@ def run_single_object(
             --episode KEY``): it wraps ``rig``, and the episode records its steps (the start
             viewpoint's approach, the measurements, the moves, the decision); nothing drawn
             from ``rng`` changes.
+        occlusion: plan with the occlusion states predicted from the perceived scene (issue 16):
+            ``policy`` must then take them (an :class:`~planning.episode.episode.OcclusionPlanner`,
+            ``planning.episode.occlusion_planning.occlusion_policy``).
+
+    Raises:
+        InputError: ``occlusion`` with a policy that cannot plan with predicted occlusion states.
     """
     t0 = time.perf_counter()
     if recorder is not None:
         rig = recorder.wrap(rig)
-    source = KnownObject(rig, stack, table, center, keep_points, model)
+    if occlusion and not isinstance(policy, OcclusionPlanner):
+        raise InputError(f"occlusion-aware planning needs a policy that takes predicted occlusions, not {policy.name}")
+    source = KnownObject(rig, stack, table, center, keep_points, model, perceive=occlusion, rho=rho)
     episode = Episode(
         source,
         stack.problem,
@@ -243,6 +312,7 @@ def run_single_object(
         hypotheses=stack.hypotheses if recorder is not None else None,
         log_steps=recorder is not None,
         on_step=recorder.on_step if recorder is not None else None,
+        predict_occlusion=source.predicted_occlusion if occlusion else None,
     )
     ev = episode.assign(OBJECT)
     if source.approach(episode, ev, start, rho):
@@ -263,4 +333,6 @@ def run_single_object(
         wall_s=time.perf_counter() - t0,
         points=source.points,
         steps=episode.steps,
+        plan_s=episode.plan_s,
+        plan_cpu_s=episode.plan_cpu_s,
     )

@@ -17,6 +17,9 @@ table episode:
 * predicted occlusion (the ``occlusion`` planner, issue 16): ψ̂ of every planning viewpoint of an
   object from the perceived scene — its accumulated cloud, the other objects' clouds and the grid's
   occupied cells (``perception.occlusion_prediction``), never the true scene.
+* value of the others (the ``joint`` planner, issue 16): for every planning viewpoint of the current
+  object, the expected risk reduction of the other undecided objects its capture would frame
+  (``planning.episode.joint_planning``), from the same perceived scene.
 
 :func:`run_episode` builds the :class:`~planning.episode.episode.Episode` and runs it.
 """
@@ -39,14 +42,16 @@ from perception.viewing import bounding_radius, viewing_radius
 from planning.episode.detection_stack import DetectionStack
 from planning.episode.episode import Episode, EpisodeConfig, EpisodeLog, Reporter
 from planning.episode.evaluation import ObjectEvaluation
-from planning.episode.occlusion_planning import occlusion_policy
+from planning.episode.joint_planning import value_of_others
+from planning.episode.occlusion_planning import joint_policy, occlusion_models, occlusion_policy
 from planning.motion.rig import Rig
+from planning.policies.base import Policy
 from robot.arm_interface import Capture
 
 EXPLORE_DIRECTIONS = np.array([[-0.5, 0.0, 0.866], [0.0, 0.0, 1.0], [-0.64, -0.35, 0.68], [-0.64, 0.35, 0.68]])
 EXPLORE_DIRECTIONS.setflags(write=False)
 GIVE_UP_RADIUS = 0.15  # m: an unreachable exploration target marks the table around it explored
-PLANNERS = ("sequential", "occlusion")
+PLANNERS = ("sequential", "occlusion", "joint")
 
 
 class TableObservations:
@@ -77,15 +82,38 @@ class TableObservations:
         extent = bounding_radius(self.grid.object_points(oid), self.grid.object_centroid(oid))
         return viewing_radius(extent, self.stack.config.perception.camera, base=rho)
 
+    def eyes(self, oid: int) -> np.ndarray:
+        """(X, 3) the sensor positions of object ``oid``'s planning viewpoints at its viewing radius."""
+        return self.grid.object_centroid(oid) + self.view_radius(oid, self.config.rho) * self.stack.directions
+
     def predicted_occlusion(self, oid: int) -> np.ndarray:
         """(X,) ψ̂ of object ``oid`` from each planning viewpoint at its viewing radius, predicted
         from the perceived scene (``perception.occlusion_prediction``)."""
         centroid = self.grid.object_centroid(oid)
-        eyes = centroid + self.view_radius(oid, self.config.rho) * self.stack.directions
+        eyes = self.eyes(oid)
         cfg = self.prediction
         occluders = occluder_points(self.grid, oid, cfg.column_step)
         camera, occlusion = self.stack.config.perception.camera, self.stack.detector.occlusion
         return predict_states(self.grid.object_points(oid), occluders, centroid, eyes, camera, occlusion, cfg)
+
+    def value_of_others(self, episode: Episode, oid: int, viewpoints: np.ndarray) -> np.ndarray:
+        """(K,) for each of the planning viewpoints ``viewpoints`` (K,) of object ``oid``, Σ ΔR of the
+        other undecided objects its capture would frame (``planning.episode.joint_planning``)."""
+        known = set(self.grid.object_ids())
+        others = [(j, ev.belief) for j, ev in episode.tracks.items() if j != oid and ev.decided is None and j in known]
+        stack = self.stack
+        return value_of_others(
+            self.grid,
+            others,
+            self.grid.object_centroid(oid),
+            self.eyes(oid)[np.asarray(viewpoints, dtype=np.int64)],
+            stack.directions,
+            occlusion_models(stack),
+            stack.problem.decision_cost,
+            stack.config.perception.camera,
+            stack.detector.occlusion,
+            self.prediction,
+        )
 
     def clusters(self, capture: Capture) -> list[tuple[int, Cluster]]:
         """Line 8: the capture's clusters with their object ids; the grid is updated (data
@@ -229,13 +257,18 @@ def run_episode(
     source = TableObservations(rig, stack, table, config)
     if config.planner not in PLANNERS:
         raise InputError(f"unknown planner '{config.planner}'; choose one of {', '.join(PLANNERS)}")
-    occlusion = config.planner == "occlusion"
+    occlusion = config.planner in ("occlusion", "joint")
     if occlusion and config.policy != "nvp":
-        raise InputError(f"the occlusion planner adapts the nvp policy, not '{config.policy}' (--policy nvp)")
+        raise InputError(f"the {config.planner} planner adapts the nvp policy, not '{config.policy}' (--policy nvp)")
+    factories: dict[str, Callable[[], Policy]] = {
+        "sequential": lambda: stack.policy(config.policy),
+        "occlusion": lambda: occlusion_policy(stack),
+        "joint": lambda: joint_policy(stack),
+    }
     episode = Episode(
         source,
         stack.problem,
-        (lambda: occlusion_policy(stack)) if occlusion else (lambda: stack.policy(config.policy)),
+        factories[config.planner],
         rng,
         great_circle_distances(stack.directions),
         rig=rig,
@@ -248,6 +281,7 @@ def run_episode(
         reporter=reporter,
         on_step=on_step,
         predict_occlusion=source.predicted_occlusion if occlusion else None,
+        value_of_others=source.value_of_others if config.planner == "joint" else None,
     )
     episode.run()
     return EpisodeLog(

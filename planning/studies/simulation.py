@@ -7,6 +7,12 @@ noise for every method: a paired comparison); every observation a rendered noisy
 through the VP-Tree. Default: a free camera placed exactly at viewpoints (the paper's
 simulation); ``robot=True`` moves a simulated arm (IK + OMPL + adaptive radius): the robot
 profile ``robot_profile`` (the PR2 by default) with its base at ``base`` (default: the profile's).
+
+``planner`` (issue 16): ``sequential`` (the paper's planning with ψ = ψ∅, the default),
+``occlusion`` (NVP planned with the occlusion states predicted from the perceived occluders,
+``planning.episode.single_object``) or ``both`` (the two for NVP on the same scenes, starts and
+seeds; the other methods run once, sequentially). With one object there is no other object in
+view, so the ``joint`` planner of the tables would be the occlusion planner here.
 """
 
 from __future__ import annotations
@@ -18,11 +24,13 @@ from functools import lru_cache
 import numpy as np
 
 from nvp.defaults import WORKING_RADIUS
+from nvp.errors import InputError
 from nvp.scene import Scene
 from nvp.sweep import Task
 from perception.camera import DepthCamera
 from perception.objects import ObjectDatabase
 from planning.episode.detection_stack import DetectionStack, database_and_config, load_detection_stack
+from planning.episode.occlusion_planning import occlusion_policy
 from planning.episode.recording import CaptureRecorder
 from planning.episode.run import check_start
 from planning.episode.scenes import SimulationScene, simulation_scenes
@@ -36,6 +44,7 @@ from robot.kinematics import ArmKinematics
 from robot.sim_arm import SimulatedArm
 
 METHODS = ("static", "random", "gmi", "nvp")
+PLANNERS = ("sequential", "occlusion")  # the single-object protocol's (one object: nothing else in view)
 
 
 @dataclass(frozen=True)
@@ -54,18 +63,39 @@ class StudyConfig:
     units: str = "m"  # the file units of ``objects`` (m, cm or mm)
     robot_profile: str = "pr2"  # a shipped profile's name or a profile file (with robot=True)
     base: tuple[float, float, float] | None = None  # the arm's base (x, y, yaw); None: the profile's
+    planner: str = "sequential"  # sequential, occlusion or both (issue 16; occlusion is NVP's only)
+
+
+def method_planners(cfg: StudyConfig, method: str) -> tuple[str, ...]:
+    """The planners ``method`` runs with: NVP every one of ``cfg.planner`` (``both``: :data:`PLANNERS`),
+    the other methods the paper's sequential planning only."""
+    if method != "nvp":
+        return ("sequential",)
+    return PLANNERS if cfg.planner == "both" else (cfg.planner,)
 
 
 def study_tasks(cfg: StudyConfig, n_scenes: int) -> list[Task]:
-    """One task per (scene, repetition, method), keyed so a resumed sweep can skip it."""
+    """One task per (scene, repetition, method, planner), keyed so a resumed sweep can skip it (the
+    sequential planner's keys ``SSS-RR-METHOD`` as before the planners existed, the others'
+    ``PLANNER-SSS-RR-METHOD``); a scene's repetition has the same seed under every planner."""
     base = asdict(cfg)
     base["methods"] = list(cfg.methods)
     return [
-        Task(f"{s:03d}-{r:02d}-{m}", {**base, "scene": s, "rep": r, "method": m})
+        Task(
+            f"{s:03d}-{r:02d}-{m}" if planner == "sequential" else f"{planner}-{s:03d}-{r:02d}-{m}",
+            {**base, "scene": s, "rep": r, "method": m, "planner": planner},
+        )
         for s in range(n_scenes)
         for r in range(cfg.reps)
         for m in cfg.methods
+        for planner in method_planners(cfg, m)
     ]
+
+
+def table_method(line: dict) -> str:
+    """The row name of a results line in Table I: its method, with ``-occlusion`` for the occlusion planner."""
+    planner = line.get("planner", "sequential")
+    return line["method"] if planner == "sequential" else f"{line['method']}-{planner}"
 
 
 @lru_cache(maxsize=2)
@@ -141,6 +171,11 @@ def simulation_episode(
     rng = episode_rng(payload["seed"], payload["scene"], payload["rep"])
     start = int(rng.integers(len(stack.directions)))
     arm_config = robot_config(payload.get("robot_profile", "pr2"), payload.get("base"))
+    planner = payload.get("planner", "sequential")
+    if planner not in PLANNERS or (planner != "sequential" and payload["method"] != "nvp"):
+        raise InputError(f"planner {planner!r} for method {payload['method']!r}: occlusion planning is NVP's")
+    occlusion = planner == "occlusion"
+    policy = occlusion_policy(stack) if occlusion else stack.policy(payload["method"])
     rig, close = make_single_rig(stack, sim.scene, rng, payload["robot"], payload["rho"], arm_config)
     try:
         res = run_single_object(
@@ -149,11 +184,12 @@ def simulation_episode(
             sim.scene.table,
             sim.scene.objects[0].position,
             start,
-            stack.policy(payload["method"]),
+            policy,
             rng,
             payload["rho"],
             model=sim.scene.objects[0].name,
             recorder=recorder,
+            occlusion=occlusion,
         )
     finally:
         close()
@@ -164,6 +200,7 @@ def simulation_episode(
         "scene": payload["scene"],
         "rep": payload["rep"],
         "method": payload["method"],
+        "planner": planner,
         "true": t,
         "decided": res.decided,
         "measurements": res.measurements,
@@ -176,5 +213,8 @@ def simulation_episode(
         "wall_s": res.wall_s,
         "occluders": sim.occluders_placed,
         "occluders_asked": sim.occluders_asked,
+        "psis": res.psis,
+        "plan_s": [round(v, 4) for v in res.plan_s],
+        "plan_cpu_s": [round(v, 4) for v in res.plan_cpu_s],
     }
     return line, res, sim, stack

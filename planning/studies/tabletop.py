@@ -7,11 +7,13 @@ object it sees with NVP. Per object the paper's costs; the table gives, per true
 the predicted %, measurements, movement, decision and total cost.
 
 ``planner`` (issue 16): ``sequential`` (the paper's Algorithm 1, the default), ``occlusion`` (each
-object's views planned with the occlusion states predicted from the perceived scene), or ``both``
-(the two on the same set-ups, repetitions and seeds; ``planning.studies.planner_comparison``
-compares them). Every object record carries both cost accountings: the paper's (every
-measurement folded into its belief charged to it) and ours (only the measurements taken while it
-was the object being evaluated, i.e. chosen for it: ``own_measurements``, ``own_total_cost``).
+object's views planned with the occlusion states predicted from the perceived scene), ``joint`` (the
+occlusion planner's moves scored with the value of each view for the other undecided objects it
+shows), or ``both`` (every planner on the same set-ups, repetitions and seeds;
+``planning.studies.planner_comparison`` compares them). Every object record carries both cost
+accountings: the paper's (every measurement folded into its belief charged to it) and ours (only
+the measurements taken while it was the object being evaluated, i.e. chosen for it:
+``own_measurements``, ``own_total_cost``).
 """
 
 from __future__ import annotations
@@ -50,7 +52,7 @@ class TabletopConfig:
     units: str = "m"  # the file units of ``objects`` (m, cm or mm)
     robot_profile: str = "pr2"  # a shipped profile's name or a profile file (unless free_camera)
     base: tuple[float, float, float] | None = None  # the arm's base (x, y, yaw); None: the profile's
-    planner: str = "sequential"  # sequential, occlusion or both (issue 16)
+    planner: str = "sequential"  # sequential, occlusion, joint or both (issue 16)
 
 
 def planners_of(planner: str) -> tuple[str, ...]:
@@ -133,6 +135,7 @@ def tabletop_worker(payload: dict) -> dict:
     plan_s = [float(s["plan_s"]) for s in steps if "plan_s" in s]
     plan_cpu_s = [float(s["plan_cpu_s"]) for s in steps if "plan_cpu_s" in s]
     own_steps = [s for s in steps if s.get("kind") == "measure"]
+    served = [s for s in steps if s.get("kind") == "move" and "own_move" in s]
     return {
         "setup": payload["setup"],
         "rep": payload["rep"],
@@ -142,6 +145,8 @@ def tabletop_worker(payload: dict) -> dict:
         "own_psi": {str(k): int(v) for k, v in zip(*np.unique([int(s["psi"]) for s in own_steps], return_counts=True))},
         "own_no_observation": sum(s.get("z") is None for s in own_steps),
         "psi_predicted_measured": predicted_and_measured(steps),
+        # the joint planner's moves: [moves, moves other than i's own policy's choice]
+        "others_moves": [len(served), sum(int(s["own_move"]) != int(s["viewpoint"]) for s in served)],
         "objects": objects,
         "missed": results["missed"],
         "summary": results["summary"],
