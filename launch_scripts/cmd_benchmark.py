@@ -76,6 +76,16 @@ def register(sub: argparse._SubParsersAction) -> None:
     add_robot_args(s, optional_robot=True)
     s.add_argument("--methods", default="static,random,gmi,nvp", help="comma-separated methods (default all four)")
     s.add_argument(
+        "--planner",
+        choices=("sequential", "occlusion", "both"),
+        default="sequential",
+        help=(
+            "sequential: the paper's planning (default); occlusion: NVP planned with the occlusion states predicted "
+            "from the perceived occluders; both: NVP with each on the same scenes, starts and seeds, compared in "
+            "comparison.md (the other methods run once)"
+        ),
+    )
+    s.add_argument(
         "--rho", type=float, default=WORKING_RADIUS, help=f"viewsphere radius in metres (default {WORKING_RADIUS})"
     )
     _common(s, 50)
@@ -214,7 +224,7 @@ def _check_resume(out: Path, config: dict[str, Any], resume: bool) -> None:
         for key, value in (("robot", False), ("robot_profile", "pr2"), ("base", None)):  # runs before --robot PROFILE
             if key in config:
                 old.setdefault(key, value)
-        if old.get("study") == "tabletop":
+        if old.get("study") in ("tabletop", "simulation"):
             old.setdefault("planner", "sequential")  # runs before --planner
         if old != config:
             raise InputError(
@@ -256,8 +266,9 @@ def run_simulation(args: argparse.Namespace) -> int:
     """``nvp benchmark simulation``: Table I as a resumable sweep."""
     # deferred: the stack pulls in perception, robot and scipy, kept out of `nvp --help`
     from planning.episode.detection_stack import load_detection_stack
+    from planning.studies.planner_comparison import compare_planners, comparison_markdown, single_object_records
     from planning.studies.report import aggregate, markdown_table, plot_study
-    from planning.studies.simulation import METHODS, StudyConfig, study_tasks
+    from planning.studies.simulation import METHODS, StudyConfig, study_tasks, table_method
 
     _check_objects(args)
 
@@ -265,6 +276,8 @@ def run_simulation(args: argparse.Namespace) -> int:
     bad = [m for m in methods if m not in METHODS]
     if bad or not methods:
         raise InputError(f"unknown method(s) {bad}; choose from {', '.join(METHODS)}")
+    if args.planner != "sequential" and "nvp" not in methods:
+        raise InputError(f"--planner {args.planner} plans NVP's views; --methods must include nvp")
     if args.scenes < 1 or args.reps < 1 or args.workers < 1:
         raise InputError("--scenes, --reps and --workers must be positive")
     interest = args.interest or "handlebottle"
@@ -282,6 +295,7 @@ def run_simulation(args: argparse.Namespace) -> int:
         args.units,
         robot_profile=_profile_spec(args.robot),
         base=parse_base(args.base),
+        planner=args.planner,
     )
     db, dconfig = _database(args, cfg.objects, interest, cfg.quick)
     if len(db.interest) != 1:
@@ -294,7 +308,11 @@ def run_simulation(args: argparse.Namespace) -> int:
     n_scenes = (dconfig.n_yaw + 1) * cfg.scenes_per_hypothesis
     tasks = study_tasks(cfg, n_scenes)
     records = _sweep(tasks, "planning.studies.simulation:simulation_worker", out, args)
-    agg = aggregate(records, stack.hypotheses.labels, methods)
+    rows = [r | {"method": table_method(r)} for r in records]  # NVP with the occlusion planner: its own rows
+    row_methods = [*methods, "nvp-occlusion"] if cfg.planner != "sequential" else list(methods)
+    if cfg.planner == "occlusion":
+        row_methods.remove("nvp")
+    agg = aggregate(rows, stack.hypotheses.labels, row_methods)
     agg["config"] = {
         **asdict(cfg),
         "methods": list(methods),
@@ -309,6 +327,13 @@ def run_simulation(args: argparse.Namespace) -> int:
         f"{_arm_words(arm) if arm is not None else 'free camera'}"
     )
     plot_study(agg, out / "study.png", "overall average total cost")
+    if cfg.planner == "both":
+        agg["comparison"] = compare_planners(single_object_records(records), stack)
+        atomic_write_text(
+            out / "comparison.md",
+            f"### NVP's planners on the same scenes ({n_scenes} scenes × {cfg.reps} repetitions)\n\n"
+            + comparison_markdown(agg["comparison"]),
+        )
     return _finish(args, out, agg, markdown_table(agg, title), "table.md", "study.png")
 
 

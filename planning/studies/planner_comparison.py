@@ -47,6 +47,39 @@ def _objects(records: list[dict], stack: DetectionStack) -> list[dict]:
     return out
 
 
+def single_object_records(records: list[dict]) -> list[dict]:
+    """NVP's lines of a single-object study (Table I) as the comparison's episode records: one
+    object per episode, keyed (scene, repetition); both accountings are the same there (every
+    measurement was chosen for the one object)."""
+    out = []
+    for r in records:
+        if r["method"] != "nvp":
+            continue
+        o = {
+            "true": r["true"],
+            "decided_index": r["decided"],
+            "measurements": r["measurements"],
+            "own_measurements": r["measurements"],
+            "movement": r["movement"],
+            "total_cost": r["total_cost"],
+            "own_total_cost": r["total_cost"],
+        }
+        psis = [int(p) for p in r.get("psis", [])]
+        out.append(
+            {
+                "planner": r.get("planner", "sequential"),
+                "setup": r["scene"],
+                "rep": r["rep"],
+                "summary": {"wall_s": r["wall_s"]},
+                "objects": [o],
+                "plan_s": r.get("plan_s", []),
+                "plan_cpu_s": r.get("plan_cpu_s", []),
+                "own_psi": {str(k): psis.count(k) for k in sorted(set(psis))},
+            }
+        )
+    return out
+
+
 def planner_summary(records: list[dict], stack: DetectionStack) -> dict[str, Any]:
     """One planner's figures over its records."""
     objs = _objects(records, stack)
@@ -73,6 +106,9 @@ def planner_summary(records: list[dict], stack: DetectionStack) -> dict[str, Any
             "psi_full": sum(r.get("own_psi", {}).get("15", 0) for r in records),
             "no_observation": sum(r.get("own_no_observation", 0) for r in records),
         }
+    served = np.array([r.get("others_moves", [0, 0]) for r in records]).reshape(-1, 2).sum(axis=0)
+    if served[0]:
+        out["others_moves"] = {"moves": int(served[0]), "changed": int(served[1])}
     pairs = [p for r in records for p in r.get("psi_predicted_measured", [])]
     if pairs:
         a = np.asarray(pairs)
@@ -122,23 +158,31 @@ def rate_difference(base: dict[str, Any], other: dict[str, Any]) -> dict[str, An
 
 
 def compare_planners(records: list[dict], stack: DetectionStack) -> dict[str, Any]:
-    """Per planner :func:`planner_summary`, and every other planner's differences to ``sequential``."""
+    """Per planner :func:`planner_summary`; every other planner's differences to ``sequential``
+    (``differences``), and the joint planner's to the occlusion planner it builds on
+    (``joint_vs_occlusion``: what counting the other objects in view changes)."""
     by: dict[str, list[dict]] = {}
     for r in records:
         by.setdefault(r.get("planner", "sequential"), []).append(r)
     out: dict[str, Any] = {"planners": {p: planner_summary(rs, stack) for p, rs in by.items()}, "differences": {}}
-    base = by.get("sequential")
-    if base is None:
-        return out
-    for p, rs in by.items():
-        if p == "sequential":
-            continue
-        diff: dict[str, Any] = {k: paired_difference(base, rs, stack, k) for k, _ in QUANTITIES}
-        for rate in ("true_positive", "true_negative"):
-            diff[rate] = rate_difference(out["planners"]["sequential"][rate], out["planners"][p][rate])
-        diff["episode_wall_s"] = _paired_wall(base, rs)
-        out["differences"][p] = diff
+    if "sequential" in by:
+        for p in by:
+            if p != "sequential":
+                out["differences"][p] = _differences(by, out["planners"], "sequential", p, stack)
+    if "occlusion" in by and "joint" in by:
+        out["joint_vs_occlusion"] = _differences(by, out["planners"], "occlusion", "joint", stack)
     return out
+
+
+def _differences(
+    by: dict[str, list[dict]], summaries: dict[str, Any], base: str, other: str, stack: DetectionStack
+) -> dict[str, Any]:
+    """``other`` − ``base``: every quantity's paired difference, the rates' and the episode time's."""
+    diff: dict[str, Any] = {k: paired_difference(by[base], by[other], stack, k) for k, _ in QUANTITIES}
+    for rate in ("true_positive", "true_negative"):
+        diff[rate] = rate_difference(summaries[base][rate], summaries[other][rate])
+    diff["episode_wall_s"] = _paired_wall(by[base], by[other])
+    return diff
 
 
 def _paired_wall(base: list[dict], other: list[dict]) -> dict[str, Any] | None:
@@ -194,10 +238,21 @@ def comparison_markdown(cmp: dict[str, Any]) -> str:
             ],
         )
     )
+    served = [cmp["planners"][p].get("others_moves") for p in names]
+    if any(served):
+        rows.append(
+            (
+                "moves other than the current object's own policy's choice",
+                [f"{v['changed']} of {v['moves']}" if v else "–" for v in served],
+            )
+        )
     lines = ["| | " + " | ".join(names) + " |", "| --- |" + " --- |" * len(names)]
     lines += [f"| {label} | " + " | ".join(vals) + " |" for label, vals in rows]
-    for p, diff in cmp["differences"].items():
-        lines += ["", f"Differences {p} − sequential (paired by episode; 95 % intervals):", ""]
+    pairs = [(p, "sequential", diff) for p, diff in cmp["differences"].items()]
+    if "joint_vs_occlusion" in cmp:
+        pairs.append(("joint", "occlusion", cmp["joint_vs_occlusion"]))
+    for p, base, diff in pairs:
+        lines += ["", f"Differences {p} − {base} (paired by episode; 95 % intervals):", ""]
         for key, label in QUANTITIES:
             d = diff[key]
             if d is not None:
@@ -212,7 +267,7 @@ def comparison_markdown(cmp: dict[str, Any]) -> str:
         if w is not None:
             sig = "significant" if w["significant"] else "not significant"
             lines.append(f"- time per episode: {w['mean']:+.1f} ± {w['ci95']:.1f} s ({sig}; wall time, load-dependent)")
-        pred = cmp["planners"][p].get("psi_prediction")
+        pred = cmp["planners"][p].get("psi_prediction") if base == "sequential" else None
         if pred:
             lines.append(
                 f"- ψ̂ at the targets the {p} planner moved to vs the ψ then measured: {pred['moves']} moves, "

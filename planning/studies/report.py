@@ -97,7 +97,13 @@ def _fmt(ci: dict, digits: int = 2) -> str:
     return f"{ci['mean']:.{digits}f} ± {ci['ci95']:.{digits}f}"
 
 
-NAMES = {"static": "Static", "random": "Random", "gmi": "Greedy MI", "nvp": "NVP"}
+NAMES = {
+    "static": "Static",
+    "random": "Random",
+    "gmi": "Greedy MI",
+    "nvp": "NVP",
+    "nvp-occlusion": "NVP, occlusion-aware",
+}
 
 
 def markdown_table(agg: dict, title: str, unit: str = "episodes") -> str:
