@@ -25,8 +25,10 @@ import numpy.typing as npt
 
 from nvp.typing import BoolArray, Float32Array, FloatArray, IntArray
 from planning.model.pomdp import Momdp
+from planning.solver.vector_choice import VectorChoice
 
 _CHUNK = 4_000_000  # elements per temporary block
+_CHOICE_MAX_Y = 64  # up to this many hidden states the vector choice goes by group bounds (VectorChoice)
 
 
 class LowerBound:
@@ -54,6 +56,14 @@ class LowerBound:
             # "take a, then follow a known plan of x' whatever is observed": c = γ T_a α.
             vecs = self.gamma * np.array([_adjoint(model, a, v) for v in init[xn]])
             self._sets[key] = _prune_pointwise(vecs)
+        # Every vector's id, in order of insertion (a key's earlier vector has the smaller id).
+        sizes = [len(s) for s in self._sets]
+        self._next_id = int(sum(sizes))
+        self._ids: list[IntArray] = list(np.split(np.arange(self._next_id, dtype=np.int64), np.cumsum(sizes)[:-1]))
+        self._choice: VectorChoice | None = None
+        if model.n_y <= _CHOICE_MAX_Y:
+            self._choice = VectorChoice(model.n_y, model.key_action)
+            self._choice.reset(self._sets, self._ids)
 
     # -- construction -------------------------------------------------------------------
     def _initial_vectors(self) -> list[FloatArray]:
@@ -100,6 +110,10 @@ class LowerBound:
 
     def add(self, key: int, vector: FloatArray) -> None:
         self._sets[key] = np.vstack([self._sets[key], vector[None, :]])
+        self._ids[key] = np.append(self._ids[key], self._next_id)
+        if self._choice is not None:
+            self._choice.add(key, self._sets[key][-1], self._next_id)
+        self._next_id += 1
         self._dirty = True
 
     # -- evaluation -----------------------------------------------------------------------
@@ -165,12 +179,21 @@ class LowerBound:
     def argmax_alpha(
         self, xs: IntArray, beliefs: FloatArray, cols: IntArray | None = None
     ) -> tuple[FloatArray, FloatArray]:
-        """The best alpha vector of Γ_x at each belief: (approximate values, (N, Y) exact vectors).
+        """The best alpha vector of Γ_x at each belief: (values, (N, Y) exact vectors).
 
+        Up to ``_CHOICE_MAX_Y`` hidden states the choice is exact (:class:`VectorChoice`, float64,
+        ties to the lowest action and the key's earliest vector) and so are the values; above, the
+        vectors are chosen in float32 (a near-tie may go either way) and the values are approximate.
         ``cols``: the beliefs are given on these hidden states only (zero elsewhere); the vectors
         returned are whole, (N, Y).
         """
         m = self.model
+        if self._choice is not None and len(beliefs) and beliefs.min() >= 0:
+            whole = beliefs
+            if cols is not None:  # few hidden states: the whole beliefs cost little, and give the same choice
+                whole = np.zeros((len(beliefs), m.n_y))
+                whole[:, cols] = beliefs
+            return self._choose(np.asarray(xs, dtype=np.int64), whole)
         cont = self.continuation(beliefs, exact=False, cols=cols)
         q = self.action_values(xs, beliefs, cont, cols=cols)
         best = np.argmax(q, axis=1)
@@ -180,6 +203,24 @@ class LowerBound:
             sel = np.flatnonzero(keys == k)
             alphas[sel] += self.best_vector(int(k), beliefs[sel], cols)
         return q[np.arange(len(best)), best], alphas
+
+    def _choose(self, xs: IntArray, beliefs: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """:meth:`argmax_alpha` by :class:`VectorChoice`: the exact best action and vector (float64)."""
+        m = self.model
+        assert self._choice is not None  # the caller checked
+        r = np.empty((len(beliefs), m.n_a))
+        for x, sel in _groups(xs):
+            r[sel] = beliefs[sel] @ m.reward[x].T
+        ka = m.key_action
+        mine = (m.key_of[xs][:, ka] == np.arange(len(ka))) & m.available[xs][:, ka]  # (N, K)
+        offsets = np.where(mine, r[:, ka], -np.inf)
+        keyless = m.available[xs] & (m.key_of[xs] < 0)
+        r0 = np.where(keyless, r, -np.inf)
+        a0 = np.argmax(r0, axis=1)
+        q0 = r0[np.arange(len(r0)), a0]
+        value, act, cont = self._choice.choose(beliefs, offsets, q0, a0, xs.tobytes())
+        alphas: FloatArray = m.reward[xs, act] + cont
+        return value, alphas
 
     def cheap_alpha(self, xs: IntArray, beliefs: FloatArray, cols: IntArray | None = None) -> FloatArray:
         """The best of the initial (search-free) vectors of each x at each belief: (N, Y).
@@ -236,7 +277,10 @@ class LowerBound:
                 keep[np.argmax(beliefs[rows[lo : lo + step]] @ s.T, axis=1)] = True
             removed += int((~keep).sum())
             self._sets[k] = s[keep]
+            self._ids[k] = self._ids[k][keep]
         self._dirty = True
+        if self._choice is not None:
+            self._choice.reset(self._sets, self._ids)
         return removed
 
 
