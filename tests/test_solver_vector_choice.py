@@ -69,6 +69,8 @@ def test_the_choice_is_the_brute_force_argmax_also_after_vectors_are_added() -> 
         choice.add(k, v, next_id)
         next_id += 1
         _same(choice.choose(b, off, q0, a0, b"x"), _brute(sets, b, off, q0, a0, key_action))
+    fresh = rng.dirichlet(np.ones(b.shape[1]), len(b))  # new beliefs: the index, and the vectors added after it
+    _same(choice.choose(fresh, off, q0, a0, b"x"), _brute(sets, fresh, off, q0, a0, key_action))
     keep = [s[::2] for s in sets]  # pruned: a reset forgets every remembered answer
     choice.reset(keep, [i[::2] for i in _ids(sets)])
     _same(choice.choose(b, off, q0, a0, b"x"), _brute(keep, b, off, q0, a0, key_action))

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import numpy as np
 import numpy.typing as npt
+from numba import njit
 from scipy import sparse
 
 from nvp.typing import BoolArray, Float32Array, FloatArray, IntArray
@@ -147,14 +148,18 @@ class UpperBound:
             if b32 is None:  # few points (small): evaluate every one exactly
                 idx = np.broadcast_to(np.arange(hi - lo), (len(b), hi - lo))
             else:
-                if by_points:
-                    phi = self._phi_points(b32, np.arange(lo, hi) if cand is None else cand[lo:hi], where)
-                else:
-                    phi = self._phi(b32, self._inv32[:, sel] if cols is None else self._inv32[cols[:, None], sel])
-                saw = phi * gains[:, xs].T
-                saw += base[:, None]
                 k = min(top_k, hi - lo)
-                idx = np.argmin(saw, axis=1)[:, None] if k == 1 else np.argpartition(saw, k - 1, axis=1)[:, :k]
+                if k == 1 and not by_points:  # the same numbers as below, without (N, c) temporaries
+                    inv = self._inv32[:, sel] if cols is None else self._inv32[cols[:, None], sel]
+                    idx = _screen(b32, inv, gains, xs, base)[:, None]
+                else:
+                    if by_points:
+                        phi = self._phi_points(b32, np.arange(lo, hi) if cand is None else cand[lo:hi], where)
+                    else:
+                        phi = self._phi(b32, self._inv32[:, sel] if cols is None else self._inv32[cols[:, None], sel])
+                    saw = phi * gains[:, xs].T
+                    saw += base[:, None]
+                    idx = np.argmin(saw, axis=1)[:, None] if k == 1 else np.argpartition(saw, k - 1, axis=1)[:, :k]
             # Exact ratios (float64) for the k best candidates: precise values at and near points.
             pts = np.arange(lo, hi)[idx] if cand is None else cand[lo:hi][idx]  # (N, k) point indices
             pk = self._points[pts] if cols is None else self._points[pts[:, :, None], cols]  # (N, k, u)
@@ -283,6 +288,40 @@ class UpperBound:
     def points(self) -> FloatArray:
         """(n, Y) belief points of the sawtooth."""
         return self._points[: self._n]
+
+
+@njit(cache=True)
+def _screen(b32, inv, gains, xs, base):  # type: ignore[no-untyped-def]
+    """argmin over points p of base[i] + φ_p(b_i)·gains[p, xs[i]] for beliefs (N, u) float32, the points'
+    inverses ``inv`` (u, c) float32 and gains (c, X): (N,) int64.
+
+    The arithmetic of :meth:`UpperBound._phi` followed by the product, the sum and ``argmin`` (the
+    same float32 products and minimum skipping 0·inf, the same float64 shrink, clip, product and
+    sum, the first minimum), one belief at a time instead of through (N, c) temporaries."""
+    n, u = b32.shape
+    c = inv.shape[1]
+    out = np.zeros(n, dtype=np.int64)
+    phi = np.empty(c, dtype=np.float32)
+    shrink = 1.0 - 1e-6
+    for i in range(n):
+        phi[:] = np.inf
+        for y in range(u):
+            by = b32[i, y]
+            for p in range(c):
+                t = by * inv[y, p]
+                if t < phi[p]:  # False for 0·inf = nan, which np.fmin skips too
+                    phi[p] = t
+        x = xs[i]
+        best = np.inf
+        for p in range(c):
+            f = np.float64(phi[p]) * shrink
+            f = min(max(f, 0.0), 1.0)
+            saw = f * gains[p, x]
+            saw = saw + base[i]
+            if saw < best:
+                best = saw
+                out[i] = p
+    return out
 
 
 def _split_fib(q: FloatArray, available: BoolArray) -> tuple[FloatArray, FloatArray, BoolArray]:

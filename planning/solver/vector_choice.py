@@ -14,7 +14,8 @@ result is the exact maximiser in float64 (ties to the lowest action, then to the
 of the key, as ``argmax`` over the actions and over a key's vectors in order would give).
 
 A belief set seen before (a node backed up again) starts from its earlier answer and scores only
-the vectors added since: vectors are only appended between two prunes.
+the vectors added since: vectors are only appended between two prunes. The grouped index is
+remade once more than ``_TAIL`` vectors were added after it; until then those are scored one by one.
 """
 
 from __future__ import annotations
@@ -28,6 +29,7 @@ from nvp.typing import FloatArray, IntArray
 
 _MEMO = 128  # belief sets whose answers are remembered between backups
 _TOL = 1e-9  # relative slack of the bound test (far above the bounds' rounding)
+_TAIL = 512  # vectors added since the grouped index was made that are scored one by one before it is remade
 
 
 class VectorChoice:
@@ -144,7 +146,8 @@ class VectorChoice:
                     self.key_action, bq, ba, bid, bvec,
                 )  # fmt: skip
         else:
-            self._index()
+            if self._indexed < 0 or self._n - self._indexed > _TAIL:
+                self._index()
             bq = np.array(q0, dtype=np.float64)
             ba = np.array(a0, dtype=np.int64)
             bid = np.full(len(b), -1, dtype=np.int64)
@@ -155,6 +158,11 @@ class VectorChoice:
                     b, off, ub, self._g_vecs, self._g_ids, self._g_start, self._g_end, self._k_start, self._k_end,
                     self.key_action, bq, ba, bid, bvec,
                 )  # fmt: skip
+            lo, hi = self._indexed, self._n  # added since the index was made: every one scored
+            if hi > lo:
+                _scan_new(
+                    b, off, self._vecs[lo:hi], self._keys[lo:hi], self._ids[lo:hi], self.key_action, bq, ba, bid, bvec
+                )
         self._memo[memo_key] = (self._n, bq, ba, bid, bvec)
         if len(self._memo) > _MEMO:
             self._memo.popitem(last=False)
