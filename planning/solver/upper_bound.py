@@ -151,7 +151,8 @@ class UpperBound:
                 k = min(top_k, hi - lo)
                 if k == 1 and not by_points:  # the same numbers as below, without (N, c) temporaries
                     inv = self._inv32[:, sel] if cols is None else self._inv32[cols[:, None], sel]
-                    idx = _screen(b32, inv, gains, xs, base)[:, None]
+                    inv = np.ascontiguousarray(inv)  # contiguous: the kernel's inner loop vectorises
+                    idx = _screen(np.ascontiguousarray(b32), inv, gains, xs, base)[:, None]
                 else:
                     if by_points:
                         phi = self._phi_points(b32, np.arange(lo, hi) if cand is None else cand[lo:hi], where)
