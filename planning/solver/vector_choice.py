@@ -29,6 +29,7 @@ from nvp.typing import FloatArray, IntArray
 
 _MEMO = 128  # belief sets whose answers are remembered between backups
 _TOL = 1e-9  # relative slack of the bound test (far above the bounds' rounding)
+_BLOCK = 16  # vectors per block of a group (each block has its own bound)
 _TAIL = 512  # vectors added since the grouped index was made that are scored one by one before it is remade
 
 
@@ -57,6 +58,11 @@ class VectorChoice:
         self._g_key = np.empty(0, dtype=np.int64)
         self._k_start = np.zeros(len(self.key_action), dtype=np.int64)  # key k's groups: k_start[k]:k_end[k]
         self._k_end = np.zeros(len(self.key_action), dtype=np.int64)
+        self._gb_start = np.empty(0, dtype=np.int64)  # group g's blocks: gb_start[g]:gb_end[g]
+        self._gb_end = np.empty(0, dtype=np.int64)
+        self._b_start = np.empty(0, dtype=np.int64)  # block j's vectors: b_start[j]:b_end[j]
+        self._b_end = np.empty(0, dtype=np.int64)
+        self._b_bound = np.empty((0, n_y))
 
     def reset(self, sets: list[FloatArray], ids: list[IntArray]) -> None:
         """Replaces every vector: ``sets[k]`` (n_k, Y) the vectors of key k with their ``ids[k]``."""
@@ -99,17 +105,28 @@ class VectorChoice:
             )
             second = np.where(first == top[:, 0], top[:, 1], top[:, 0])
             label = (keys * ny + first) * ny + second
+            lead = np.take_along_axis(vecs, first[:, None], 1)[:, 0]
+            order = np.lexsort((-lead, label))  # by group, then by the value at its first component
         else:
             label = keys.copy()
-        order = np.argsort(label, kind="stable")  # stable: a group keeps insertion order
+            order = np.argsort(label, kind="stable")
         sorted_label = label[order]
         starts = np.flatnonzero(np.concatenate([[True], sorted_label[1:] != sorted_label[:-1]]))
+        ends = np.append(starts[1:], n)
         self._g_vecs = np.ascontiguousarray(vecs[order])
         self._g_ids = self._ids[:n][order]
         self._g_start = starts.astype(np.int64)
-        self._g_end = np.append(starts[1:], n).astype(np.int64)
+        self._g_end = ends.astype(np.int64)
         self._g_bound = np.maximum.reduceat(self._g_vecs, starts, axis=0)
         self._g_key = keys[order][starts]
+        # blocks of at most _BLOCK consecutive vectors of a group, with their own bounds
+        pos = np.arange(n) - np.repeat(starts, ends - starts)
+        blocks = np.flatnonzero(pos % _BLOCK == 0)
+        self._b_start = blocks.astype(np.int64)
+        self._b_end = np.append(blocks[1:], n).astype(np.int64)
+        self._b_bound = np.ascontiguousarray(np.maximum.reduceat(self._g_vecs, blocks, axis=0))
+        self._gb_start = np.searchsorted(blocks, starts).astype(np.int64)
+        self._gb_end = np.searchsorted(blocks, ends).astype(np.int64)
         n_k = len(self.key_action)
         self._k_start = np.searchsorted(self._g_key, np.arange(n_k), side="left").astype(np.int64)
         self._k_end = np.searchsorted(self._g_key, np.arange(n_k), side="right").astype(np.int64)
@@ -156,7 +173,8 @@ class VectorChoice:
                 ub = np.ascontiguousarray(b @ self._g_bound.T)  # (N, G) u_g·b of every group
                 _branch_and_bound(
                     b, off, ub, self._g_vecs, self._g_ids, self._g_start, self._g_end, self._k_start, self._k_end,
-                    self.key_action, bq, ba, bid, bvec,
+                    self._gb_start, self._gb_end, self._b_start, self._b_end, self._b_bound, self.key_action,
+                    bq, ba, bid, bvec,
                 )  # fmt: skip
             lo, hi = self._indexed, self._n  # added since the index was made: every one scored
             if hi > lo:
@@ -206,10 +224,15 @@ def _scan(bi, o, vecs, ids, start, end, a, best, buf):  # type: ignore[no-untype
 
 
 @njit(cache=True)
-def _branch_and_bound(b, off, ub, vecs, ids, g_start, g_end, k_start, k_end, key_action, bq, ba, bid, bvec):  # type: ignore[no-untyped-def]
-    """Per belief i: the group with the best bound first, then every key and group whose bound
-    off + u_g·b can still reach the best value found (the groups of key k are k_start[k]:k_end[k])."""
+def _branch_and_bound(  # type: ignore[no-untyped-def]
+    b, off, ub, vecs, ids, g_start, g_end, k_start, k_end, gb_start, gb_end, b_start, b_end, b_bound, key_action,
+    bq, ba, bid, bvec,
+):  # fmt: skip
+    """Per belief i: the group with the best bound first, then every key, group and block whose bound
+    off + u·b can still reach the best value found (the groups of key k are k_start[k]:k_end[k], the
+    blocks of group g gb_start[g]:gb_end[g], block j's vectors b_start[j]:b_end[j])."""
     n_k = len(k_start)
+    ny = b.shape[1]
     key_top = np.empty(n_k)
     best = np.empty(4)
     buf = np.empty(max(1, int((g_end - g_start).max())) if len(g_start) else 1)
@@ -238,9 +261,19 @@ def _branch_and_bound(b, off, ub, vecs, ids, g_start, g_end, k_start, k_end, key
             if key_top[k] < need:
                 continue
             for g in range(k_start[k], k_end[k]):
-                if row[g] >= need and g != top_g:
+                if row[g] < need or g == top_g:
+                    continue
+                if gb_end[g] - gb_start[g] == 1:  # one block: its bound is the group's
                     _scan(bi, o, vecs, ids, g_start[g], g_end[g], key_action[k], best, buf)
                     need = best[0] - _TOL * (1.0 + abs(best[0])) - o
+                    continue
+                for blk in range(gb_start[g], gb_end[g]):
+                    bound = 0.0
+                    for y in range(ny):
+                        bound += bi[y] * b_bound[blk, y]
+                    if bound >= need:
+                        _scan(bi, o, vecs, ids, b_start[blk], b_end[blk], key_action[k], best, buf)
+                        need = best[0] - _TOL * (1.0 + abs(best[0])) - o
         if best[3] >= 0:
             j = int(best[3])
             bq[i], ba[i], bid[i] = best[0], int(best[1]), int(best[2])
@@ -249,20 +282,21 @@ def _branch_and_bound(b, off, ub, vecs, ids, g_start, g_end, k_start, k_end, key
 
 @njit(cache=True)
 def _scan_new(b, off, vecs, keys, ids, key_action, bq, ba, bid, bvec):  # type: ignore[no-untyped-def]
+    """Scores every one of ``vecs`` (keys, ids) at every belief against the incumbents, in place."""
     n, ny = b.shape
+    buf = np.empty(len(vecs))
     for i in range(n):
-        for j in range(len(vecs)):
-            o = off[i, keys[j]]
-            if o == -np.inf:
-                continue
+        for j in range(len(vecs)):  # independent dot products first (they overlap in the CPU)
             s = 0.0
             for y in range(ny):
                 s += b[i, y] * vecs[j, y]
-            q = o + s
+            buf[j] = off[i, keys[j]] + s
+        best_j = -1
+        for j in range(len(vecs)):
+            q = buf[j]
             a = key_action[keys[j]]
-            if _better(q, a, ids[j], bq[i], ba[i], bid[i]):
-                bq[i] = q
-                ba[i] = a
-                bid[i] = ids[j]
-                for y in range(ny):
-                    bvec[i, y] = vecs[j, y]
+            if q >= bq[i] and q != -np.inf and _better(q, a, ids[j], bq[i], ba[i], bid[i]):
+                bq[i], ba[i], bid[i] = q, a, ids[j]
+                best_j = j
+        if best_j >= 0:
+            bvec[i] = vecs[best_j]
