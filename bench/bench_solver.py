@@ -445,9 +445,61 @@ def bounds_section(seconds: float = BOUNDS_AT_S[-1]) -> str:
     return bounds_text(rows, times)
 
 
+def trained_text(rows: Sequence[tuple[str, str, Sequence[tuple[float, float]], int, Effort]]) -> str:
+    """Issue 12 item 7's table: (roots, sizes, bounds at EARLY_SECONDS and GAP_SECONDS, backups, effort) rows."""
+    lines = [
+        "### Default problem with the trained observation model (issue 12 item 7)\n",
+        "What `nvp solve --default` solves (42 viewpoints, 6 yaws + null, the trained detector's VP-Tree "
+        "observations), with its roots (x, p₀) and from the first measurement as the episodes start "
+        "(`to_momdp(first_measurement=True)`), each for "
+        f"{GAP_SECONDS:g} s of wall time with `nvp solve`'s settings (reward = −cost; the gap in % of |lower|). "
+        "The machine is shared: the CPU the solve got and the 1-minute load average before and after it are "
+        "given, and backups per CPU-second is the step rate.\n",
+        f"| roots | states / actions / observations | lower / upper at {EARLY_SECONDS:g} s | "
+        f"lower / upper at {GAP_SECONDS:g} s | gap at {GAP_SECONDS:g} s | backups | backups per CPU-s | CPU, load |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- |",
+    ]
+    verdicts = []
+    for name, sizes, marks, backups, effort in rows:
+        (l1, u1), (l2, u2) = marks
+        gap = _gap_pct(l2, u2)
+        lines.append(
+            f"| {name} | {sizes} | {l1:.4f} / {u1:.4f} | {l2:.4f} / {u2:.4f} | {gap:.2f} % | {backups} | "
+            f"{backups / max(effort.cpu_s, 1e-9):.1f} | {effort.text()} |"
+        )
+        verdicts.append(f"{name}: {_verdict(gap <= 100 * GAP_GOAL)} ({gap:.2f} %)")
+    goal = f"gap ≤ {100 * GAP_GOAL:g} % of the value in {GAP_SECONDS:g} s"
+    lines.append(f'\nGoal "{goal}" at this load: ' + "; ".join(verdicts) + ".")
+    return "\n".join(lines) + "\n"
+
+
+def trained_section(seconds: float = GAP_SECONDS) -> str:
+    """Solves the trained default problem (trained and cached on first use, as `nvp solve --default`) twice."""
+    from dataclasses import replace
+
+    from planning.episode.detection_stack import database_and_config, load_detection_stack
+    from planning.model.hypotheses import HypothesisConfig
+    from planning.model.problem import ProblemConfig, default_problem
+    from planning.model.synthetic import SyntheticModelConfig
+    from planning.solver.point_based import SolverConfig, solve
+
+    db, cfg = database_and_config(None, None, False, 1)  # as `nvp solve --default --yaws 6 --viewpoints 42`
+    h = load_detection_stack(db, replace(cfg, n_yaw=6, n_viewpoints=42), progress=False).problem.h
+    config = ProblemConfig(n_viewpoints=42, hypotheses=HypothesisConfig(n_yaw=6, n_roll=1))
+    problem = default_problem(h, replace(config, synthetic=SyntheticModelConfig(seed=0)))
+    rows = []
+    for name, first in (("(x, p₀), as `nvp solve --default`", False), ("the first measurement, as the episodes", True)):
+        model = problem.to_momdp(first_measurement=first)
+        solver_config = SolverConfig(time_limit_s=seconds, trace_every_s=0.25)  # `nvp solve`'s target gap 0.05
+        res, effort = _timed(partial(solve, model, solver_config))
+        sizes = f"{model.n_x} × {model.n_y} / {model.n_a} / {model.n_z}"
+        rows.append((name, sizes, [_at(res.trace, EARLY_SECONDS), _at(res.trace, seconds)], res.backups, effort))
+    return trained_text(rows)
+
+
 def run() -> str:
     parts = [load_section(), tiger_section()]
     text, problem, res = default_section()
-    parts += [text, policy_section(problem, res), scaling_section(), bounds_section()]
+    parts += [text, policy_section(problem, res), trained_section(), scaling_section(), bounds_section()]
     parts.append(f"Peak memory of the benchmark process: {peak_rss_mb():.0f} MiB.\n")
     return "## Solver (`bench/bench_solver.py`)\n\n" + "\n".join(parts)
