@@ -186,6 +186,8 @@ def test_single_object_lines_compare_as_one_object_episodes():
     stack = SimpleNamespace(hypotheses=HypothesisSet.from_config(HypothesisConfig(interest=("bottle",), n_yaw=2)))
     d = compare_planners(recs, stack)["differences"]["occlusion"]["total_cost"]
     assert d["n"] == 3 and d["mean"] == pytest.approx(-1.0)
+    psi = compare_planners(recs, stack)["planners"]["occlusion"]["own_measurements_psi"]
+    assert psi == {"measurements": 9, "psi_none": 6, "psi_full": 0, "no_observation": None}  # z not kept: unknown
 
 
 def test_the_simulation_studys_planner_option_needs_nvp(capsys):

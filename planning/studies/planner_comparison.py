@@ -104,7 +104,12 @@ def planner_summary(records: list[dict], stack: DetectionStack) -> dict[str, Any
             "measurements": own,
             "psi_none": sum(r.get("own_psi", {}).get("0", 0) for r in records),
             "psi_full": sum(r.get("own_psi", {}).get("15", 0) for r in records),
-            "no_observation": sum(r.get("own_no_observation", 0) for r in records),
+            # None: the records do not say (the single-object study's lines keep ψ, not z)
+            "no_observation": (
+                sum(r.get("own_no_observation", 0) for r in records)
+                if any("own_no_observation" in r for r in records)
+                else None
+            ),
         }
     served = np.array([r.get("others_moves", [0, 0]) for r in records]).reshape(-1, 2).sum(axis=0)
     if served[0]:
@@ -233,7 +238,10 @@ def comparison_markdown(cmp: dict[str, Any]) -> str:
         (
             "own measurements: ψ none / full / no observation",
             [
-                f"{v['psi_none']} / {v['psi_full']} / {v['no_observation']} of {v['measurements']}" if v else "–"
+                f"{v['psi_none']} / {v['psi_full']} / {'–' if v['no_observation'] is None else v['no_observation']} "
+                f"of {v['measurements']}"
+                if v
+                else "–"
                 for v in own
             ],
         )
