@@ -55,6 +55,7 @@ class VectorChoice:
         self._g_start = np.empty(0, dtype=np.int64)
         self._g_end = np.empty(0, dtype=np.int64)
         self._g_bound = np.empty((0, n_y))
+        self._g_bound_t = np.empty((n_y, 0))
         self._g_key = np.empty(0, dtype=np.int64)
         self._k_start = np.zeros(len(self.key_action), dtype=np.int64)  # key k's groups: k_start[k]:k_end[k]
         self._k_end = np.zeros(len(self.key_action), dtype=np.int64)
@@ -118,6 +119,7 @@ class VectorChoice:
         self._g_start = starts.astype(np.int64)
         self._g_end = ends.astype(np.int64)
         self._g_bound = np.maximum.reduceat(self._g_vecs, starts, axis=0)
+        self._g_bound_t = np.ascontiguousarray(self._g_bound.T)  # (Y, G), for the kernel's inner loop
         self._g_key = keys[order][starts]
         # blocks of at most _BLOCK consecutive vectors of a group, with their own bounds
         pos = np.arange(n) - np.repeat(starts, ends - starts)
@@ -170,11 +172,10 @@ class VectorChoice:
             bid = np.full(len(b), -1, dtype=np.int64)
             bvec = np.zeros((len(b), self.n_y))
             if len(self._g_key):
-                ub = np.ascontiguousarray(b @ self._g_bound.T)  # (N, G) u_g·b of every group
                 _branch_and_bound(
-                    b, off, ub, self._g_vecs, self._g_ids, self._g_start, self._g_end, self._k_start, self._k_end,
-                    self._gb_start, self._gb_end, self._b_start, self._b_end, self._b_bound, self.key_action,
-                    bq, ba, bid, bvec,
+                    b, off, self._g_bound_t, self._g_vecs, self._g_ids, self._g_start, self._g_end,
+                    self._k_start, self._k_end, self._gb_start, self._gb_end, self._b_start, self._b_end,
+                    self._b_bound, self.key_action, bq, ba, bid, bvec,
                 )  # fmt: skip
             lo, hi = self._indexed, self._n  # added since the index was made: every one scored
             if hi > lo:
@@ -225,19 +226,25 @@ def _scan(bi, o, vecs, ids, start, end, a, best, buf):  # type: ignore[no-untype
 
 @njit(cache=True)
 def _branch_and_bound(  # type: ignore[no-untyped-def]
-    b, off, ub, vecs, ids, g_start, g_end, k_start, k_end, gb_start, gb_end, b_start, b_end, b_bound, key_action,
-    bq, ba, bid, bvec,
+    b, off, g_bound_t, vecs, ids, g_start, g_end, k_start, k_end, gb_start, gb_end, b_start, b_end, b_bound,
+    key_action, bq, ba, bid, bvec,
 ):  # fmt: skip
     """Per belief i: the group with the best bound first, then every key, group and block whose bound
     off + u·b can still reach the best value found (the groups of key k are k_start[k]:k_end[k], the
     blocks of group g gb_start[g]:gb_end[g], block j's vectors b_start[j]:b_end[j])."""
     n_k = len(k_start)
-    ny = b.shape[1]
+    ny, n_g = g_bound_t.shape
     key_top = np.empty(n_k)
     best = np.empty(4)
     buf = np.empty(max(1, int((g_end - g_start).max())) if len(g_start) else 1)
+    row = np.empty(n_g)  # u_g·b_i of every group (no BLAS call: its threads cost more than they give here)
     for i in range(len(b)):
-        row, bi = ub[i], b[i]
+        bi = b[i]
+        for g in range(n_g):
+            row[g] = bi[0] * g_bound_t[0, g]
+        for y in range(1, ny):
+            for g in range(n_g):
+                row[g] += bi[y] * g_bound_t[y, g]
         top, top_k = -np.inf, -1
         for k in range(n_k):
             o = off[i, k]
