@@ -417,9 +417,16 @@ def test_a_single_object_study_episode_is_replayed_without_an_arm(small_objects,
     bench = tmp_path / "benchmark-simulation"
     objects = small_objects(*MODELS)
     args = ["benchmark", "simulation", "--quick", "--scenes", "1", "--reps", "1", "--methods", "nvp", "--workers", "1"]
+    args += ["--planner", "both"]  # the occlusion planner's lines too: replayed with their planner
     assert main([*args, "--objects", str(objects), "--interest", "handlebottle", "--out", str(bench)]) == 0
     capsys.readouterr()
     lines = read_jsonl(bench / "results.jsonl")
+    occluded = [r for r in lines if r.get("planner") == "occlusion"]
+    assert occluded and all(r["key"].startswith("occlusion-") for r in occluded)
+    other = max(occluded, key=lambda r: (r["measurements"], r["key"]))
+    again = replay_episode(bench, other["key"])
+    assert again.matches and again.recorded["measurements"] == other["measurements"], again.describe()
+    lines = [r for r in lines if r.get("planner", "sequential") == "sequential"]
     line = max(lines, key=lambda r: (r["measurements"], r["key"]))  # the longest episode: the most to compare
     replay = replay_episode(bench, line["key"])
     assert not replay.reused and replay.matches, replay.describe()

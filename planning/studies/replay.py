@@ -10,7 +10,8 @@ compared with the replay's (:attr:`Replay.matches`).
 * ``tabletop`` (``SS-RR``: set-up, repetition; ``PLANNER-SS-RR`` for a planner other than the
   sequential one): the whole Algorithm 1 on a cluttered table, with the line's planner; the
   total cost is compared.
-* ``simulation`` (Table I; ``SSS-RR-METHOD``: scene, repetition, method) and ``orientation``
+* ``simulation`` (Table I; ``SSS-RR-METHOD``: scene, repetition, method; ``PLANNER-SSS-RR-METHOD``
+  for NVP with the occlusion planner, with the line's planner) and ``orientation``
   (``IIII-RR``: orientation, repetition): the single-object protocol; the decision, the
   measurements and the movement are compared, and the total cost (simulation) or the
   orientation error after ICP (orientation). Without ``--robot`` the camera moves freely:
@@ -42,7 +43,11 @@ from robot.description import RobotConfig, robot_config
 
 TOTAL_TOLERANCE = 1e-6  # the replay's costs match the recorded ones within this
 STUDIES = ("tabletop", "simulation", "orientation")
-KEY_FORMS = {"tabletop": "SS-RR or PLANNER-SS-RR", "simulation": "SSS-RR-METHOD", "orientation": "IIII-RR"}
+KEY_FORMS = {
+    "tabletop": "SS-RR or PLANNER-SS-RR",
+    "simulation": "SSS-RR-METHOD or PLANNER-SSS-RR-METHOD",
+    "orientation": "IIII-RR",
+}
 COMPARED = {  # what the replay is checked against in the study's line
     "tabletop": ("total_cost",),
     "simulation": ("total_cost", "decided", "measurements", "movement"),
@@ -131,7 +136,8 @@ def replay_episode(bench: Path, key: str) -> Replay:
         scene, replayed = layout.scene, {"total_cost": float(results["totals"]["total_cost"])}
         policy, free_camera = config["method"], config["free_camera"]
     elif study == "simulation":
-        payload |= {"scene": line["scene"], "rep": line["rep"], "method": line["method"]}
+        planner = line.get("planner", config.get("planner", "sequential"))
+        payload |= {"scene": line["scene"], "rep": line["rep"], "method": line["method"], "planner": planner}
         mine, res, sim, stack = simulation_episode(payload, recorder)
         scene, replayed = sim.scene, _compared(study, mine)
         results = single_object_results(res, stack, scene, int(mine["true"]), _arm(payload))
