@@ -207,16 +207,25 @@ def load_section(repeats: int = 7) -> str:
 
 
 def tiger_text(
-    to_target: Timing, final_lower: float, final_upper: float, final_s: float, vectors: int, sizes: str
+    to_target: Timing,
+    final_lower: float,
+    final_upper: float,
+    final_s: float,
+    vectors: int,
+    sizes: str,
+    first_s: float,
 ) -> str:
-    """The Tiger section from its measurements (times in s, bounds in reward)."""
+    """The Tiger section from its measurements (times in s, bounds in reward); ``first_s`` the process's
+    first solve, before the timed ones (it compiles the solver's numba kernels, or loads them from the cache)."""
     ok = to_target.p95 <= TIGER_SECONDS
     ref = TIGER_SARSOP
     return (
         f"### Tiger (`tests/fixtures/pomdp/tiger.pomdp`, {sizes})\n\n"
         "| measure | value |\n| --- | --- |\n"
         f"| time until the lower bound ≥ {TIGER_LOWER:g} | median {to_target.median:.2f} s, "
-        f"p95 {to_target.p95:.2f} s (n = {to_target.n}) |\n"
+        f"p95 {to_target.p95:.2f} s (n = {to_target.n}; after the first solve below) |\n"
+        f"| the process's first solve, to the same target gap (untimed above) | {first_s:.2f} s: it compiles "
+        "the solver's numba kernels on the first solve after an install, or loads them from the cache |\n"
         f"| final bounds (target gap 0.001) | {final_lower:.4f} / {final_upper:.4f} after "
         f"{final_s:.2f} s, {vectors} vectors |\n"
         f"| C++ SARSOP (reference figure, measured elsewhere) | {ref.lower:.2f} / {ref.upper:.2f} in {ref.after} |\n\n"
@@ -231,6 +240,9 @@ def tiger_section(repeats: int = 5) -> str:
     from planning.solver.point_based import SolverConfig, solve
 
     model = read_pomdp(TIGER).to_momdp()
+    t0 = time.perf_counter()
+    solve(model, SolverConfig(target_gap=1e-3, time_limit_s=10.0, trace_every_s=0.0))
+    first_s = time.perf_counter() - t0
     to_target, finals = [], []
     for _ in range(repeats):
         res = solve(model, SolverConfig(target_gap=1e-3, time_limit_s=10.0, trace_every_s=0.0))
@@ -244,7 +256,9 @@ def tiger_section(repeats: int = 5) -> str:
         else f"{model.n_x} × {model.n_y} states / {model.n_a} actions / {model.n_z} observations, "
         f"γ = {model.discount:g}"
     )
-    return tiger_text(Timing.of(to_target), last.lower_bound, last.upper_bound, last.time_s, last.alpha_vectors, sizes)
+    return tiger_text(
+        Timing.of(to_target), last.lower_bound, last.upper_bound, last.time_s, last.alpha_vectors, sizes, first_s
+    )
 
 
 def default_text(
