@@ -224,7 +224,7 @@ def _check_resume(out: Path, config: dict[str, Any], resume: bool) -> None:
         for key, value in (("robot", False), ("robot_profile", "pr2"), ("base", None)):  # runs before --robot PROFILE
             if key in config:
                 old.setdefault(key, value)
-        if old.get("study") in ("tabletop", "simulation"):
+        if old.get("study") in ("tabletop", "simulation") and "planner" in config:
             old.setdefault("planner", "sequential")  # runs before --planner
         if old != config:
             raise InputError(

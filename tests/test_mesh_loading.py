@@ -368,5 +368,10 @@ def test_units_reach_the_study_workers_and_old_runs_resume_as_metres(tmp_path):
     (tmp_path / "config.json").write_text(json.dumps(old))
     _check_resume(tmp_path, {**old, "units": "m"}, resume=True)  # accepted
     (tmp_path / "config.json").write_text(json.dumps(old))
+    _check_resume(tmp_path, {**old, "units": "m", "planner": "sequential"}, resume=True)  # and before --planner
+    (tmp_path / "config.json").write_text(json.dumps(old))
+    with pytest.raises(InputError, match="another configuration"):
+        _check_resume(tmp_path, {**old, "units": "m", "planner": "occlusion"}, resume=True)
+    (tmp_path / "config.json").write_text(json.dumps(old))
     with pytest.raises(InputError, match="another configuration"):
         _check_resume(tmp_path, {**old, "units": "mm"}, resume=True)
