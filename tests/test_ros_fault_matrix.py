@@ -84,7 +84,8 @@ def run_case(tmp_path, procs, objects, faults, planner_params=(), sim_extra=(), 
     procs.append(start([str(HERE / "ros_traffic.py"), str(traffic)], env, tmp_path / "recorder.log"))
     assert wait_until(lambda: Path(str(traffic) + ".ready").exists(), 30.0), (tmp_path / "recorder.log").read_text()
     result = tmp_path / "result.json"
-    params = [x for p in (*PLANNER_PARAMS, *planner_params) for x in ("-p", p)]
+    merged = {p.split(":=")[0]: p for p in (*PLANNER_PARAMS, *planner_params)}  # a case's own value wins
+    params = [x for p in merged.values() for x in ("-p", p)]
     planner = start(
         [
             "-m",
@@ -175,7 +176,9 @@ def test_message_faults_captures_and_joint_states(objects, tmp_path, procs):
         procs,
         objects,
         MESSAGE_FAULTS,
-        planner_params=["max_cloud_points:=200000"],
+        # Six in ten clouds are faulted here and delayed captures go stale, so three 3-s waits in a row
+        # can all come back empty (seen once in a clean CI run): longer waits, the same faults.
+        planner_params=["max_cloud_points:=200000", "capture_timeout:=8.0"],
         sim_extra=["-p", "fault_big_cloud_points:=200001"],
     )
     assert_finished_with_a_decision(res, logs)
