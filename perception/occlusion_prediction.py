@@ -22,6 +22,7 @@ Interface::
 
     occ = occluder_points(grid, oid)                          # (K, 3) world
     psi = predict_states(grid.object_points(oid), occ, centroid, eyes, camera_cfg, occlusion_cfg)
+    psi = predict_in_grid(grid, oid, centroid, eyes, camera_cfg, occlusion_cfg, cfg)  # the same, in one call
     seen = in_view(centroids, eyes, target, camera_cfg, far)  # (X, N) which points each view frames
 
 Cost: one z-buffer over the object's image box per sensor position (≈ 1 ms each; 42
@@ -137,6 +138,21 @@ def occluder_points(grid: TableOccupancyGrid, oid: int, step: float = 0.01) -> n
         step: vertical spacing of the column samples, m.
     """
     return occluders_except(object_occluders(grid, step), oid)
+
+
+def predict_in_grid(
+    grid: TableOccupancyGrid,
+    oid: int,
+    centroid: np.ndarray,
+    eyes: np.ndarray,
+    camera: CameraConfig,
+    occlusion: OcclusionConfig,
+    config: OcclusionPredictionConfig,
+) -> np.ndarray:
+    """(X,) ψ̂ of the grid's object ``oid`` from each of ``eyes``: :func:`predict_states` of its
+    accumulated points against everything else the grid holds (:func:`occluder_points`)."""
+    occluders = occluder_points(grid, oid, config.column_step)
+    return predict_states(grid.object_points(oid), occluders, centroid, eyes, camera, occlusion, config)
 
 
 def in_view(points: np.ndarray, eyes: np.ndarray, target: np.ndarray, camera: CameraConfig, far: float) -> np.ndarray:

@@ -29,7 +29,7 @@ from nvp.scene import Table
 from nvp.sphere import great_circle_distances
 from perception.detector import Observation
 from perception.occlusion import NONE
-from perception.occlusion_prediction import OcclusionPredictionConfig, occluder_points, predict_states
+from perception.occlusion_prediction import OcclusionPredictionConfig, predict_in_grid
 from perception.segmentation import Cluster, TableOccupancyGrid, segment
 from perception.viewing import model_bounding_radius, viewing_radius
 from planning.episode.detection_stack import DetectionStack
@@ -195,10 +195,8 @@ class KnownObject:
         if self.grid is None or self.grid_id is None:
             return np.full(n, NONE, dtype=np.int64)
         eyes = self.center + self.view_radius(oid, self.rho) * self.stack.directions
-        cfg, gid = self.prediction, self.grid_id
-        points, occluders = self.grid.object_points(gid), occluder_points(self.grid, gid, cfg.column_step)
         camera, occlusion = self.stack.config.perception.camera, self.stack.detector.occlusion
-        return predict_states(points, occluders, self.center, eyes, camera, occlusion, cfg)
+        return predict_in_grid(self.grid, self.grid_id, self.center, eyes, camera, occlusion, self.prediction)
 
     @staticmethod
     def _record_measure(

@@ -35,7 +35,7 @@ import numpy as np
 from nvp.errors import InputError
 from nvp.scene import Table
 from nvp.sphere import great_circle_distances, nearest_direction
-from perception.occlusion_prediction import OcclusionPredictionConfig, occluder_points, predict_states
+from perception.occlusion_prediction import OcclusionPredictionConfig, predict_in_grid
 from perception.refine import ModelSurface, model_surface, refine_pose
 from perception.segmentation import Cluster, TableOccupancyGrid, segment
 from perception.viewing import bounding_radius, viewing_radius
@@ -89,12 +89,9 @@ class TableObservations:
     def predicted_occlusion(self, oid: int) -> np.ndarray:
         """(X,) ψ̂ of object ``oid`` from each planning viewpoint at its viewing radius, predicted
         from the perceived scene (``perception.occlusion_prediction``)."""
-        centroid = self.grid.object_centroid(oid)
-        eyes = self.eyes(oid)
-        cfg = self.prediction
-        occluders = occluder_points(self.grid, oid, cfg.column_step)
         camera, occlusion = self.stack.config.perception.camera, self.stack.detector.occlusion
-        return predict_states(self.grid.object_points(oid), occluders, centroid, eyes, camera, occlusion, cfg)
+        centroid = self.grid.object_centroid(oid)
+        return predict_in_grid(self.grid, oid, centroid, self.eyes(oid), camera, occlusion, self.prediction)
 
     def value_of_others(self, episode: Episode, oid: int, viewpoints: np.ndarray) -> np.ndarray:
         """(K,) for each of the planning viewpoints ``viewpoints`` (K,) of object ``oid``, Σ ΔR of the
