@@ -33,6 +33,7 @@ _CHUNK = 3_000_000  # elements per temporary block
 _SMALL = 20_000  # beliefs × points × Y below which every point is evaluated exactly
 _BIG = 1e300  # finite stand-in for "no value" (0·_BIG = 0, never NaN)
 _F32_MAX = float(np.finfo(np.float32).max)  # largest finite float32
+_SHRINK = 1.0 - 1e-6  # float32 ratios shrunk by more than their rounding: every φ used is ≤ the exact one
 
 
 class UpperBound:
@@ -95,7 +96,7 @@ class UpperBound:
                 np.multiply.outer(b32[:, y], inv[y], out=tmp)  # 0·inf = nan is skipped by fmin
                 np.fmin(phi, tmp, out=phi)
         out = phi.astype(np.float64)
-        out *= 1.0 - 1e-6
+        out *= _SHRINK
         clipped: FloatArray = np.clip(out, 0.0, 1.0, out=out)
         return clipped
 
@@ -200,7 +201,7 @@ class UpperBound:
         prod = b32[:, col] * inv[take]  # (N, Σ nnz)
         phi = np.minimum.reduceat(prod, starts, axis=1)
         out = phi.astype(np.float64)
-        out *= 1.0 - 1e-6
+        out *= _SHRINK
         clipped: FloatArray = np.clip(out, 0.0, 1.0, out=out)
         return clipped
 
@@ -303,7 +304,6 @@ def _screen(b32, inv, gains, xs, base):  # type: ignore[no-untyped-def]
     c = inv.shape[1]
     out = np.zeros(n, dtype=np.int64)
     phi = np.empty(c, dtype=np.float32)
-    shrink = 1.0 - 1e-6
     for i in range(n):
         phi[:] = np.inf
         for y in range(u):
@@ -315,7 +315,7 @@ def _screen(b32, inv, gains, xs, base):  # type: ignore[no-untyped-def]
         x = xs[i]
         best = np.inf
         for p in range(c):
-            f = np.float64(phi[p]) * shrink
+            f = np.float64(phi[p]) * _SHRINK
             f = min(max(f, 0.0), 1.0)
             saw = f * gains[p, x]
             saw = saw + base[i]
