@@ -240,12 +240,13 @@ def tiger_section(repeats: int = 5) -> str:
     from planning.solver.point_based import SolverConfig, solve
 
     model = read_pomdp(TIGER).to_momdp()
+    config = SolverConfig(target_gap=1e-3, time_limit_s=10.0, trace_every_s=0.0)
     t0 = time.perf_counter()
-    solve(model, SolverConfig(target_gap=1e-3, time_limit_s=10.0, trace_every_s=0.0))
+    solve(model, config)
     first_s = time.perf_counter() - t0
     to_target, finals = [], []
     for _ in range(repeats):
-        res = solve(model, SolverConfig(target_gap=1e-3, time_limit_s=10.0, trace_every_s=0.0))
+        res = solve(model, config)
         hit = [tp.time_s for tp in res.trace if tp.lower >= TIGER_LOWER]
         to_target.append(hit[0] if hit else float("inf"))
         finals.append(res)
@@ -491,16 +492,13 @@ def trained_section(seconds: float = GAP_SECONDS) -> str:
     """Solves the trained default problem (trained and cached on first use, as `nvp solve --default`) twice."""
     from dataclasses import replace
 
+    from launch_scripts.cmd_solve import default_problem
     from planning.episode.detection_stack import database_and_config, load_detection_stack
-    from planning.model.hypotheses import HypothesisConfig
-    from planning.model.problem import ProblemConfig, default_problem
-    from planning.model.synthetic import SyntheticModelConfig
     from planning.solver.point_based import SolverConfig, solve
 
     db, cfg = database_and_config(None, None, False, 1)  # as `nvp solve --default --yaws 6 --viewpoints 42`
     h = load_detection_stack(db, replace(cfg, n_yaw=6, n_viewpoints=42), progress=False).problem.h
-    config = ProblemConfig(n_viewpoints=42, hypotheses=HypothesisConfig(n_yaw=6, n_roll=1))
-    problem = default_problem(h, replace(config, synthetic=SyntheticModelConfig(seed=0)))
+    problem = default_problem(h)  # the command's own problem (6 yaws, 1 roll, 42 viewpoints)
     rows = []
     for name, first in (("(x, p₀), as `nvp solve --default`", False), ("the first measurement, as the episodes", True)):
         model = problem.to_momdp(first_measurement=first)
