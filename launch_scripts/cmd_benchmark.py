@@ -127,7 +127,8 @@ def register(sub: argparse._SubParsersAction) -> None:
         help=(
             "sequential: the paper's Algorithm 1 (default); occlusion: each object's views planned with the "
             "occlusion states predicted from the perceived scene (nvp only); joint: the occlusion planner's moves "
-            "also scored by the expected risk reduction of the other undecided objects each view shows (nvp only); "
+            "also scored by the expected risk reduction of the other undecided objects each view shows, and every "
+            "object measured in passing decided as soon as its own policy would stop (nvp only); "
             "both: all three on the same set-ups, repetitions and seeds, compared in comparison.md"
         ),
     )

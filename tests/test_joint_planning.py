@@ -14,10 +14,12 @@ from perception.camera import CameraConfig
 from perception.occlusion import FULL, NONE, OcclusionConfig
 from perception.occlusion_prediction import in_view
 from perception.segmentation import TableOccupancyGrid
+from planning.episode.episode import Episode
 from planning.episode.joint_planning import value_of_others
 from planning.episode.single_object import KnownObject, object_cloud
 from planning.model.hypotheses import HypothesisConfig, HypothesisSet
 from planning.model.problem import ProblemConfig, default_problem
+from planning.policies.base import Action
 from planning.policies.joint import JointNvpPolicy, bayes_risk, expected_risk_reduction
 from planning.policies.occlusion_aware import OcclusionAwareNvpPolicy
 from planning.solver.alpha_policy import AlphaPolicy
@@ -129,6 +131,80 @@ def test_a_view_of_two_undecided_objects_beats_one_of_the_current_object_alone_w
     own = OcclusionAwareNvpPolicy(problem, alpha, models(problem))
     own.set_occlusion(np.zeros(NX, dtype=np.int64))
     assert joint.act(3, p, {3}, None) == own.act(3, p, {3}, None)
+
+
+def test_every_object_a_view_frames_is_charged_its_measurement(problem, table):
+    grid, c, eyes = table
+    dirs = np.array([[np.cos(a), np.sin(a), 0.5] for a in np.linspace(0, 2 * np.pi, NX, endpoint=False)])
+    dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
+
+    def worth(others, g0):
+        return value_of_others(
+            grid, others, c, eyes, dirs, models(problem), problem.decision_cost, CameraConfig(), OcclusionConfig(),
+            measurement_cost=g0,
+        )  # fmt: skip
+
+    certain = np.eye(problem.n_hypotheses)[0]
+    # an object with nothing left to learn costs its measurement where the view frames it, nothing elsewhere
+    assert worth([(1, certain)], 1.0).tolist() == [-1.0, 0.0]
+    p = np.full(problem.n_hypotheses, 1.0 / problem.n_hypotheses)
+    free, charged = worth([(1, p), (2, p)], 0.0), worth([(1, p), (2, p)], 1.0)
+    assert charged[1] == 0.0 and free[0] - charged[0] in (1.0, 2.0)  # one g₀ per object measured from there
+
+
+class _StopWhenSure:
+    """Decides the most probable hypothesis once it has 0.9, else moves on."""
+
+    name = "stop-when-sure"
+
+    def reset(self, rng: np.random.Generator) -> None:
+        pass
+
+    def act(self, x, belief, visited, mask) -> Action:
+        return Action("decide", int(np.argmax(belief))) if belief.max() >= 0.9 else Action("move", (x + 1) % NX)
+
+
+class _Measures:
+    """Every capture measures each undecided object with its fixed likelihood, from viewpoint 0."""
+
+    def __init__(self, likelihoods: dict[int, np.ndarray]) -> None:
+        self.likelihoods = likelihoods
+
+    def sense(self, episode: Episode) -> None:
+        for oid, likelihood in self.likelihoods.items():
+            ev = episode.evaluation(oid)
+            if ev.decided is None:
+                episode.update_belief(ev, 0, likelihood)
+
+    def centroid(self, oid: int) -> np.ndarray:
+        return np.zeros(3)
+
+    def conclude(self, episode: Episode, evaluation) -> None:
+        pass
+
+
+@pytest.mark.parametrize("in_passing", [True, False])
+def test_an_object_measured_while_another_is_served_is_decided_as_soon_as_its_policy_would_stop(problem, in_passing):
+    m = problem.n_hypotheses
+    sure = np.full(m, 0.01)
+    sure[2] = 1.0
+    source = _Measures({0: sure, 1: sure, 2: np.ones(m)})  # 0 is served; 1 is clear after one look, 2 is not
+    ep = Episode(
+        source,  # type: ignore[arg-type]
+        problem,
+        _StopWhenSure,
+        np.random.default_rng(0),
+        np.ones((NX, NX)),
+        decide_in_passing=in_passing,
+    )
+    ep.assign(0)
+    ep.sense()
+    decided = {oid: ev.decided for oid, ev in ep.tracks.items()}
+    assert decided == ({0: None, 1: 2, 2: None} if in_passing else {0: None, 1: None, 2: None})
+    assert [ev.measurements for ev in ep.tracks.values()] == [1, 1, 1]
+    ep.sense()  # a decided object is not measured again
+    assert ep.tracks[1].measurements == (1 if in_passing else 2)
+    assert ep.tracks[0].decided is None  # the current object's decision is its own step's
 
 
 def test_the_decision_stays_the_current_objects_own(problem):

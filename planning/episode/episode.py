@@ -70,8 +70,10 @@ class EpisodeConfig:
             ``occlusion`` (the occlusion state of every viewpoint predicted from the perceived
             scene before each step, and planned with: ``planning.policies.occlusion_aware``;
             needs the nvp policy) or ``joint`` (the occlusion planner's moves scored with the
-            expected risk reduction of the other undecided objects each view would show:
-            ``planning.policies.joint``; needs the nvp policy).
+            expected risk reduction, less the measurement each is charged, of the other undecided
+            objects each view would show: ``planning.policies.joint``; and every other object
+            measured decided as soon as its own policy would stop: :meth:`Episode.decide_in_passing`;
+            needs the nvp policy).
     """
 
     policy: str = "nvp"
@@ -184,6 +186,10 @@ class Episode:
         value_of_others: (episode, object id i, (K,) viewpoints) ↦ (K,) the value of each of those
             viewpoints of i for the other undecided objects it would show, handed with ψ̂ to a
             policy that counts it (:class:`JointPlanner`); None: nothing counted.
+        decide_in_passing: after every capture, ask the solved policy of each other undecided object
+            the capture measured whether it would stop at its belief now, and decide it then if so
+            (:meth:`Episode.decide_in_passing`; the ``joint`` planner) instead of when its turn
+            comes, so that it is not measured again while the camera serves other objects.
 
     Attributes:
         tracks: every object seen, by id.
@@ -220,6 +226,7 @@ class Episode:
         on_step: Callable[[dict[str, Any]], None] | None = None,
         predict_occlusion: Callable[[int], np.ndarray] | None = None,
         value_of_others: Callable[[Episode, int, np.ndarray], np.ndarray] | None = None,
+        decide_in_passing: bool = False,
     ) -> None:
         self.source, self.problem, self.make_policy, self.rng = source, problem, make_policy, rng
         self.movement, self.rig, self.directions, self.rho = movement, rig, directions, rho
@@ -238,6 +245,9 @@ class Episode:
         self.stop_reason = "iteration limit"
         self.predict_occlusion = predict_occlusion
         self.value_of_others = value_of_others
+        self.passing_policy: Policy | None = make_policy() if decide_in_passing else None
+        if self.passing_policy is not None:
+            self.passing_policy.reset(np.random.default_rng(0))  # its own: the episode's rng stays the policies'
         self.plan_s: list[float] = []
         self.plan_cpu_s: list[float] = []
         self._plan_info: dict[str, Any] = {}
@@ -261,8 +271,44 @@ class Episode:
         self.report_markers(None)
 
     def sense(self) -> None:
-        """Lines 7–18: the observation source measures every undecided object it sees."""
+        """Lines 7–18: the observation source measures every undecided object it sees (then, with
+        ``decide_in_passing``, the others measured are decided if their policies would stop)."""
+        before = {oid: ev.measurements for oid, ev in self.tracks.items()}
         self.source.sense(self)
+        if self.passing_policy is None:
+            return
+        for oid, ev in list(self.tracks.items()):
+            if oid != self.current and ev.decided is None and ev.measurements > before.get(oid, 0):
+                self.decide_in_passing(ev)
+
+    def decide_in_passing(self, ev: ObjectEvaluation) -> bool:
+        """Decides an object that is not the current one when its own policy would stop now.
+
+        Algorithm 1 measures every undecided object in view at every capture, and decides an object
+        only when its turn comes; by then a clutter object has been measured several times while the
+        camera served others, each measurement charged to it (g₀) though its policy would have stopped
+        after the first. Here the solved policy μ(v^j, p^j) of object j (ψ = ψ∅ for the steps after
+        this one: the policy the object would get, before any occlusion is predicted for it, so it
+        stops no sooner than that one would at the same belief) is asked right after j's measurement;
+        a decision (or the measurement limit) is taken at once.
+
+        Returns:
+            True when ``ev`` was decided.
+        """
+        assert self.passing_policy is not None
+        if ev.viewpoint is None:
+            return False
+        if ev.measurements >= self.max_measurements:
+            best = best_decision(ev.belief, self.problem.decision_cost)[0]
+            action, forced = Action("decide", best), "measurement limit"
+        else:
+            action, forced = self.passing_policy.act(ev.viewpoint, ev.belief, set(ev.visited), ev.mask), ""
+        if action.kind != "decide":
+            return False
+        self._plan_info = {"in_passing": True, "serving": self.current}
+        self.decide(ev, action.index, forced)
+        self._plan_info = {}
+        return True
 
     def evaluation(self, oid: int) -> ObjectEvaluation:
         """The evaluation of object ``oid`` (a new one, at the prior p₀, when first seen)."""

@@ -13,8 +13,11 @@ the objects' accumulated clouds, never the truth):
 * its occlusion state ψ̂^j(x') from there, facing j (``perception.occlusion_prediction.predict_states``,
   the same prediction the occlusion planner makes for i);
 
-and sums ΔR(p^j, h_z(v^j(x'), ·, ψ̂^j(x'))), the expected one-step reduction of j's Bayes risk
-(``planning.policies.joint.expected_risk_reduction``), over those j.
+and sums ΔR(p^j, h_z(v^j(x'), ·, ψ̂^j(x'))) − g₀, the expected one-step reduction of j's Bayes risk
+(``planning.policies.joint.expected_risk_reduction``) less the measurement it costs, over those j:
+Algorithm 1 measures every undecided object a capture frames, and each such measurement is charged
+to that object (g₀, the paper's accounting), so a view that frames an object with little left to
+learn is worth less than one that does not frame it.
 
 Cost per step: one z-buffer per (other object, viewpoint that frames it) — the objects near i are
 framed from a part of the viewsphere only — plus a (K, M, Z) product per object; docs/planning.md
@@ -51,8 +54,9 @@ def value_of_others(
     camera: CameraConfig,
     occlusion: OcclusionConfig,
     config: OcclusionPredictionConfig = OcclusionPredictionConfig(),
+    measurement_cost: float = 0.0,
 ) -> np.ndarray:
-    """(K,) Σ_j ΔR of the other undecided objects the capture from each candidate position would show.
+    """(K,) Σ_j (ΔR_j − g₀) over the other undecided objects the capture from each candidate position would show.
 
     Args:
         grid: the table occupancy grid (the perceived scene).
@@ -65,10 +69,12 @@ def value_of_others(
         camera: the depth camera (intrinsics, near and far planes).
         occlusion: the occlusion states' parameters.
         config: the prediction's parameters.
+        measurement_cost: g₀, charged for every other object a capture would measure (ψ̂ ≠ full).
     """
     eyes = np.asarray(eyes, dtype=float).reshape(-1, 3)
     value = np.zeros(len(eyes))
-    others = [(j, p) for j, p in others if bayes_risk(p, decision_cost) > 1e-12]  # ΔR ≤ R(p): nothing to gain
+    if measurement_cost <= 0.0:  # ΔR ≤ R(p): nothing to gain, and nothing charged
+        others = [(j, p) for j, p in others if bayes_risk(p, decision_cost) > 1e-12]
     if not others:
         return value
     centroids = np.array([grid.object_centroid(j) for j, _ in others])
@@ -87,5 +93,5 @@ def value_of_others(
         view = eyes[xs] - centroids[k]
         v = np.argmax(view @ directions.T, axis=1)  # v^j(x'): nearest in angle
         rows = np.stack([model_of(int(s))[int(vj)] for s, vj in zip(psi, v)])  # (K_j, M, Z)
-        value[xs] += expected_risk_reduction(belief, rows, decision_cost)
+        value[xs] += expected_risk_reduction(belief, rows, decision_cost) - measurement_cost
     return value

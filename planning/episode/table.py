@@ -94,8 +94,8 @@ class TableObservations:
         return predict_in_grid(self.grid, oid, centroid, self.eyes(oid), camera, occlusion, self.prediction)
 
     def value_of_others(self, episode: Episode, oid: int, viewpoints: np.ndarray) -> np.ndarray:
-        """(K,) for each of the planning viewpoints ``viewpoints`` (K,) of object ``oid``, Σ ΔR of the
-        other undecided objects its capture would frame (``planning.episode.joint_planning``)."""
+        """(K,) for each of the planning viewpoints ``viewpoints`` (K,) of object ``oid``, Σ (ΔR − g₀) of
+        the other undecided objects its capture would frame (``planning.episode.joint_planning``)."""
         known = set(self.grid.object_ids())
         others = [(j, ev.belief) for j, ev in episode.tracks.items() if j != oid and ev.decided is None and j in known]
         stack = self.stack
@@ -110,6 +110,7 @@ class TableObservations:
             stack.config.perception.camera,
             stack.detector.occlusion,
             self.prediction,
+            measurement_cost=float(stack.problem.g0),
         )
 
     def clusters(self, capture: Capture) -> list[tuple[int, Cluster]]:
@@ -279,6 +280,7 @@ def run_episode(
         on_step=on_step,
         predict_occlusion=source.predicted_occlusion if occlusion else None,
         value_of_others=source.value_of_others if config.planner == "joint" else None,
+        decide_in_passing=config.planner == "joint",
     )
     episode.run()
     return EpisodeLog(

@@ -7,22 +7,26 @@ objects independently"). The joint planner keeps i's policy — the occlusion-aw
 (``planning.policies.occlusion_aware``), its Q-values Q^i(x, p^i, x') at the current belief — and
 adds to each candidate move the expected one-step reduction of the other objects' Bayes risk:
 
-    score(x') = Q^i(x, p^i, x') + Σ_{j ∈ S(x')} ΔR(p^j, h_z(v^j(x'), ·, ψ̂^j(x')))
+    score(x') = Q^i(x, p^i, x') + Σ_{j ∈ S(x')} [ΔR(p^j, h_z(v^j(x'), ·, ψ̂^j(x'))) − g₀]
     ΔR(p, h)  = R(p) − Σ_z P_h(z | p) R(T_h(p, z)),   R(p) = min_d Σ_y λJ_D(d, y) p(y)
 
 where S(x') are the undecided objects j ≠ i the capture from x' is predicted to frame, v^j(x') the
 planning viewpoint they would be measured from and ψ̂^j(x') their predicted occlusion state (both
 given by the episode, ``planning.episode.joint_planning``). ΔR ≥ 0 (R is concave), and it is in
-the cost's own units (λJ_D), as the Q-values are. The decision stays i's own: when i's policy
-decides, the joint planner decides the same; it only re-ranks i's best moves (the ``candidates``
-best by Q^i). With no value for the others (None, or 0 everywhere) it is the occlusion-aware policy.
+the cost's own units (λJ_D), as the Q-values are; g₀ is the measurement every framed object j is then
+charged (Algorithm 1 turns to and measures each, and the paper's accounting charges it to j), so a
+view that frames objects with little left to learn scores below one that frames none. The decision
+stays i's own: when i's policy decides, the joint planner decides the same; it only re-ranks i's best
+moves (the ``candidates`` best by Q^i). With no value for the others (None, or 0 everywhere) it is
+the occlusion-aware policy.
 
 Why the one-step risk reduction and not a joint POMDP over the objects in view: the joint problem's
 state is the product of the objects' hypotheses (7^k for k objects here) and cannot be solved
 within the ≤ 1 s a step may take; the objects' own policies are already solved, and what a view
 adds for an object that is not the current one is its next measurement, which is what ΔR prices.
-The measurement itself is not charged: Algorithm 1 takes it whatever the planner chooses, and our
-cost accounting charges an object only for the measurements chosen for it.
+The other half of serving several objects is in the episode (``decide_in_passing``,
+``planning.episode.episode``): an object measured while the camera serves another is decided as
+soon as its own policy would stop, rather than measured again until its turn.
 """
 
 from __future__ import annotations
