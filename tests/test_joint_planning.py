@@ -286,6 +286,7 @@ def test_the_joint_planner_is_compared_with_the_occlusion_planner_too():
             "summary": {"wall_s": 1.0},
             "objects": [o | {"total_cost": cost, "own_total_cost": cost}],
             "others_moves": [4, 1] if planner == "joint" else [0, 0],
+            "in_passing": 2 if planner == "joint" else 0,
         }
 
     costs = {"sequential": 10.0, "occlusion": 9.0, "joint": 7.5}
@@ -296,3 +297,5 @@ def test_the_joint_planner_is_compared_with_the_occlusion_planner_too():
     assert "others_moves" not in cmp["planners"]["occlusion"]
     text = comparison_markdown(cmp)
     assert "Differences joint − occlusion" in text and "| 3 of 12 |" in text
+    assert cmp["planners"]["joint"]["in_passing"] == 6 and "in_passing" not in cmp["planners"]["sequential"]
+    assert "| objects decided while the camera served another | – | – | 6 |" in text

@@ -114,6 +114,8 @@ def planner_summary(records: list[dict], stack: DetectionStack) -> dict[str, Any
     served = np.array([r.get("others_moves", [0, 0]) for r in records]).reshape(-1, 2).sum(axis=0)
     if served[0]:
         out["others_moves"] = {"moves": int(served[0]), "changed": int(served[1])}
+    if any("in_passing" in r for r in records) and sum(r.get("in_passing", 0) for r in records):
+        out["in_passing"] = int(sum(r.get("in_passing", 0) for r in records))
     pairs = [p for r in records for p in r.get("psi_predicted_measured", [])]
     if pairs:
         a = np.asarray(pairs)
@@ -254,6 +256,9 @@ def comparison_markdown(cmp: dict[str, Any]) -> str:
                 [f"{v['changed']} of {v['moves']}" if v else "–" for v in served],
             )
         )
+    passing = [cmp["planners"][p].get("in_passing") for p in names]
+    if any(passing):
+        rows.append(("objects decided while the camera served another", [str(v) if v else "–" for v in passing]))
     lines = ["| | " + " | ".join(names) + " |", "| --- |" + " --- |" * len(names)]
     lines += [f"| {label} | " + " | ".join(vals) + " |" for label, vals in rows]
     pairs = [(p, "sequential", diff) for p, diff in cmp["differences"].items()]

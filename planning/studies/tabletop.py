@@ -147,6 +147,8 @@ def tabletop_worker(payload: dict) -> dict:
         "psi_predicted_measured": predicted_and_measured(steps),
         # the joint planner's moves: [moves, moves other than i's own policy's choice]
         "others_moves": [len(served), sum(int(s["own_move"]) != int(s["viewpoint"]) for s in served)],
+        # the joint planner's objects decided while the camera served another (Episode.decide_in_passing)
+        "in_passing": sum(bool(s.get("in_passing")) for s in steps if s.get("kind") == "decide"),
         "objects": objects,
         "missed": results["missed"],
         "summary": results["summary"],
