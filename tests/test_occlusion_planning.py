@@ -265,3 +265,28 @@ def test_a_viewpoint_whose_capture_missed_the_object_is_full_for_it_and_never_re
     # without the prediction (the paper's planning) the policy sends the sensor to the same hidden view again
     blind = episode(None)
     assert blind.t == 39 and blind.stop_reason == "iteration limit" and not blind.unseen
+
+
+def test_every_occlusion_state_is_built_before_the_first_step_and_only_once():
+    from perception.occlusion import FULL, N_STATES, NONE
+    from planning.episode.occlusion_planning import OcclusionModels
+
+    built: list[int] = []
+    h = np.full((3, 2, 4), 0.25)
+
+    def planning_model(directions, hypotheses, psi):
+        built.append(psi)
+        return np.full(h.shape, 0.25)
+
+    stack = SimpleNamespace(
+        problem=SimpleNamespace(h=h, n_observations=4),
+        observation_model=SimpleNamespace(planning_model=planning_model),
+        directions=np.eye(3),
+        hypothesis_tuples=[],
+    )
+    models = OcclusionModels(stack)  # type: ignore[arg-type]
+    models.prepare()
+    assert sorted(built) == [s for s in range(N_STATES) if s not in (NONE, FULL)]  # ψ∅ is h, full is uniform
+    models.prepare()
+    models(3)
+    assert len(built) == N_STATES - 2 and models(NONE) is h

@@ -205,6 +205,8 @@ class Episode:
             ``predict_occlusion``; the step records carry them too).
         unseen: per object, the viewpoints the sensor reached for it whose capture did not measure
             it (with ``predict_occlusion``: their ψ is taken as full, whatever the prediction says).
+        passing_policy: the policy asked whether an object measured in passing would stop
+            (``decide_in_passing``; None without).
     """
 
     def __init__(

@@ -4,9 +4,9 @@ hypotheses, for the occlusion-aware and joint planners (``planning.policies.occl
 
 ψ∅ is the stack's own problem's h; ψ = full is uniform (no information, as the nominal model
 stores it); a partial state is mapped by the paper's four steps
-(:meth:`perception.observation_model.ObservationModel.planning_model`), computed the first time a
-prediction asks for it and kept for the process (≈ 0.3 s per state on the default model; at most
-14 such states).
+(:meth:`perception.observation_model.ObservationModel.planning_model`), all of them built when the
+first occlusion-aware policy of a process is made (:meth:`OcclusionModels.prepare`, outside any
+planning step) and kept for the process (≈ 0.3 s per state on the default model; 14 such states).
 """
 
 from __future__ import annotations
@@ -15,7 +15,7 @@ import time
 
 import numpy as np
 
-from perception.occlusion import FULL, NONE
+from perception.occlusion import FULL, N_STATES, NONE
 from planning.episode.detection_stack import DetectionStack
 from planning.policies.joint import JointNvpPolicy
 from planning.policies.occlusion_aware import OcclusionAwareNvpPolicy
@@ -47,6 +47,13 @@ class OcclusionModels:
             self.build_s[psi] = time.perf_counter() - t0
         return self._h[psi]
 
+    def prepare(self) -> None:
+        """Builds the model of every occlusion state now (a one-off cost per process, ≈ 0.3 s per
+        partial state on the default model), so that no planning step pays for the first time it
+        meets a state."""
+        for psi in range(N_STATES):
+            self(psi)
+
 
 _MODELS: dict[int, tuple[DetectionStack, OcclusionModels]] = {}
 
@@ -60,11 +67,19 @@ def occlusion_models(stack: DetectionStack) -> OcclusionModels:
     return _MODELS[key][1]
 
 
+def prepared_models(stack: DetectionStack) -> OcclusionModels:
+    """The stack's :class:`OcclusionModels` with every state built (the first call per process builds
+    them; policies are made between planning steps, so the steps never do)."""
+    models = occlusion_models(stack)
+    models.prepare()
+    return models
+
+
 def occlusion_policy(stack: DetectionStack) -> OcclusionAwareNvpPolicy:
     """A fresh occlusion-aware NVP policy on the stack's solved policy and its occlusion models."""
-    return OcclusionAwareNvpPolicy(stack.problem, stack.ensure_solved(), occlusion_models(stack))
+    return OcclusionAwareNvpPolicy(stack.problem, stack.ensure_solved(), prepared_models(stack))
 
 
 def joint_policy(stack: DetectionStack) -> JointNvpPolicy:
     """A fresh joint policy (the occlusion-aware one, its moves scored for the other objects in view too)."""
-    return JointNvpPolicy(stack.problem, stack.ensure_solved(), occlusion_models(stack))
+    return JointNvpPolicy(stack.problem, stack.ensure_solved(), prepared_models(stack))
