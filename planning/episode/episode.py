@@ -289,10 +289,11 @@ class Episode:
         Algorithm 1 measures every undecided object in view at every capture, and decides an object
         only when its turn comes; by then a clutter object has been measured several times while the
         camera served others, each measurement charged to it (g₀) though its policy would have stopped
-        after the first. Here the solved policy μ(v^j, p^j) of object j (ψ = ψ∅ for the steps after
-        this one: the policy the object would get, before any occlusion is predicted for it, so it
-        stops no sooner than that one would at the same belief) is asked right after j's measurement;
-        a decision (or the measurement limit) is taken at once.
+        after the first. Here the solved policy μ(v^j, p^j) is asked right after j's measurement — the
+        step j would take if it were the current object now, without a prediction of its occlusions
+        (that would cost a prediction per object measured; it mostly lowers the moves' values, so
+        the solved policy tends to stop later, not sooner) — and a decision (or the measurement
+        limit) is taken at once.
 
         Returns:
             True when ``ev`` was decided.
