@@ -40,6 +40,16 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         ),
     )
     p.add_argument("--policy", default="nvp", help="view selection: static, random, gmi or nvp (default nvp)")
+    p.add_argument(
+        "--planner",
+        choices=("sequential", "occlusion", "joint"),
+        default="sequential",
+        help=(
+            "sequential: the paper's Algorithm 1 (default); occlusion: each object's views planned with the "
+            "occlusion states predicted from the perceived scene; joint: also the other undecided objects in "
+            "view counted, each decided as soon as its own policy would stop (both nvp only; docs/planning.md)"
+        ),
+    )
     p.add_argument("--seed", type=int, default=0, help="seed of the sensor noise and the policies")
     p.add_argument(
         "--scene",
@@ -155,6 +165,8 @@ def run_episode(args: argparse.Namespace, live: list[LiveEpisode]) -> int:
 
     if args.policy not in POLICIES:
         raise InputError(f"unknown policy '{args.policy}'; choose one of {', '.join(POLICIES)}")
+    if args.planner != "sequential" and args.policy != "nvp":
+        raise InputError(f"the {args.planner} planner adapts the nvp policy, not '{args.policy}' (--policy nvp)")
     if not np.isfinite(args.rho) or not 0.2 <= args.rho <= 1.5:
         raise InputError(f"--rho must be between 0.2 and 1.5 m, got {args.rho}")
     if args.view:
@@ -172,7 +184,7 @@ def run_episode(args: argparse.Namespace, live: list[LiveEpisode]) -> int:
         stack.ensure_solved(progress=True)
     radii = RadiusConfig(rho=args.rho, rho_min=min(0.3, args.rho), rho_max=max(0.8, args.rho))
     setup = SimulationSetup(use_arm=not args.free_camera, gui=args.gui, robot=robot, radii=radii)
-    config = EpisodeConfig(policy=args.policy, rho=args.rho)
+    config = EpisodeConfig(policy=args.policy, rho=args.rho, planner=args.planner)
     bar = tqdm(desc=f"episode ({args.policy})", unit=" step", file=sys.stderr, disable=None)
 
     recorder = CaptureRecorder()  # the captures for view.npz (nvp view)
@@ -211,6 +223,7 @@ def run_episode(args: argparse.Namespace, live: list[LiveEpisode]) -> int:
     meta = {
         "command": "nvp episode",
         "policy": args.policy,
+        "planner": args.planner,
         "seed": args.seed,
         "scene": args.scene,
         "free_camera": args.free_camera,

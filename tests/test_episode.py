@@ -136,6 +136,7 @@ def test_measurement_limit_forces_the_least_cost_decision(stack):
         (["episode", "--objects", "/nonexistent/objects", "--interest", "x"], "no such directory"),
         (["episode", "--scene", "tabletop:99"], "K must be in"),
         (["episode", "--scene", "/nonexistent/scene.json"], "does not exist"),
+        (["episode", "--planner", "joint", "--policy", "static"], "the joint planner adapts the nvp policy"),
     ],
 )
 def test_bad_options_are_one_clear_line(argv, message, capsys):
@@ -188,3 +189,24 @@ def test_object_evaluation_folds_measurements_and_applies_the_rules():
     assert action.kind == "decide" and not ev.policy.calls[-1][2][2]  # the policy saw the masked viewpoint
     ev.moved(1, 0.25)
     assert ev.movement == 0.25 and ev.target == 1
+
+
+def test_the_joint_planner_decides_the_objects_it_measures_in_passing(stack):
+    from planning.episode.episode import EpisodeConfig
+    from planning.episode.run import SimulationSetup, simulate_episode
+
+    table, db = Table(), stack.db
+    placed = [("handlebottle", 0.55, -0.30), ("mug", 0.55, -0.12), ("cerealbox", 0.70, -0.45)]
+    scene = Scene(
+        table, tuple(PlacedObject(n, resting_pose(db.mesh(n)[0], table, x, y, 0.3)) for n, x, y in placed), "three"
+    )
+    results, _ = simulate_episode(scene, stack, EpisodeConfig(planner="joint"), SimulationSetup(use_arm=False), seed=5)
+    steps = results["steps"]
+    passing = [s for s in steps if s["kind"] == "decide" and s.get("in_passing")]
+    assert passing, [(s["kind"], s.get("object")) for s in steps]
+    for d in passing:  # decided while the camera served another object (or explored), never measured again
+        assert d["serving"] != d["object"]
+        later = steps[steps.index(d) + 1 :]
+        assert not [s for s in later if s["kind"].startswith("measure") and s["object"] == d["object"]]
+    assert all(o["decision"] is not None for o in results["objects"])
+    assert sorted(o["truth"]["name"] for o in results["objects"] if o["truth"]) == sorted(n for n, _, _ in placed)
