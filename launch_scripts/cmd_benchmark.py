@@ -12,6 +12,7 @@ from typing import TYPE_CHECKING, Any
 
 from tqdm import tqdm
 
+from launch_scripts.planner_args import add_planner_argument, check_planner_policy
 from launch_scripts.robot_args import add_robot_args, parse_base, robot_from_args
 from nvp.defaults import WORKING_RADIUS
 from nvp.errors import InputError
@@ -75,15 +76,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     s.add_argument("--scenes", type=int, default=10, help="scenes per hypothesis (default 10)")
     add_robot_args(s, optional_robot=True)
     s.add_argument("--methods", default="static,random,gmi,nvp", help="comma-separated methods (default all four)")
-    s.add_argument(
-        "--planner",
-        choices=("sequential", "occlusion", "both"),
-        default="sequential",
-        help=(
-            "sequential: the paper's planning (default); occlusion: NVP planned with the occlusion states predicted "
-            "from the perceived occluders; both: NVP with each on the same scenes, starts and seeds, compared in "
-            "comparison.md (the other methods run once)"
-        ),
+    add_planner_argument(
+        s,
+        ("sequential", "occlusion"),
+        both="NVP with each on the same scenes, starts and seeds, compared in comparison.md (the other methods "
+        "run once)",
     )
     s.add_argument(
         "--rho", type=float, default=WORKING_RADIUS, help=f"viewsphere radius in metres (default {WORKING_RADIUS})"
@@ -120,17 +117,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     t.add_argument("--setups", type=int, default=12, help="table set-ups (default 12)")
     t.add_argument("--policy", default="nvp", help="view selection policy (default nvp)")
-    t.add_argument(
-        "--planner",
-        choices=("sequential", "occlusion", "joint", "both"),
-        default="sequential",
-        help=(
-            "sequential: the paper's Algorithm 1 (default); occlusion: each object's views planned with the "
-            "occlusion states predicted from the perceived scene (nvp only); joint: the occlusion planner's moves "
-            "also scored by the expected risk reduction of the other undecided objects each view shows, and every "
-            "object measured in passing decided as soon as its own policy would stop (nvp only); "
-            "both: all three on the same set-ups, repetitions and seeds, compared in comparison.md"
-        ),
+    add_planner_argument(
+        t,
+        ("sequential", "occlusion", "joint"),
+        both="all three on the same set-ups, repetitions and seeds, compared in comparison.md",
     )
     t.add_argument("--free-camera", action="store_true", help="a free camera instead of the arm")
     add_robot_args(t)
@@ -401,8 +391,7 @@ def run_tabletop(args: argparse.Namespace) -> int:
 
     if args.policy not in METHODS:
         raise InputError(f"unknown policy '{args.policy}'; choose one of {', '.join(METHODS)}")
-    if args.planner != "sequential" and args.policy != "nvp":
-        raise InputError(f"--planner {args.planner} adapts the nvp policy; it cannot run with --policy {args.policy}")
+    check_planner_policy(args.planner, args.policy)
     if args.setups < 1 or args.reps < 1 or args.workers < 1:
         raise InputError("--setups, --reps and --workers must be positive")
     arm = robot_from_args(args)

@@ -13,6 +13,7 @@ import numpy as np
 from tqdm import tqdm
 
 from launch_scripts.cmd_view import add_view_args
+from launch_scripts.planner_args import add_planner_argument, check_planner_policy
 from launch_scripts.robot_args import add_robot_args, robot_from_args
 from nvp.defaults import WORKING_RADIUS
 from nvp.errors import InputError
@@ -40,16 +41,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         ),
     )
     p.add_argument("--policy", default="nvp", help="view selection: static, random, gmi or nvp (default nvp)")
-    p.add_argument(
-        "--planner",
-        choices=("sequential", "occlusion", "joint"),
-        default="sequential",
-        help=(
-            "sequential: the paper's Algorithm 1 (default); occlusion: each object's views planned with the "
-            "occlusion states predicted from the perceived scene; joint: also the other undecided objects in "
-            "view counted, each decided as soon as its own policy would stop (both nvp only; docs/planning.md)"
-        ),
-    )
+    add_planner_argument(p, ("sequential", "occlusion", "joint"))
     p.add_argument("--seed", type=int, default=0, help="seed of the sensor noise and the policies")
     p.add_argument(
         "--scene",
@@ -165,8 +157,7 @@ def run_episode(args: argparse.Namespace, live: list[LiveEpisode]) -> int:
 
     if args.policy not in POLICIES:
         raise InputError(f"unknown policy '{args.policy}'; choose one of {', '.join(POLICIES)}")
-    if args.planner != "sequential" and args.policy != "nvp":
-        raise InputError(f"the {args.planner} planner adapts the nvp policy, not '{args.policy}' (--policy nvp)")
+    check_planner_policy(args.planner, args.policy)
     if not np.isfinite(args.rho) or not 0.2 <= args.rho <= 1.5:
         raise InputError(f"--rho must be between 0.2 and 1.5 m, got {args.rho}")
     if args.view:

@@ -136,7 +136,7 @@ def test_measurement_limit_forces_the_least_cost_decision(stack):
         (["episode", "--objects", "/nonexistent/objects", "--interest", "x"], "no such directory"),
         (["episode", "--scene", "tabletop:99"], "K must be in"),
         (["episode", "--scene", "/nonexistent/scene.json"], "does not exist"),
-        (["episode", "--planner", "joint", "--policy", "static"], "the joint planner adapts the nvp policy"),
+        (["episode", "--planner", "joint", "--policy", "static"], "--planner joint adapts the nvp policy"),
     ],
 )
 def test_bad_options_are_one_clear_line(argv, message, capsys):
