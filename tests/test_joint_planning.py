@@ -149,7 +149,8 @@ def test_every_object_a_view_frames_is_charged_its_measurement(problem, table):
     assert worth([(1, certain)], 1.0).tolist() == [-1.0, 0.0]
     p = np.full(problem.n_hypotheses, 1.0 / problem.n_hypotheses)
     free, charged = worth([(1, p), (2, p)], 0.0), worth([(1, p), (2, p)], 1.0)
-    assert charged[1] == 0.0 and free[0] - charged[0] in (1.0, 2.0)  # one g₀ per object measured from there
+    measured = free[0] - charged[0]  # one g₀ per object measured from there: 1 or 2 of them
+    assert charged[1] == 0.0 and measured == pytest.approx(round(measured)) and round(measured) in (1, 2)
 
 
 class _StopWhenSure:

@@ -275,10 +275,11 @@ class Episode:
     def sense(self) -> None:
         """Lines 7–18: the observation source measures every undecided object it sees (then, with
         ``decide_in_passing``, the others measured are decided if their policies would stop)."""
+        if self.passing_policy is None:
+            self.source.sense(self)
+            return
         before = {oid: ev.measurements for oid, ev in self.tracks.items()}
         self.source.sense(self)
-        if self.passing_policy is None:
-            return
         for oid, ev in list(self.tracks.items()):
             if oid != self.current and ev.decided is None and ev.measurements > before.get(oid, 0):
                 self.decide_in_passing(ev)
@@ -298,14 +299,8 @@ class Episode:
         Returns:
             True when ``ev`` was decided.
         """
-        assert self.passing_policy is not None
-        if ev.viewpoint is None:
-            return False
-        if ev.measurements >= self.max_measurements:
-            best = best_decision(ev.belief, self.problem.decision_cost)[0]
-            action, forced = Action("decide", best), "measurement limit"
-        else:
-            action, forced = self.passing_policy.act(ev.viewpoint, ev.belief, set(ev.visited), ev.mask), ""
+        assert self.passing_policy is not None and ev.viewpoint is not None  # called after a measurement of ev
+        action, forced = ev.next_action(self.problem.decision_cost, self.max_measurements, self.passing_policy)
         if action.kind != "decide":
             return False
         self._plan_info = {"in_passing": True, "serving": self.current}

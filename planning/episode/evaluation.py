@@ -79,7 +79,9 @@ class ObjectEvaluation:
         self.beliefs.append(self.belief.copy())
         return informative
 
-    def next_action(self, decision_cost: np.ndarray, max_measurements: int) -> tuple[Action, str]:
+    def next_action(
+        self, decision_cost: np.ndarray, max_measurements: int, policy: Policy | None = None
+    ) -> tuple[Action, str]:
         """x_{t+1} ← μ̂(v^i, p^i), or the decision of least expected cost when the rules force it.
 
         An object never measured, or measured ``max_measurements`` times, gets the decision of
@@ -88,6 +90,7 @@ class ObjectEvaluation:
         Args:
             decision_cost: (M, M) λ·J_D (rows: decided, columns: true).
             max_measurements: measurements after which the decision is forced.
+            policy: the policy to ask (None: the object's own, :attr:`policy`).
 
         Returns:
             (the action, why it was forced: "" for the policy's own action).
@@ -99,11 +102,12 @@ class ObjectEvaluation:
             return Action("decide", best_decision(self.belief, decision_cost)[0]), "no measurement"
         if self.measurements >= max_measurements:
             return Action("decide", best_decision(self.belief, decision_cost)[0]), "measurement limit"
-        if self.policy is None:
+        policy = self.policy if policy is None else policy
+        if policy is None:
             raise InputError(f"object {self.oid} has no policy; assign it to the episode first")
-        action = self.policy.act(self.viewpoint, self.belief, set(self.visited), self.mask)
+        action = policy.act(self.viewpoint, self.belief, set(self.visited), self.mask)
         if action.kind == "move" and self.mask is not None and not self.mask[action.index]:
-            raise InputError(f"policy {self.policy.name} moved to masked viewpoint {action.index}")
+            raise InputError(f"policy {policy.name} moved to masked viewpoint {action.index}")
         return action, ""
 
     def mark_unreachable(self, viewpoint: int) -> None:

@@ -4,9 +4,9 @@ hypotheses, for the occlusion-aware and joint planners (``planning.policies.occl
 
 ψ∅ is the stack's own problem's h; ψ = full is uniform (no information, as the nominal model
 stores it); a partial state is mapped by the paper's four steps
-(:meth:`perception.observation_model.ObservationModel.planning_model`), all of them built when the
+(:meth:`perception.observation_model.ObservationModel.planning_model`), all 14 of them built when the
 first occlusion-aware policy of a process is made (:meth:`OcclusionModels.prepare`, outside any
-planning step) and kept for the process (≈ 0.3 s per state on the default model; 14 such states).
+planning step) and kept for the process.
 """
 
 from __future__ import annotations
@@ -48,9 +48,9 @@ class OcclusionModels:
         return self._h[psi]
 
     def prepare(self) -> None:
-        """Builds the model of every occlusion state now (a one-off cost per process, ≈ 0.3 s per
-        partial state on the default model), so that no planning step pays for the first time it
-        meets a state."""
+        """Builds the model of every occlusion state now (a one-off cost per process: 9.4 s of CPU for
+        the 14 partial states of the default model, measured once by a one-off script at a load of
+        about 3), so that no planning step pays for the first time it meets a state."""
         for psi in range(N_STATES):
             self(psi)
 
@@ -59,27 +59,22 @@ _MODELS: dict[int, tuple[DetectionStack, OcclusionModels]] = {}
 
 
 def occlusion_models(stack: DetectionStack) -> OcclusionModels:
-    """The (process-wide) :class:`OcclusionModels` of ``stack`` (the stack is kept with them, so
-    its id is not reused while they are)."""
+    """The (process-wide) :class:`OcclusionModels` of ``stack``, every state built by the first call
+    (policies are made between planning steps, so no step builds one); the stack is kept with them,
+    so its id is not reused while they are."""
     key = id(stack)
     if key not in _MODELS or _MODELS[key][0] is not stack:
-        _MODELS[key] = (stack, OcclusionModels(stack))
+        models = OcclusionModels(stack)
+        models.prepare()
+        _MODELS[key] = (stack, models)
     return _MODELS[key][1]
-
-
-def prepared_models(stack: DetectionStack) -> OcclusionModels:
-    """The stack's :class:`OcclusionModels` with every state built (the first call per process builds
-    them; policies are made between planning steps, so the steps never do)."""
-    models = occlusion_models(stack)
-    models.prepare()
-    return models
 
 
 def occlusion_policy(stack: DetectionStack) -> OcclusionAwareNvpPolicy:
     """A fresh occlusion-aware NVP policy on the stack's solved policy and its occlusion models."""
-    return OcclusionAwareNvpPolicy(stack.problem, stack.ensure_solved(), prepared_models(stack))
+    return OcclusionAwareNvpPolicy(stack.problem, stack.ensure_solved(), occlusion_models(stack))
 
 
 def joint_policy(stack: DetectionStack) -> JointNvpPolicy:
     """A fresh joint policy (the occlusion-aware one, its moves scored for the other objects in view too)."""
-    return JointNvpPolicy(stack.problem, stack.ensure_solved(), prepared_models(stack))
+    return JointNvpPolicy(stack.problem, stack.ensure_solved(), occlusion_models(stack))

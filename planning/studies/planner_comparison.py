@@ -114,8 +114,9 @@ def planner_summary(records: list[dict], stack: DetectionStack) -> dict[str, Any
     served = np.array([r.get("others_moves", [0, 0]) for r in records]).reshape(-1, 2).sum(axis=0)
     if served[0]:
         out["others_moves"] = {"moves": int(served[0]), "changed": int(served[1])}
-    if any("in_passing" in r for r in records) and sum(r.get("in_passing", 0) for r in records):
-        out["in_passing"] = int(sum(r.get("in_passing", 0) for r in records))
+    passing = sum(r.get("in_passing", 0) for r in records)
+    if passing:
+        out["in_passing"] = int(passing)
     pairs = [p for r in records for p in r.get("psi_predicted_measured", [])]
     if pairs:
         a = np.asarray(pairs)

@@ -129,14 +129,13 @@ def replay_episode(bench: Path, key: str) -> Replay:
         return Replay(out, study, recorded, replayed, reused=True)
     payload = {k: v for k, v in config.items() if k != "study"}
     recorder = CaptureRecorder()
+    planner = line.get("planner", config.get("planner", "sequential"))  # a --planner both folder: the line's
     if study == "tabletop":
-        planner = line.get("planner", config.get("planner", "sequential"))  # a --planner both folder: the line's
         payload |= {"setup": line["setup"], "rep": line["rep"], "planner": planner}
         results, layout, stack = tabletop_episode(payload, recorder)
         scene, replayed = layout.scene, {"total_cost": float(results["totals"]["total_cost"])}
         policy, free_camera = config["method"], config["free_camera"]
     elif study == "simulation":
-        planner = line.get("planner", config.get("planner", "sequential"))
         payload |= {"scene": line["scene"], "rep": line["rep"], "method": line["method"], "planner": planner}
         mine, res, sim, stack = simulation_episode(payload, recorder)
         scene, replayed = sim.scene, _compared(study, mine)
