@@ -153,7 +153,13 @@ def run(args: argparse.Namespace) -> int:
                 planner.close()
         except KeyboardInterrupt:  # a second Ctrl-C while lingering
             interrupted = True
-        rclpy.try_shutdown()
+        try:
+            rclpy.try_shutdown()
+        except Exception:
+            # rclpy's signal handler can shut the context down between try_shutdown's check and its
+            # call (RCLError "rcl_shutdown already called", seen once in a fresh-clone run): already done.
+            if rclpy.ok():
+                raise
     if finished:
         # The episode is over: a signal during the report flush (close) or now does not lose its
         # result; it is written whole, then the process exits with the signal's status.
