@@ -210,3 +210,46 @@ def test_the_joint_planner_decides_the_objects_it_measures_in_passing(stack):
         assert not [s for s in later if s["kind"].startswith("measure") and s["object"] == d["object"]]
     assert all(o["decision"] is not None for o in results["objects"])
     assert sorted(o["truth"]["name"] for o in results["objects"] if o["truth"]) == sorted(n for n, _, _ in placed)
+
+
+@pytest.mark.parametrize("turn", ["fails", "misses the object"])
+def test_an_object_seen_whose_turn_fails_is_measured_from_the_capture_it_was_seen_in(stack, monkeypatch, turn):
+    # Before, such an object was tracked but never measured, so never entered pq, and ended the
+    # episode undecided when no later capture framed it (10 % of the cluttered-table objects).
+    from planning.episode.episode import EpisodeConfig
+    from planning.episode.run import SimulationSetup, simulate_episode
+    from planning.motion.rig import FreeCameraRig, RigMove
+    from robot.arm_interface import Capture
+
+    if turn == "fails":
+        monkeypatch.setattr(FreeCameraRig, "look_at", lambda self, point: RigMove(False, self.pose.copy(), reason="x"))
+    else:  # the turn succeeds, its capture comes back empty (a cloud lost on the wire)
+        real_look_at = FreeCameraRig.look_at
+        turned: list[bool] = []
+
+        def look_at(self, point):
+            turned.append(True)
+            return real_look_at(self, point)
+
+        def capture(self, real=FreeCameraRig.capture):
+            cap = real(self)
+            if turned:
+                turned.clear()
+                return Capture(np.zeros((0, 3)), cap.camera_pose, cap.stamp, np.zeros((0, 3)))
+            return cap
+
+        monkeypatch.setattr(FreeCameraRig, "look_at", look_at)
+        monkeypatch.setattr(FreeCameraRig, "capture", capture)
+    table, db = Table(), stack.db
+    placed = [("handlebottle", 0.55, -0.30), ("mug", 0.55, -0.12), ("cerealbox", 0.70, -0.45)]
+    scene = Scene(
+        table, tuple(PlacedObject(n, resting_pose(db.mesh(n)[0], table, x, y, 0.3)) for n, x, y in placed), "three"
+    )
+    results, _ = simulate_episode(scene, stack, EpisodeConfig(), SimulationSetup(use_arm=False), seed=5)
+    steps = results["steps"]
+    kinds = {s["kind"] for s in steps}
+    assert ("turn_failed" if turn == "fails" else "turned_unseen") in kinds and "measure_turned" not in kinds
+    unturned = [s for s in steps if s["kind"] == "measure_unturned"]
+    assert unturned and all(s["measurements"] == 1 for s in unturned)  # only an object's first measurement
+    assert all(o["decision"] is not None and o["measurements"] >= 1 for o in results["objects"]), results["objects"]
+    assert sorted(o["truth"]["name"] for o in results["objects"] if o["truth"]) == sorted(n for n, _, _ in placed)

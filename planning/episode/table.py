@@ -7,7 +7,9 @@ table episode:
   update the table occupancy grid (data association); for every undecided object j seen, turn
   the sensor to face its centroid (a separate capture, as the observation model was trained
   facing centroids), ρ ← distance, v^j ← nearest planning viewpoint, VP-Tree observation z^j
-  and occlusion state ψ^j, and fold them into p^j.
+  and occlusion state ψ^j, and fold them into p^j. An object never measured before whose turn
+  fails (or whose turned capture misses it) is measured from the capture it was seen in
+  (``measure_unturned``), so that it enters pq.
 * view radius: an object is viewed from ρ, or from farther when its observed extent does not fit
   the view at ρ (``perception.viewing``).
 * explore (lines 23–27): move the sensor over an unexplored part of the table; stop when the
@@ -140,15 +142,22 @@ class TableObservations:
                 continue
             turn = self.rig.look_at(self.grid.object_centroid(oid))
             episode.joint_path_length += turn.joint_path_length
-            if not turn.success:
+            if turn.success:
+                cap = self.rig.capture()
+                sub = [c for i, c in self.clusters(cap) if i == oid]
+                if sub:
+                    self.measure(
+                        episode, ev, np.concatenate([c.points_world for c in sub]), cap.camera_pose, "measure_turned"
+                    )
+                    continue
+                episode.record("turned_unseen", object=oid)
+            else:
                 episode.record("turn_failed", object=oid, reason=turn.reason)
-                continue
-            cap = self.rig.capture()
-            sub = [c for i, c in self.clusters(cap) if i == oid]
-            if sub:
-                self.measure(
-                    episode, ev, np.concatenate([c.points_world for c in sub]), cap.camera_pose, "measure_turned"
-                )
+            if ev.measurements == 0:
+                # Never measured, so not in pq: without this measurement (from the capture it was seen
+                # in, as turn_to_objects=False measures) an object whose turn fails, or whose turned
+                # capture misses it, was left undecided if no later capture framed it again.
+                self.measure(episode, ev, pts, capture.camera_pose, "measure_unturned")
 
     def measure(
         self, episode: Episode, ev: ObjectEvaluation, points: np.ndarray, camera_pose: np.ndarray, kind: str

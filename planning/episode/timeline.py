@@ -16,7 +16,7 @@ import numpy as np
 from planning.episode.recording import ViewRecord
 
 MATCH_RADIUS = 0.08  # m, as planning.episode.report matches tracks to the truth
-MEASURE_KINDS = ("measure", "measure_turned")
+MEASURE_KINDS = ("measure", "measure_turned", "measure_unturned")
 FOCUS_KINDS = ("measure", "move", "unreachable")  # steps of the object under evaluation (i)
 OWN_KINDS = (*FOCUS_KINDS, "decide")  # steps whose object is the one to show
 EVALUATING, UNDECIDED, INTEREST, NOT_INTEREST, UNSEEN = "evaluating", "undecided", "interest", "not_interest", "unseen"
