@@ -267,6 +267,33 @@ def test_a_viewpoint_whose_capture_missed_the_object_is_full_for_it_and_never_re
     assert blind.t == 39 and blind.stop_reason == "iteration limit" and not blind.unseen
 
 
+@pytest.mark.parametrize("masked", [True, False])
+def test_the_sequential_planner_is_not_offered_a_viewpoint_whose_capture_missed_the_object(solved, masked):
+    # Before, the paper's planner chose the same move again at every capture until the iteration
+    # limit (23 of 120 default-model cluttered-table episodes); without a mask nothing can be withheld.
+    from planning.episode.episode import Episode
+    from planning.policies.nvp import NvpPolicy
+
+    problem, alpha = solved
+    ep = Episode(
+        OnceSeen(problem),
+        problem,
+        lambda: NvpPolicy(problem, alpha),
+        np.random.default_rng(0),
+        problem.movement,
+        max_iterations=40,
+        mask=np.ones(problem.n_viewpoints, dtype=bool) if masked else None,
+    )
+    ep.run()
+    ev = ep.tracks[0]
+    assert ev.decided is not None and ev.measurements == 1
+    if masked:
+        assert ep.t < 39 and ep.stop_reason == "table explored" and ep.unseen[0]
+        assert not ev.mask[sorted(ep.unseen[0])].any() and ev.unreachable == []
+    else:
+        assert ep.t == 39 and ep.stop_reason == "iteration limit" and not ep.unseen
+
+
 def test_every_occlusion_state_is_built_before_the_first_step_and_only_once():
     from perception.occlusion import FULL, N_STATES, NONE
     from planning.episode.occlusion_planning import OcclusionModels

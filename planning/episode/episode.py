@@ -11,7 +11,8 @@ Loop (one iteration t per capture), with :class:`Episode`'s methods named after 
    scene, or stop when it is explored (lines 23–27).
 3. :meth:`~Episode.act` (lines 29–32): x_{t+1} ← μ̂(v^i, p^i); :meth:`~Episode.decide` (then
    the next object, without a new capture) or :meth:`~Episode.move` the sensor there (an
-   unreachable viewpoint is masked for this object and the policy asked again). A move is made at
+   unreachable viewpoint is masked for this object and the policy asked again; so is, for a policy
+   that does not plan with occlusion states, a viewpoint whose capture did not measure it). A move is made at
    the object's viewing radius: the preferred ρ, or more for an object too large for the view at
    ρ (``perception.viewing``; the arm then adapts the radius only outwards from there).
 
@@ -204,7 +205,8 @@ class Episode:
         plan_s, plan_cpu_s: wall and CPU seconds of every occlusion prediction + policy step (with
             ``predict_occlusion``; the step records carry them too).
         unseen: per object, the viewpoints the sensor reached for it whose capture did not measure
-            it (with ``predict_occlusion``: their ψ is taken as full, whatever the prediction says).
+            it (with ``predict_occlusion``: their ψ is taken as full, whatever the prediction says;
+            other policies are no longer offered them, :meth:`note_unseen`).
         passing_policy: the policy asked whether an object measured in passing would stop
             (``decide_in_passing``; None without).
     """
@@ -369,6 +371,7 @@ class Episode:
             assert self.current is not None
             ev = self.tracks[self.current]
             self.report_status(ev)
+            self.note_unseen(ev)
             t_plan, cpu_plan = time.perf_counter(), time.process_time()
             psi = self.predicted_occlusion(ev)
             action, forced = ev.next_action(self.problem.decision_cost, self.max_measurements)
@@ -391,6 +394,21 @@ class Episode:
             if self.move(ev, action.index):
                 return True
 
+    def note_unseen(self, ev: ObjectEvaluation) -> None:
+        """If the sensor went to a viewpoint for object i and the capture there did not measure i,
+        the viewpoint joins ``unseen[i]``: the occlusion planners take it as ψ = full; any other
+        policy is no longer offered it (an ``unseen`` step; needs a mask), since with p^i and v^i
+        unchanged it would choose the same move again, until the iteration limit."""
+        sent, self._sent = self._sent, None
+        if sent is None or sent[0] != ev.oid or sent[2] != ev.measurements:
+            return
+        if self.predict_occlusion is not None and isinstance(ev.policy, OcclusionPlanner):
+            self.unseen.setdefault(ev.oid, set()).add(sent[1])
+        elif ev.mask is not None:
+            self.unseen.setdefault(ev.oid, set()).add(sent[1])
+            ev.mask[sent[1]] = False
+            self.record("unseen", object=ev.oid, viewpoint=sent[1])
+
     def predicted_occlusion(self, ev: ObjectEvaluation) -> np.ndarray | None:
         """ψ̂ of every viewpoint for object i, handed to its policy before it is asked (None: the
         episode predicts nothing, or the policy would not be asked)."""
@@ -402,10 +420,6 @@ class Episode:
             or ev.measurements >= self.max_measurements
         ):
             return None
-        if self._sent is not None and self._sent[0] == ev.oid and self._sent[2] == ev.measurements:
-            # the sensor went to this viewpoint for i and the capture did not measure i: ψ there is full
-            self.unseen.setdefault(ev.oid, set()).add(self._sent[1])
-        self._sent = None
         psi = np.array(self.predict_occlusion(ev.oid), dtype=np.int64)
         psi[sorted(self.unseen.get(ev.oid, ()))] = FULL
         ev.policy.set_occlusion(psi)
