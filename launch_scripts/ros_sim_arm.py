@@ -77,6 +77,7 @@ def run(args: argparse.Namespace) -> int:
     import numpy as np
     import rclpy
     from rclpy.parameter import Parameter
+    from rclpy.signals import SignalHandlerOptions
 
     from nvp.scene import Scene
     from perception.camera import CameraConfig, DepthCamera
@@ -111,7 +112,11 @@ def run(args: argparse.Namespace) -> int:
 
     if interrupts.is_set():  # Ctrl-C while loading, swallowed there (an open3d import cut short)
         return interrupts.exit_status()
-    rclpy.init(args=ros_arguments(args))
+    # No rclpy signal handlers: theirs shut the context down from rclpy's own signal thread, racing
+    # this thread's teardown below (a segfault, exit -11, seen once in CI; 0 in 140 runs here). Ours
+    # (note_interrupts) raise KeyboardInterrupt on this thread once the executor wakes (at the
+    # latest at the 0.1-s timer below), and the executor, node and context go down in order here.
+    rclpy.init(args=ros_arguments(args), signal_handler_options=SignalHandlerOptions.NO)
     node = None
     interrupted = False
     try:
@@ -123,6 +128,7 @@ def run(args: argparse.Namespace) -> int:
             parameter_overrides=overrides if faults else None,
         )
         node.get_logger().info(f"discovery: {env}")
+        node.create_timer(0.1, lambda: None)  # wakes the executor, so that a signal is handled within 0.1 s
         interrupted = spin(node, interrupts)
     except KeyboardInterrupt:  # Ctrl-C while the node was being built
         interrupted = True
