@@ -133,8 +133,14 @@ def run_case(tmp_path, procs, objects, faults, planner_params=(), sim_extra=(), 
     return res, records(traffic), read_json(status) or {}, logs()
 
 
-def assert_every_command_safe(traffic: list[dict], logs: str, restart: tuple[int, list] | None = None) -> int:
+def assert_every_command_safe(
+    traffic: list[dict], logs: str, restart: tuple[int, list] | None = None, initial=READY_Q
+) -> int:
     """Re-checks every recorded trajectory; returns how many there were.
+
+    ``initial``: the configuration the (first) sim starts at. The recorder may hear the sim later
+    than the planner does (discovery); a first command it records with no joint state heard yet
+    is checked against that configuration — the sim rests there until it executes a command.
 
     ``restart``: (commands recorded before the sim was restarted, the configuration it was
     restarted at). The recorder may hear the new sim later than the planner does; until it does,
@@ -151,6 +157,8 @@ def assert_every_command_safe(traffic: list[dict], logs: str, restart: tuple[int
         if restart is not None and k >= restart[0] - 1 and (age is None or age > 0.75) and substituted < 2:
             state, age = restart[1], 0.0
             substituted += 1
+        elif k == 0 and state is None:
+            state, age = list(initial), 0.0
         assert state is not None, f"command {k} went out with no valid joint state on the wire\n{logs}"
         # Fresh when sent: the planner's max_state_age (0.5 s), plus delivery jitter between processes.
         assert age <= 0.5 + 0.25, f"command {k} went out from a {age:.2f} s old state\n{logs}"
