@@ -136,7 +136,8 @@ def note_interrupts() -> Interrupts:
     """Installs SIGINT and SIGTERM handlers that record the interrupt, then raise
     KeyboardInterrupt (the same clean stop for both; :meth:`Interrupts.exit_status` tells them apart).
 
-    Call it before ``rclpy.init`` (whose handler chains to it). The record tells a Ctrl-C from a
+    Call it before ``rclpy.init`` (whose handler, where rclpy installs one, chains to it; the sim
+    installs none, so these handlers are its only ones). The record tells a Ctrl-C from a
     real failure when the interrupt surfaces as another error: a library that catches the
     KeyboardInterrupt of an interrupted import and fails with ImportError (open3d does), or an
     rclpy call on the context the signal has just shut down (RCLError).

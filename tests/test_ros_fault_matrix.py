@@ -133,14 +133,12 @@ def run_case(tmp_path, procs, objects, faults, planner_params=(), sim_extra=(), 
     return res, records(traffic), read_json(status) or {}, logs()
 
 
-def assert_every_command_safe(
-    traffic: list[dict], logs: str, restart: tuple[int, list] | None = None, initial=READY_Q
-) -> int:
+def assert_every_command_safe(traffic: list[dict], logs: str, restart: tuple[int, list] | None = None) -> int:
     """Re-checks every recorded trajectory; returns how many there were.
 
-    ``initial``: the configuration the (first) sim starts at. The recorder may hear the sim later
-    than the planner does (discovery); a first command it records with no joint state heard yet
-    is checked against that configuration — the sim rests there until it executes a command.
+    The recorder may hear the sim later than the planner does (discovery): a first command it
+    records with no joint state heard yet is checked against the configuration every case's first
+    sim starts at (READY_Q) — the sim rests there until it executes a command.
 
     ``restart``: (commands recorded before the sim was restarted, the configuration it was
     restarted at). The recorder may hear the new sim later than the planner does; until it does,
@@ -158,7 +156,7 @@ def assert_every_command_safe(
             state, age = restart[1], 0.0
             substituted += 1
         elif k == 0 and state is None:
-            state, age = list(initial), 0.0
+            state, age = list(READY_Q), 0.0
         assert state is not None, f"command {k} went out with no valid joint state on the wire\n{logs}"
         # Fresh when sent: the planner's max_state_age (0.5 s), plus delivery jitter between processes.
         assert age <= 0.5 + 0.25, f"command {k} went out from a {age:.2f} s old state\n{logs}"
