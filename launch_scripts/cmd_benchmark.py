@@ -436,7 +436,13 @@ def run_tabletop(args: argparse.Namespace) -> int:
         (
             f"\nTrue positives (right class and yaw): {agg['true_positive_percent']:.1f} %, objects of interest "
             f"detected (right class): {agg['class_detected_percent']:.1f} %, true negatives: "
-            f"{agg['true_negative_percent']:.1f} % (paper, real PR2: 76 %, -, 98 %); {agg['objects_evaluated']} "
+            f"{agg['true_negative_percent']:.1f} % (paper, real PR2: 76 %, -, 98 %); "
+            + (
+                ""
+                if agg["estimate_true_positive_percent"] is None
+                else f"true positives with the yaw of the refined pose: {agg['estimate_true_positive_percent']:.1f} %; "
+            )
+            + f"{agg['objects_evaluated']} "
             f"objects evaluated, {agg['missed_objects']} never seen ({agg['missed_objects_of_interest']} of interest); "
             f"table explored {100 * agg['mean_explored_fraction']:.0f} % on average; "
             f"{agg['mean_episode_wall_s']:.0f} s per episode.\n"

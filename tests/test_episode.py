@@ -253,3 +253,58 @@ def test_an_object_seen_whose_turn_fails_is_measured_from_the_capture_it_was_see
     assert unturned and all(s["measurements"] == 1 for s in unturned)  # only an object's first measurement
     assert all(o["decision"] is not None and o["measurements"] >= 1 for o in results["objects"]), results["objects"]
     assert sorted(o["truth"]["name"] for o in results["objects"] if o["truth"]) == sorted(n for n, _, _ in placed)
+
+
+@pytest.mark.parametrize("converged", [True, False])
+def test_the_final_estimate_takes_the_orientation_bin_of_the_refined_pose(stack, monkeypatch, converged):
+    # The paper: "the final decision includes both a class and a continuous pose estimate". The
+    # estimate is the decided class at the refined pose's bin, and only a converged refinement moves it.
+    import planning.episode.table as table_mod
+    from nvp.geometry import rotation_from_euler
+    from perception.refine import RefinedPose
+    from planning.episode.episode import EpisodeConfig
+    from planning.episode.run import SimulationSetup, simulate_episode
+
+    hyps = stack.hypotheses
+    yaws = {i: h.yaw for i, h in enumerate(hyps) if not h.is_null}
+    refined_to: list[int] = []
+
+    def refine(points, surface, rotation):
+        # a pose in the bin opposite the decided one, 10° off its centre
+        decided = next(i for i in yaws if np.allclose(hyps[i].rotation, rotation))
+        target = next(
+            i for i in yaws if hyps[i].orientation == (hyps[decided].orientation + len(yaws) // 2) % len(yaws)
+        )
+        refined_to.append(target)
+        pose = np.eye(4)
+        pose[:3, :3] = rotation_from_euler(yaws[target] + np.radians(10), 0.0, 0.0)
+        return RefinedPose(pose, 0.9 if converged else 0.1, 0.001, converged, "" if converged else "low fitness")
+
+    monkeypatch.setattr(table_mod, "refine_pose", refine)
+    results, _ = simulate_episode(one_object_scene(stack.db), stack, EpisodeConfig(), SimulationSetup(use_arm=False), 5)
+    (obj,) = results["objects"]
+    assert obj["interest"] is True and len(refined_to) == 1
+    truth = obj["truth"]["index"]
+    if converged:
+        assert obj["estimate_index"] == refined_to[0] != obj["decided_index"]
+    else:
+        assert obj["estimate_index"] == obj["decided_index"]
+    cost = stack.problem.decision_cost
+    assert obj["decision_cost"] == cost[obj["decided_index"], truth]
+    assert obj["estimate_decision_cost"] == cost[obj["estimate_index"], truth]
+    assert obj["estimate_total_cost"] == pytest.approx(
+        obj["measurement_cost"] + obj["movement"] + obj["estimate_decision_cost"]
+    )
+    assert results["summary"]["estimates_correct"] == int(obj["estimate_index"] == truth)
+
+
+def test_the_nearest_hypothesis_of_a_class_is_its_orientation_bin(stack):
+    from nvp.geometry import rotation_from_euler
+
+    hyps = stack.hypotheses
+    for i, h in enumerate(hyps):
+        if h.is_null:
+            continue
+        for off in (-25.0, 0.0, 25.0):  # within half a bin (60°) of its centre
+            assert hyps.nearest(h.cls, rotation_from_euler(h.yaw + np.radians(off), 0.0, 0.0)) == i
+    assert hyps.nearest("mug", np.eye(3)) == hyps.null_index  # a class with no hypotheses

@@ -300,3 +300,32 @@ def test_the_joint_planner_is_compared_with_the_occlusion_planner_too():
     assert "Differences joint − occlusion" in text and "| 3 of 12 |" in text
     assert cmp["planners"]["joint"]["in_passing"] == 6 and "in_passing" not in cmp["planners"]["sequential"]
     assert "| objects decided while the camera served another | – | – | 6 |" in text
+
+
+def test_the_comparison_scores_the_final_estimates_too_and_leaves_them_out_of_old_records():
+    stack = SimpleNamespace(hypotheses=HypothesisSet.from_config(HypothesisConfig(interest=("bottle",), n_yaw=2)))
+
+    def rec(planner: str, setup: int, estimate: int | None) -> dict:
+        # one bottle (true H(bottle, 0)) decided in the wrong bin; the refined pose's bin is `estimate`
+        o = {"true": 0, "decided_index": 1, "measurements": 3, "own_measurements": 1, "movement": 0.5}
+        o |= {"total_cost": 78.5, "own_total_cost": 76.5}
+        if estimate is not None:
+            cost = 75.0 * (estimate != 0)
+            o |= {"estimate_index": estimate, "estimate_total_cost": 3.5 + cost, "own_estimate_total_cost": 1.5 + cost}
+        return {"planner": planner, "setup": setup, "rep": 0, "summary": {"wall_s": 1.0}, "objects": [o]}
+
+    # the joint planner's refined poses land in the true bin in 2 of 3 episodes, the sequential one's never
+    recs = [rec("sequential", s, 1) for s in range(3)] + [rec("joint", s, 0 if s < 2 else 1) for s in range(3)]
+    cmp = compare_planners(recs, stack)
+    seq, joint = cmp["planners"]["sequential"], cmp["planners"]["joint"]
+    assert seq["true_positive"]["k"] == joint["true_positive"]["k"] == 0  # the decisions: all wrong
+    assert seq["estimate_true_positive"]["k"] == 0 and joint["estimate_true_positive"]["k"] == 2
+    assert cmp["differences"]["joint"]["estimate_total_cost"]["mean"] == pytest.approx(-50.0)
+    assert cmp["differences"]["joint"]["total_cost"]["mean"] == pytest.approx(0.0)
+    text = comparison_markdown(cmp)
+    assert "| true positives, yaw of the refined pose | 0.0 ± 0.0 % (0/3) | 66.7 ± 53.3 % (2/3) |" in text
+    assert "- cost per object, the paper's accounting, yaw of the refined pose: -50.00" in text
+    old = compare_planners([rec(p, s, None) for s in range(3) for p in ("sequential", "joint")], stack)
+    assert "estimate_true_positive" not in old["planners"]["joint"]
+    assert "estimate_total_cost" not in old["differences"]["joint"]
+    assert "refined pose" not in comparison_markdown(old)

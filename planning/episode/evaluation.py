@@ -41,6 +41,9 @@ class ObjectEvaluation:
         forced: why the decision was not the policy's ("" when it was).
         pose: (4, 4) the refined pose after a decision of interest (table episodes).
         refine_info: how the refinement went.
+        estimate: the final estimate's hypothesis — the decided class at the orientation bin of the
+            refined pose (the paper: "the final decision includes both a class and a continuous pose
+            estimate"); None unless the refinement converged (then the decision is the estimate).
     """
 
     oid: int
@@ -59,6 +62,7 @@ class ObjectEvaluation:
     forced: str = ""
     pose: np.ndarray | None = None
     refine_info: dict[str, Any] = field(default_factory=dict)
+    estimate: int | None = None
 
     def incorporate(self, viewpoint: int, likelihood: np.ndarray) -> bool:
         """p^i ← T(p^i, v, z, ψ) for a measurement from viewpoint ``viewpoint``.

@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 
-from nvp.geometry import matrix_to_quaternion, quaternion_distance, rotation_angle
+from nvp.geometry import matrix_to_quaternion, quaternion_distance
 from nvp.scene import Scene
 from perception.objects import ObjectDatabase
 from planning.episode.detection_stack import DetectionStack
@@ -27,12 +27,7 @@ MATCH_RADIUS = 0.08  # m, a track matches the true object whose centre is neares
 
 def true_hypothesis(stack: DetectionStack, name: str, pose: np.ndarray) -> int:
     """Index of the hypothesis closest to an object's truth (its class and nearest orientation bin)."""
-    hyps = stack.hypotheses
-    cands = [i for i, h in enumerate(hyps) if h.cls == name]
-    if not cands:
-        return hyps.null_index
-    R = np.asarray(pose)[:3, :3]
-    return min(cands, key=lambda i: rotation_angle(hyps[i].rotation, R))
+    return stack.hypotheses.nearest(name, np.asarray(pose)[:3, :3])
 
 
 def match_truth(log: EpisodeLog, scene: Scene) -> dict[int, int]:
@@ -74,8 +69,12 @@ def episode_results(log: EpisodeLog, stack: DetectionStack, scene: Scene | None 
             "beliefs": [b.round(6).tolist() for b in tr.beliefs],
             "pose": None if tr.pose is None else np.round(tr.pose, 6).tolist(),
             "refine": tr.refine_info,
+            # the final estimate: the decided class at the refined pose's orientation bin (the decision
+            # itself unless the refinement converged)
+            "estimate_index": tr.decided if tr.estimate is None else tr.estimate,
             "truth": None,
             "decision_cost": None,
+            "estimate_decision_cost": None,
         }
         if scene is not None and oid in matched:
             obj = scene.objects[matched[oid]]
@@ -83,6 +82,7 @@ def episode_results(log: EpisodeLog, stack: DetectionStack, scene: Scene | None 
             rec["truth"] = {"object_index": matched[oid], "name": obj.name, "hypothesis": hyps[t].label, "index": t}
             if tr.decided is not None:
                 rec["decision_cost"] = float(stack.problem.decision_cost[tr.decided, t])
+                rec["estimate_decision_cost"] = float(stack.problem.decision_cost[rec["estimate_index"], t])
                 if tr.pose is not None and hyps[t].cls == hyps[tr.decided].cls:
                     q_true = matrix_to_quaternion(np.asarray(obj.pose)[:3, :3])
                     rec["orientation_error_deg"] = float(
@@ -90,6 +90,7 @@ def episode_results(log: EpisodeLog, stack: DetectionStack, scene: Scene | None 
                     )
                     rec["position_error_m"] = float(np.linalg.norm(tr.pose[:3, 3] - obj.position))
         rec["total_cost"] = rec["measurement_cost"] + rec["movement"] + (rec["decision_cost"] or 0.0)
+        rec["estimate_total_cost"] = rec["measurement_cost"] + rec["movement"] + (rec["estimate_decision_cost"] or 0.0)
         objects.append(rec)
     missed = []
     if scene is not None:
@@ -113,6 +114,9 @@ def episode_results(log: EpisodeLog, stack: DetectionStack, scene: Scene | None 
             "decided": sum(o["decision"] is not None for o in objects),
             "decided_interest": sum(bool(o["interest"]) for o in objects),
             "correct": sum(o["truth"] is not None and o["decided_index"] == o["truth"]["index"] for o in objects),
+            "estimates_correct": sum(
+                o["truth"] is not None and o["estimate_index"] == o["truth"]["index"] for o in objects
+            ),
             "with_truth": sum(o["truth"] is not None for o in objects),
             "missed": len(missed),
             "wall_s": round(log.wall_s, 3),

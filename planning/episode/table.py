@@ -15,7 +15,8 @@ table episode:
 * explore (lines 23–27): move the sensor over an unexplored part of the table; stop when the
   table is explored (or the exploration budget is spent).
 * conclude: after a decision of an object of interest, align its accumulated surfaces with the
-  decided model by ICP (``perception.refine``).
+  decided model by ICP (``perception.refine``); when the alignment converges, the final estimate
+  is the decided class at the orientation bin of the refined pose (``ObjectEvaluation.estimate``).
 * predicted occlusion (the ``occlusion`` planner, issue 16): ψ̂ of every planning viewpoint of an
   object from the perceived scene — its accumulated cloud, the other objects' clouds and the grid's
   occupied cells (``perception.occlusion_prediction``), never the true scene.
@@ -229,6 +230,8 @@ class TableObservations:
         try:
             res = refine_pose(self.grid.object_points(ev.oid), self._surfaces[hyp.cls], hyp.rotation)
             ev.pose = res.pose
+            if res.converged:
+                ev.estimate = self.stack.hypotheses.nearest(hyp.cls, res.pose[:3, :3])
             ev.refine_info = {
                 "fitness": res.fitness,
                 "rmse": res.inlier_rmse,

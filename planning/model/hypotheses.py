@@ -166,6 +166,15 @@ class HypothesisSet:
                 return i
         raise ConfigError(f"no hypothesis ({cls}, {orientation}); known: {self.labels}")
 
+    def nearest(self, cls: str, rotation: npt.ArrayLike) -> int:
+        """Index of the hypothesis of class ``cls`` whose rotation is nearest ``rotation`` (3, 3)
+        (the dummy hypothesis when ``cls`` has none): the orientation bin of a continuous pose."""
+        cands = [i for i, h in enumerate(self.hypotheses) if h.cls == cls and cls is not None]
+        if not cands:
+            return self.null_index
+        R = np.asarray(rotation, dtype=float)
+        return min(cands, key=lambda i: rotation_angle(self.hypotheses[i].rotation, R))
+
     def rotations(self) -> FloatArray:
         """(M, 3, 3) float64 rotations of the hypotheses (identity for the dummy one)."""
         rs: FloatArray = np.stack([h.rotation for h in self.hypotheses])

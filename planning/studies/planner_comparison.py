@@ -7,6 +7,11 @@ Intervals: means ± 1.96·s/√n over objects (as the paper's tables); rates ± 
 interval of a proportion; paired differences per episode (the episode's mean over its objects)
 ± the t interval of their mean. A difference is *significant* when its 95 % interval excludes 0
 (for the rates: a two-proportion z-test at 5 %).
+
+Each decision is scored twice: as the hypothesis the policy decided, and as the final estimate (the
+decided class at the orientation bin of the ICP-refined pose, ``estimate_index``; the paper: "the
+final decision includes both a class and a continuous pose estimate"). Records from before the
+estimate was kept have only the first; their summaries leave the estimate's figures out.
 """
 
 from __future__ import annotations
@@ -22,9 +27,19 @@ from planning.studies.report import mean_ci
 QUANTITIES = (
     ("total_cost", "cost per object, the paper's accounting"),
     ("own_total_cost", "cost per object, ours (only measurements chosen for it)"),
+    ("estimate_total_cost", "cost per object, the paper's accounting, yaw of the refined pose"),
+    ("own_estimate_total_cost", "cost per object, ours, yaw of the refined pose"),
     ("measurements", "measurements per object (paper's)"),
     ("own_measurements", "measurements per object (ours)"),
     ("movement", "movement per object"),
+)
+
+
+RATES = (
+    ("true_positive", "true positives"),
+    ("true_negative", "true negatives"),
+    ("estimate_true_positive", "true positives, yaw of the refined pose"),
+    ("estimate_true_negative", "true negatives, final estimates"),
 )
 
 
@@ -92,8 +107,12 @@ def planner_summary(records: list[dict], stack: DetectionStack) -> dict[str, Any
         "true_negative": _rate([stack.hypotheses[o["decided_index"]].is_null for o in neg]),
         "episode_wall_s": mean_ci([r["summary"]["wall_s"] for r in records]),
     }
+    if objs and all("estimate_index" in o for o in objs):
+        out["estimate_true_positive"] = _rate([o["estimate_index"] == o["true"] for o in pos])
+        out["estimate_true_negative"] = _rate([stack.hypotheses[o["estimate_index"]].is_null for o in neg])
     for key, _ in QUANTITIES:
-        out[key] = mean_ci([float(o[key]) for o in objs])
+        if all(key in o for o in objs):
+            out[key] = mean_ci([float(o[key]) for o in objs])
     for key in ("plan_s", "plan_cpu_s"):
         plan = [s for r in records for s in r.get(key, [])]
         if plan:
@@ -186,9 +205,14 @@ def _differences(
     by: dict[str, list[dict]], summaries: dict[str, Any], base: str, other: str, stack: DetectionStack
 ) -> dict[str, Any]:
     """``other`` − ``base``: every quantity's paired difference, the rates' and the episode time's."""
-    diff: dict[str, Any] = {k: paired_difference(by[base], by[other], stack, k) for k, _ in QUANTITIES}
-    for rate in ("true_positive", "true_negative"):
-        diff[rate] = rate_difference(summaries[base][rate], summaries[other][rate])
+    diff: dict[str, Any] = {
+        k: paired_difference(by[base], by[other], stack, k)
+        for k, _ in QUANTITIES
+        if k in summaries[base] and k in summaries[other]
+    }
+    for rate, _ in RATES:
+        if rate in summaries[base] and rate in summaries[other]:
+            diff[rate] = rate_difference(summaries[base][rate], summaries[other][rate])
     diff["episode_wall_s"] = _paired_wall(by[base], by[other])
     return diff
 
@@ -226,7 +250,16 @@ def comparison_markdown(cmp: dict[str, Any]) -> str:
         ("true positives (right class and yaw)", [_rate_text(cmp["planners"][p]["true_positive"]) for p in names]),
         ("true negatives", [_rate_text(cmp["planners"][p]["true_negative"]) for p in names]),
     ]
-    rows += [(label, [_pm(cmp["planners"][p][key]) for p in names]) for key, label in QUANTITIES]
+    rows += [
+        (label, [_rate_text(cmp["planners"][p][key]) if key in cmp["planners"][p] else "–" for p in names])
+        for key, label in RATES[2:]
+        if any(key in cmp["planners"][p] for p in names)
+    ]
+    rows += [
+        (label, [_pm(cmp["planners"][p].get(key)) for p in names])
+        for key, label in QUANTITIES
+        if any(key in cmp["planners"][p] for p in names)
+    ]
     rows.append(("time per episode, s", [_pm(cmp["planners"][p]["episode_wall_s"], 1) for p in names]))
     for key, label in (("plan_s", "wall"), ("plan_cpu_s", "CPU")):
         plan = [cmp["planners"][p].get(key) for p in names]
@@ -268,12 +301,12 @@ def comparison_markdown(cmp: dict[str, Any]) -> str:
     for p, base, diff in pairs:
         lines += ["", f"Differences {p} − {base} (paired by episode; 95 % intervals):", ""]
         for key, label in QUANTITIES:
-            d = diff[key]
+            d = diff.get(key)
             if d is not None:
                 sig = "significant" if d["significant"] else "not significant"
                 lines.append(f"- {label}: {d['mean']:+.2f} ± {d['ci95']:.2f} ({d['n']} episodes, {sig})")
-        for rate, label in (("true_positive", "true positives"), ("true_negative", "true negatives")):
-            d = diff[rate]
+        for rate, label in RATES:
+            d = diff.get(rate)
             if d is not None:
                 sig = "significant" if d["significant"] else "not significant"
                 lines.append(f"- {label}: {d['points']:+.1f} points (p = {d['p_value']:.2f}, {sig})")

@@ -129,6 +129,10 @@ def tabletop_worker(payload: dict) -> dict:
             "orientation_error_deg": o.get("orientation_error_deg"),
             "own_measurements": own.get(o["id"], 0),
             "own_total_cost": g0 * own.get(o["id"], 0) + o["movement"] + (o["decision_cost"] or 0.0),
+            # the final estimate's orientation from the refined pose (report.episode_results)
+            "estimate_index": o["estimate_index"],
+            "estimate_total_cost": o["estimate_total_cost"],
+            "own_estimate_total_cost": g0 * own.get(o["id"], 0) + o["movement"] + (o["estimate_decision_cost"] or 0.0),
         }
         for o in results["objects"]
     ]
@@ -199,6 +203,7 @@ def aggregate_tabletop(records: list[dict], stack: DetectionStack) -> dict:
                     "decision_cost": o["decision_cost"],
                     "total_cost": o["total_cost"],
                     "orientation_error_deg": o.get("orientation_error_deg"),
+                    "estimate": o.get("estimate_index"),
                 }
             )
     agg = aggregate(per_object, stack.hypotheses.labels, ["nvp"])
@@ -207,6 +212,9 @@ def aggregate_tabletop(records: list[dict], stack: DetectionStack) -> dict:
     tn = [r for r in per_object if hyps[r["true"]].is_null]
     missed = [m for rec in records for m in rec["missed"]]
     agg["true_positive_percent"] = 100.0 * np.mean([r["decided"] == r["true"] for r in tp]) if tp else None
+    # with the orientation of the final estimate (the refined pose's bin; records from before it: none)
+    est = [r for r in tp if r["estimate"] is not None]
+    agg["estimate_true_positive_percent"] = 100.0 * np.mean([r["estimate"] == r["true"] for r in est]) if est else None
     agg["class_detected_percent"] = 100.0 * np.mean([not hyps[r["decided"]].is_null for r in tp]) if tp else None
     agg["true_negative_percent"] = 100.0 * np.mean([hyps[r["decided"]].is_null for r in tn]) if tn else None
     agg["objects_evaluated"] = len(per_object)
