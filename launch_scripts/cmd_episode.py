@@ -242,6 +242,7 @@ def run_episode(args: argparse.Namespace, live: list[LiveEpisode]) -> int:
                             for k in (
                                 "id",
                                 "decision",
+                                "estimate",
                                 "truth",
                                 "measurements",
                                 "movement",
@@ -256,19 +257,23 @@ def run_episode(args: argparse.Namespace, live: list[LiveEpisode]) -> int:
             )
         )
         return 0
-    print(f"{'object':>6}  {'decision':<22} {'truth':<22} {'meas':>4} {'move':>6} {'decide':>6} {'total':>7}")
+    print(
+        f"{'object':>6}  {'decision':<22} {'estimate (refined yaw)':<22} {'truth':<22} {'meas':>4} {'move':>6} "
+        f"{'decide':>6} {'total':>7}"
+    )
     for o in results["objects"]:
         truth = o["truth"]["hypothesis"] if o["truth"] else "-"
         dc = "-" if o["decision_cost"] is None else f"{o['decision_cost']:.0f}"
         print(
-            f"{o['id']:>6}  {str(o['decision']):<22} {truth:<22} {o['measurements']:>4} {o['movement']:>6.2f} "
-            f"{dc:>6} {o['total_cost']:>7.2f}"
+            f"{o['id']:>6}  {str(o['decision']):<22} {str(o['estimate']):<22} {truth:<22} {o['measurements']:>4} "
+            f"{o['movement']:>6.2f} {dc:>6} {o['total_cost']:>7.2f}"
         )
     s, t = results["summary"], results["totals"]
     x, y, yaw, z = robot.base
     arm = "free camera" if args.free_camera else f"{robot.profile.name} (base x {x:.2f} y {y:.2f} m yaw {yaw:.2f} rad)"
     print(
-        f"{arm}: {s['decided']} objects decided ({s['correct']} of {s['with_truth']} right), {s['missed']} not seen; "
+        f"{arm}: {s['decided']} objects decided ({s['correct']} of {s['with_truth']} right, "
+        f"{s['estimates_correct']} with the refined yaw), {s['missed']} not seen; "
         f"total cost {t['total_cost']:.2f}; {s['wall_s']:.1f} s; stop: {s['stop_reason']}"
     )
     print(f"run: {out}/episode.json, beliefs.png, viewsphere_paths.png, scene.png, view.npz (nvp view {out})")

@@ -296,6 +296,7 @@ def test_the_final_estimate_takes_the_orientation_bin_of_the_refined_pose(stack,
         obj["measurement_cost"] + obj["movement"] + obj["estimate_decision_cost"]
     )
     assert results["summary"]["estimates_correct"] == int(obj["estimate_index"] == truth)
+    assert obj["estimate"] == hyps[obj["estimate_index"]].label
 
 
 def test_the_nearest_hypothesis_of_a_class_is_its_orientation_bin(stack):

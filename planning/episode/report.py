@@ -72,6 +72,7 @@ def episode_results(log: EpisodeLog, stack: DetectionStack, scene: Scene | None 
             # the final estimate: the decided class at the refined pose's orientation bin (the decision
             # itself unless the refinement converged)
             "estimate_index": tr.decided if tr.estimate is None else tr.estimate,
+            "estimate": None if tr.decided is None else hyps[tr.decided if tr.estimate is None else tr.estimate].label,
             "truth": None,
             "decision_cost": None,
             "estimate_decision_cost": None,
