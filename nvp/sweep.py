@@ -18,9 +18,11 @@ One engine, two entry points:
   one. The benchmarks use it.
 
 Backends: ``process`` (a local process pool, ``workers`` processes, spawn start method so every
-worker imports cleanly; the caller's ``__main__`` script is hidden from the workers unless the
-task function lives there) and ``ray`` (Ray tasks on a local instance or a cluster at
-``ray_address``; needs the ``ray`` extra). One worker (or one task) with the process backend
+worker imports cleanly; each worker's BLAS / OpenMP pools get cores // workers threads unless the
+environment sets ``OMP_NUM_THREADS``, ``OPENBLAS_NUM_THREADS`` or ``MKL_NUM_THREADS``; the
+caller's ``__main__`` script is hidden from the workers unless the task function lives there)
+and ``ray`` (Ray tasks on a local instance or a cluster at ``ray_address``; needs the ``ray``
+extra). One worker (or one task) with the process backend
 runs inline, in this process. A task that raises stops the run with a :class:`TaskError`
 naming the task; the worker's exception is its ``__cause__``.
 """
@@ -126,6 +128,7 @@ def _execute(
         ctx = mp.get_context("spawn")  # not fork: Open3D's and OMPL's threads do not survive a fork
         with (
             _main_module_hidden(hide_main),
+            _threads_per_worker(min(workers, len(calls))),
             ProcessPoolExecutor(min(workers, len(calls)), mp_context=ctx, initializer=initializer) as pool,
         ):
             index: dict[Future[Any], int] = {pool.submit(fn, *args): i for i, args in enumerate(calls)}
@@ -144,6 +147,35 @@ def _execute(
                 for f in pending:
                     f.cancel()
                 raise
+
+
+THREAD_VARIABLES = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+
+
+@contextlib.contextmanager
+def _threads_per_worker(workers: int) -> Iterator[None]:
+    """Worker processes share the machine's cores: each spawned worker's BLAS / OpenMP thread pools
+    get cores // workers threads (at least 1), unless the caller's environment sets its own.
+
+    Without it every worker's OpenBLAS starts a thread per core, and the workers' threads
+    contend: a planning step of the occlusion planner (its backups are matrix products) took up to
+    1.33 s of CPU with one competing process, against 0.25 s with one thread (docs/planning.md).
+    The variables are read when a worker imports numpy, so they are set while the pool starts
+    its workers and restored after.
+    """
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    n = str(max(1, cores // max(1, workers)))
+    saved = {k: os.environ.get(k) for k in THREAD_VARIABLES}
+    for k in THREAD_VARIABLES:
+        os.environ.setdefault(k, n)
+    try:
+        yield
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
 
 
 @contextlib.contextmanager

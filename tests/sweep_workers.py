@@ -40,3 +40,26 @@ def counted(context: dict[str, Any], task: int) -> dict[str, Any]:
     if task == context.get("fail"):
         raise ValueError(f"task value {task} is bad")
     return {"task": task, "value": np.random.default_rng(task).normal(size=3)}
+
+
+def thread_settings(context: None, task: int) -> dict[str, Any]:
+    """The worker's BLAS / OpenMP thread variables and the threads its OpenBLAS uses."""
+    from nvp.sweep import THREAD_VARIABLES
+
+    return {"env": {k: os.environ.get(k) for k in THREAD_VARIABLES}, "openblas": _openblas_threads()}
+
+
+def _openblas_threads() -> int | None:
+    import ctypes
+    import glob
+
+    import numpy
+
+    libs = glob.glob(os.path.join(os.path.dirname(numpy.__file__), "..", "scipy_openblas*", "lib", "*.so*"))
+    libs += glob.glob(os.path.join(os.path.dirname(numpy.__file__), "..", "numpy.libs", "*openblas*.so*"))
+    for path in libs:
+        lib = ctypes.CDLL(path)
+        for name in ("scipy_openblas_get_num_threads64_", "openblas_get_num_threads64_", "openblas_get_num_threads"):
+            if hasattr(lib, name):
+                return int(getattr(lib, name)())
+    return None

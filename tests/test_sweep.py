@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from sweep_workers import counted, fail_on, scaled
+from sweep_workers import counted, fail_on, scaled, thread_settings
 
 from nvp.errors import InputError, NvpError
 from nvp.io import read_jsonl
@@ -230,3 +230,22 @@ def test_an_unreachable_ray_cluster_is_one_clear_error():
         port = s.getsockname()[1]
     with pytest.raises(InputError, match=rf"^cannot reach the Ray cluster at 127.0.0.1:{port}: "):
         map_tasks(fail_on, [1, 2], 0, backend="ray", ray_address=f"127.0.0.1:{port}")
+
+
+def test_worker_processes_share_the_cores_among_their_blas_threads(monkeypatch):
+    # Every worker's OpenBLAS used to start a thread per core; with two workers their threads
+    # contended (planning steps of up to 1.3 s of CPU instead of 0.25 s, docs/planning.md).
+    from nvp.sweep import THREAD_VARIABLES
+
+    for k in THREAD_VARIABLES:
+        monkeypatch.delenv(k, raising=False)
+    cores = len(os.sched_getaffinity(0))
+    per_worker = max(1, cores // 2)
+    results = map_tasks(thread_settings, [0, 1], None, workers=2)
+    assert all(r["env"] == dict.fromkeys(THREAD_VARIABLES, str(per_worker)) for r in results), results
+    assert all(r["openblas"] in (None, per_worker) for r in results), results
+    assert all(k not in os.environ for k in THREAD_VARIABLES)  # the caller's environment is restored
+    monkeypatch.setenv("OPENBLAS_NUM_THREADS", "3")  # the caller's own setting wins
+    (r, _) = map_tasks(thread_settings, [0, 1], None, workers=2)
+    assert r["env"]["OPENBLAS_NUM_THREADS"] == "3"  # (OpenBLAS itself caps its threads at the cores)
+    assert os.environ["OPENBLAS_NUM_THREADS"] == "3"
