@@ -108,10 +108,10 @@ def test_factory_and_errors(problem, nvp):
         make_policy("nvp", problem)
     with pytest.raises(InputError):
         make_policy("oracle", problem)
-    # A uniform belief with nothing visited is valid input: static decides the least expected cost.
+    # A uniform belief with nothing visited is valid input: static decides the least expected cost
+    # (every decision's is the same there, and the tie goes to the dummy hypothesis).
     uniform = np.full(5, 0.2)
-    expected = int(np.argmin(problem.decision_cost @ uniform))
-    assert StaticPolicy(problem).act(0, uniform, set(), None) == Action("decide", expected)
+    assert StaticPolicy(problem).act(0, uniform, set(), None) == Action("decide", 4)
     # A mask of the wrong size is refused by every policy that reads it.
     for pol in (RandomWalkPolicy(problem), GreedyMIPolicy(problem), nvp):
         with pytest.raises(InputError, match="mask must be"):
@@ -124,3 +124,27 @@ def test_factory_and_errors(problem, nvp):
     other = default_problem(config=ProblemConfig(n_viewpoints=8, hypotheses=HypothesisConfig(n_yaw=4)))
     with pytest.raises(InputError):
         NvpPolicy(other, nvp.policy)
+
+
+def test_with_no_evidence_either_way_nothing_is_declared_of_interest(problem, nvp):
+    # At the uniform prior every decision costs the same (λJ_D is the same for every mistake); the
+    # first least-cost decision used to be H(c, 0°), so an object never measured informatively with
+    # no move left was reported as an object of interest.
+    from planning.model.hypotheses import best_decision, break_decision_tie
+    from planning.policies.occlusion_aware import OcclusionAwareNvpPolicy
+
+    m, null = problem.n_hypotheses, problem.n_hypotheses - 1
+    uniform = np.full(m, 1.0 / m)
+    e = problem.decision_cost @ uniform
+    assert np.ptp(e) < 1e-9 and int(np.argmin(e)) == 0  # a tie, which argmin gives to H(c, 0°)
+    assert best_decision(uniform, problem.decision_cost)[0] == null
+    assert StaticPolicy(problem).act(0, uniform, {0}, None) == Action("decide", null)
+    no_moves = np.zeros(12, dtype=bool)
+    assert nvp.act(3, uniform, {3}, no_moves) == Action("decide", null)
+    occ = OcclusionAwareNvpPolicy(problem, nvp.policy, lambda psi: problem.h)
+    assert occ.act(3, uniform, {3}, no_moves) == Action("decide", null)
+    # evidence, however slight, decides as before
+    tilted = uniform + 1e-3 * (np.arange(m) == 1) - 1e-3 * (np.arange(m) == null)
+    assert best_decision(tilted, problem.decision_cost)[0] == 1
+    assert nvp.act(3, tilted, {3}, no_moves) == Action("decide", 1)
+    assert break_decision_tie(2, np.array([1.0, 1.0, 0.5, 0.5 + 1e-6, 9.0])) == 2

@@ -245,12 +245,30 @@ def expected_decision_costs(belief: npt.ArrayLike, cost: npt.ArrayLike) -> Float
     return e
 
 
+TIE = 1e-9  # relative: expected costs this close are the same decision cost
+
+
+def break_decision_tie(i: int, expected: npt.ArrayLike) -> int:
+    """Decision ``i`` (a least-cost one of ``expected`` (M,), the dummy hypothesis last), or the dummy
+    H(c∅) when it costs the same.
+
+    With no evidence either way no object is declared of interest: at the uniform prior every
+    decision of the default problem has the same expected cost (λJ_D is 75 for every mistake), and
+    the first least-cost one is H(c, 0°) — an object never measured informatively would otherwise be
+    reported as an object of interest at yaw 0.
+    """
+    e = np.asarray(expected, dtype=float)
+    null = len(e) - 1
+    return null if e[null] <= e[i] + TIE * max(1.0, abs(float(e[i]))) else int(i)
+
+
 def best_decision(belief: npt.ArrayLike, cost: npt.ArrayLike) -> tuple[int, float]:
-    """The terminal cost J_τ(p) = min over decisions of the expected λJ_D, and its argmin.
+    """The terminal cost J_τ(p) = min over decisions of the expected λJ_D, and its argmin (ties go
+    to the dummy hypothesis, :func:`break_decision_tie`).
 
     Returns:
         (decision index, expected cost).
     """
     e = expected_decision_costs(belief, cost)
-    i = int(np.argmin(e))
+    i = break_decision_tie(int(np.argmin(e)), e)
     return i, float(e[i])

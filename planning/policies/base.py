@@ -41,7 +41,7 @@ import numpy as np
 
 from nvp.errors import InputError
 from planning.model.belief import normalize
-from planning.model.hypotheses import best_decision
+from planning.model.hypotheses import best_decision, break_decision_tie
 from planning.model.pomdp import ActiveDetectionPomdp
 
 STOP_THRESHOLD = 0.6
@@ -61,6 +61,16 @@ class Policy(Protocol):
     def reset(self, rng: np.random.Generator) -> None: ...
 
     def act(self, x: int, belief: np.ndarray, visited: Collection[int], mask: np.ndarray | None) -> Action: ...
+
+
+def choose(q: np.ndarray, n_viewpoints: int) -> Action:
+    """The action of greatest Q in (X + M,) ``q`` (moves, then decisions; the first on a tie), except
+    that a decision tied with deciding the dummy hypothesis is the dummy one
+    (:func:`~planning.model.hypotheses.break_decision_tie`)."""
+    a = int(np.argmax(q))
+    if a < n_viewpoints:
+        return Action("move", a)
+    return Action("decide", break_decision_tie(a - n_viewpoints, -np.asarray(q[n_viewpoints:], dtype=float)))
 
 
 def allowed_viewpoints(problem: ActiveDetectionPomdp, mask: np.ndarray | None) -> np.ndarray:

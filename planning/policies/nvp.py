@@ -8,7 +8,7 @@ import numpy as np
 
 from nvp.errors import ConfigError, InputError
 from planning.model.pomdp import ActiveDetectionPomdp
-from planning.policies.base import Action, allowed_viewpoints, checked_belief
+from planning.policies.base import Action, allowed_viewpoints, checked_belief, choose
 from planning.solver.alpha_policy import AlphaPolicy
 from planning.solver.config import SolverConfig
 from planning.solver.point_based import solve
@@ -62,5 +62,5 @@ class NvpPolicy:
         if mask is not None and self.on_mask_change == "resolve" and not np.array_equal(allowed_x, self.problem.mask):
             pol = self._policy_for(allowed_x)
         allowed = np.concatenate([allowed_x, np.ones(self.problem.n_hypotheses, dtype=bool)])
-        a = pol.action(int(x), checked_belief(self.problem, belief), allowed)
-        return Action("move", a) if a < nx else Action("decide", a - nx)
+        q = pol.q_values(int(x), checked_belief(self.problem, belief), allowed)
+        return choose(q, nx)

@@ -40,7 +40,7 @@ import numpy as np
 
 from nvp.errors import InputError
 from planning.model.pomdp import ActiveDetectionPomdp
-from planning.policies.base import Action, allowed_viewpoints, checked_belief
+from planning.policies.base import Action, allowed_viewpoints, checked_belief, choose
 from planning.solver.alpha_policy import AlphaPolicy
 
 ObservationModelOf = Callable[[int], np.ndarray]
@@ -143,5 +143,4 @@ class OcclusionAwareNvpPolicy:
                 loss = self.backup(int(xn), p, h0[xn], allowed) - self.backup(int(xn), p, h[xn], allowed)
                 q[xn] -= loss
         self.last_q = q
-        a = int(np.argmax(q))
-        return Action("move", a) if a < nx else Action("decide", a - nx)
+        return choose(q, nx)
