@@ -329,3 +329,31 @@ def test_the_comparison_scores_the_final_estimates_too_and_leaves_them_out_of_ol
     assert "estimate_true_positive" not in old["planners"]["joint"]
     assert "estimate_total_cost" not in old["differences"]["joint"]
     assert "refined pose" not in comparison_markdown(old)
+
+
+class _DecidesAtOnce:
+    """Decides at every step (the solved policy at a belief it has no move left for)."""
+
+    name = "decides-at-once"
+
+    def reset(self, rng: np.random.Generator) -> None:
+        pass
+
+    def act(self, x, belief, visited, mask) -> Action:
+        return Action("decide", int(np.argmax(belief)))
+
+
+def test_a_measurement_that_leaves_the_belief_as_it_was_decides_nothing_in_passing(problem):
+    # A glimpse with nothing measurable (ψ = full, a flat likelihood) gives no reason to stop; before,
+    # such an object could be decided in passing from its prior, never looked at for itself.
+    m = problem.n_hypotheses
+    tilted = np.ones(m)
+    tilted[1] = 2.0
+    source = _Measures({0: tilted, 1: tilted, 2: np.ones(m)})  # 0 is served; 2's measurements carry nothing
+    ep = Episode(source, problem, _DecidesAtOnce, np.random.default_rng(0), np.ones((NX, NX)), decide_in_passing=True)  # type: ignore[arg-type]
+    ep.assign(0)
+    ep.sense()
+    ep.sense()
+    assert ep.tracks[1].decided == 1 and ep.tracks[1].measurements == 1  # evidence: decided in passing
+    assert ep.tracks[2].decided is None and ep.tracks[2].measurements == 2  # none: it waits for its turn
+    assert ep.tracks[0].decided is None

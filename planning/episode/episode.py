@@ -280,10 +280,15 @@ class Episode:
         if self.passing_policy is None:
             self.source.sense(self)
             return
-        before = {oid: ev.measurements for oid, ev in self.tracks.items()}
+        before = {oid: (ev.measurements, ev.belief.copy()) for oid, ev in self.tracks.items()}
         self.source.sense(self)
         for oid, ev in list(self.tracks.items()):
-            if oid != self.current and ev.decided is None and ev.measurements > before.get(oid, 0):
+            if oid == self.current or ev.decided is not None:
+                continue
+            n, belief = before.get(oid, (0, self.problem.prior))
+            # only on evidence: a measurement that left the belief as it was (nothing measurable in
+            # view, no observation) gives no reason to stop, so the object waits for its turn
+            if ev.measurements > n and not np.allclose(ev.belief, belief, rtol=0.0, atol=1e-12):
                 self.decide_in_passing(ev)
 
     def decide_in_passing(self, ev: ObjectEvaluation) -> bool:
@@ -292,7 +297,8 @@ class Episode:
         Algorithm 1 measures every undecided object in view at every capture, and decides an object
         only when its turn comes; by then a clutter object has been measured several times while the
         camera served others, each measurement charged to it (g₀) though its policy would have stopped
-        after the first. Here the solved policy μ(v^j, p^j) is asked right after j's measurement — the
+        after the first. Here the solved policy μ(v^j, p^j) is asked right after a measurement of j
+        that changed p^j (:meth:`sense`; one that left it as it was, e.g. ψ = full, asks nothing) — the
         step j would take if it were the current object now, without a prediction of its occlusions
         (that would cost a prediction per object measured; it mostly lowers the moves' values, so
         the solved policy tends to stop later, not sooner) — and a decision (or the measurement
