@@ -55,6 +55,9 @@ def episode_results(log: EpisodeLog, stack: DetectionStack, scene: Scene | None 
     matched = match_truth(log, scene) if scene is not None else {}
     objects = []
     for oid, tr in sorted(log.tracks.items()):
+        # the final estimate: the decided class at the refined pose's orientation bin (the decision
+        # itself unless the refinement converged)
+        estimate = tr.decided if tr.estimate is None else tr.estimate
         rec = {
             "id": oid,
             "centroid": log.grid.object_centroid(oid).round(4).tolist(),
@@ -69,10 +72,8 @@ def episode_results(log: EpisodeLog, stack: DetectionStack, scene: Scene | None 
             "beliefs": [b.round(6).tolist() for b in tr.beliefs],
             "pose": None if tr.pose is None else np.round(tr.pose, 6).tolist(),
             "refine": tr.refine_info,
-            # the final estimate: the decided class at the refined pose's orientation bin (the decision
-            # itself unless the refinement converged)
-            "estimate_index": tr.decided if tr.estimate is None else tr.estimate,
-            "estimate": None if tr.decided is None else hyps[tr.decided if tr.estimate is None else tr.estimate].label,
+            "estimate_index": estimate,
+            "estimate": None if estimate is None else hyps[estimate].label,
             "truth": None,
             "decision_cost": None,
             "estimate_decision_cost": None,
@@ -83,7 +84,7 @@ def episode_results(log: EpisodeLog, stack: DetectionStack, scene: Scene | None 
             rec["truth"] = {"object_index": matched[oid], "name": obj.name, "hypothesis": hyps[t].label, "index": t}
             if tr.decided is not None:
                 rec["decision_cost"] = float(stack.problem.decision_cost[tr.decided, t])
-                rec["estimate_decision_cost"] = float(stack.problem.decision_cost[rec["estimate_index"], t])
+                rec["estimate_decision_cost"] = float(stack.problem.decision_cost[estimate, t])
                 if tr.pose is not None and hyps[t].cls == hyps[tr.decided].cls:
                     q_true = matrix_to_quaternion(np.asarray(obj.pose)[:3, :3])
                     rec["orientation_error_deg"] = float(
