@@ -16,15 +16,11 @@ from pathlib import Path
 
 import numpy as np
 
-from bench.common import Timing, usable_cores
+from bench.common import Timing, usable_cores, verdict
 
 SETUPS = 4  # the first set-ups of the benchmark's 12 tables, one repetition each
 TARGET_S = 1.0
 WORKERS = 2
-
-
-def _verdict(ok: bool) -> str:
-    return "**met**" if ok else "**not met**"
 
 
 def step_line(planner: str, cpu: list[float], wall: list[float]) -> str:
@@ -34,7 +30,7 @@ def step_line(planner: str, cpu: list[float], wall: list[float]) -> str:
     return (
         f"| {planner} | {c.n} | {c.median:.3f} / {c.p95:.3f} / {max(cpu):.3f} | "
         f"{w.median:.3f} / {w.p95:.3f} / {max(wall):.3f} | {over_cpu} / {over_wall} | "
-        f"{_verdict(over_cpu + over_wall == 0)} |"
+        f"{verdict(over_cpu + over_wall == 0)} |"
     )
 
 
@@ -71,5 +67,5 @@ def run() -> str:
         wall = [float(s) for r in rs for s in r["plan_s"]]
         lines.append(step_line(planner, cpu, wall) if cpu else f"| {planner} | 0 | – | – | – | no steps |")
     episode_s = np.array([r["summary"]["wall_s"] for r in records], dtype=float)
-    lines += ["", f"Episode wall time: median {np.median(episode_s):.1f} s (2 at a time)."]
+    lines += ["", f"Episode wall time: median {np.median(episode_s):.1f} s ({workers} at a time)."]
     return "\n".join(lines) + "\n"

@@ -46,6 +46,11 @@ def time_calls(fn: Callable[[], object], repeats: int, warmup: int = 1) -> Timin
     return Timing.of(samples)
 
 
+def verdict(ok: bool) -> str:
+    """A target's verdict as the benchmark sections write it."""
+    return "met" if ok else "**not met**"
+
+
 def peak_rss_mb(children: bool = False) -> float:
     """Peak resident memory of this process (or of its finished children), MiB."""
     who = resource.RUSAGE_CHILDREN if children else resource.RUSAGE_SELF

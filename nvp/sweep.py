@@ -163,8 +163,7 @@ def _threads_per_worker(workers: int) -> Iterator[None]:
     The variables are read when a worker imports numpy, so they are set while the pool starts
     its workers and restored after.
     """
-    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
-    n = str(max(1, cores // max(1, workers)))
+    n = str(max(1, resolve_workers(None) // max(1, workers)))  # resolve_workers(None): the usable cores
     saved = {k: os.environ.get(k) for k in THREAD_VARIABLES}
     for k in THREAD_VARIABLES:
         os.environ.setdefault(k, n)

@@ -13,7 +13,7 @@ from sweep_workers import counted, fail_on, scaled, thread_settings
 
 from nvp.errors import InputError, NvpError
 from nvp.io import read_jsonl
-from nvp.sweep import Task, TaskError, map_tasks, run_sweep
+from nvp.sweep import Task, TaskError, map_tasks, resolve_workers, run_sweep
 from perception.objects import ObjectDatabase
 from perception.pipeline import PerceptionConfig
 from perception.training import train_vptree
@@ -239,8 +239,7 @@ def test_worker_processes_share_the_cores_among_their_blas_threads(monkeypatch):
 
     for k in THREAD_VARIABLES:
         monkeypatch.delenv(k, raising=False)
-    cores = len(os.sched_getaffinity(0))
-    per_worker = max(1, cores // 2)
+    per_worker = max(1, resolve_workers(None) // 2)  # the usable cores, shared by 2 workers
     results = map_tasks(thread_settings, [0, 1], None, workers=2)
     assert all(r["env"] == dict.fromkeys(THREAD_VARIABLES, str(per_worker)) for r in results), results
     assert all(r["openblas"] in (None, per_worker) for r in results), results

@@ -35,12 +35,12 @@ QUANTITIES = (
 )
 
 
-RATES = (
-    ("true_positive", "true positives"),
-    ("true_negative", "true negatives"),
+# the final estimates' rates (records from before the estimate have none), beside the decisions'
+ESTIMATE_RATES = (
     ("estimate_true_positive", "true positives, yaw of the refined pose"),
     ("estimate_true_negative", "true negatives, final estimates"),
 )
+RATES = (("true_positive", "true positives"), ("true_negative", "true negatives"), *ESTIMATE_RATES)
 
 
 def _rate(hits: list[bool]) -> dict[str, Any]:
@@ -252,7 +252,7 @@ def comparison_markdown(cmp: dict[str, Any]) -> str:
     ]
     rows += [
         (label, [_rate_text(cmp["planners"][p][key]) if key in cmp["planners"][p] else "–" for p in names])
-        for key, label in RATES[2:]
+        for key, label in ESTIMATE_RATES
         if any(key in cmp["planners"][p] for p in names)
     ]
     rows += [
