@@ -263,3 +263,23 @@ def test_studies_say_how_many_occluders_each_scene_got() -> None:
     ]
     got = aggregate_tabletop(tab, fake_stack())["scene_objects"]
     assert got == {"per_scene": {"0": 12, "1": 9}, "mean": 10.5, "mean_asked": 12.0, "scenes_short": 1}
+
+
+def test_tabletop_scores_the_final_estimates_only_when_every_object_has_one() -> None:
+    stack = fake_stack(n_yaw=2)
+
+    def rec(*estimates: int | None) -> dict:
+        # true H(c, 0) objects decided H(c, 1); the refined pose's bin is each estimate (None: not kept)
+        objs = [
+            {"id": k, "true": 0, "decided_index": 1, "measurements": 1, "movement": 0.0, "decision_cost": 75.0}
+            | {"total_cost": 76.0}
+            | ({} if e is None else {"estimate_index": e})
+            for k, e in enumerate(estimates)
+        ]
+        return {"objects": objs, "missed": [], "summary": {"wall_s": 1.0, "explored_fraction": 1.0}}
+
+    new = aggregate_tabletop([rec(0, 1), rec(0, 0)], stack)
+    assert new["true_positive_percent"] == 0.0 and new["estimate_true_positive_percent"] == pytest.approx(75.0)
+    assert aggregate_tabletop([rec(None, None)], stack)["estimate_true_positive_percent"] is None  # old records
+    # a resumed run mixing old records with new ones: no estimate figure over only part of the objects
+    assert aggregate_tabletop([rec(None), rec(0)], stack)["estimate_true_positive_percent"] is None

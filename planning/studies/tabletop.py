@@ -212,9 +212,11 @@ def aggregate_tabletop(records: list[dict], stack: DetectionStack) -> dict:
     tn = [r for r in per_object if hyps[r["true"]].is_null]
     missed = [m for rec in records for m in rec["missed"]]
     agg["true_positive_percent"] = 100.0 * np.mean([r["decided"] == r["true"] for r in tp]) if tp else None
-    # with the orientation of the final estimate (the refined pose's bin; records from before it: none)
-    est = [r for r in tp if r["estimate"] is not None]
-    agg["estimate_true_positive_percent"] = 100.0 * np.mean([r["estimate"] == r["true"] for r in est]) if est else None
+    # with the orientation of the final estimate (the refined pose's bin); as the planner comparison,
+    # only when every object has one (records from before the estimate, even mixed in by --resume: none)
+    scored = bool(tp) and all(r["estimate"] is not None for r in tp)
+    est_tp = 100.0 * np.mean([r["estimate"] == r["true"] for r in tp]) if scored else None
+    agg["estimate_true_positive_percent"] = est_tp
     agg["class_detected_percent"] = 100.0 * np.mean([not hyps[r["decided"]].is_null for r in tp]) if tp else None
     agg["true_negative_percent"] = 100.0 * np.mean([hyps[r["decided"]].is_null for r in tn]) if tn else None
     agg["objects_evaluated"] = len(per_object)
